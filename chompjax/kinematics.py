@@ -1,0 +1,750 @@
+"""Forward kinematics, collision spheres and inverse kinematics of dual-arm robots, in JAX.
+
+The URDF is parsed by MuJoCo's URDF compiler (an established parser, the same one
+that MuJoCo simulations of the robot use); the kinematic chain of each arm is read
+from the compiled ``MjModel`` into constant arrays (:class:`ArmChain`), and forward
+kinematics is a pure JAX function of those arrays and the joint vector.
+
+Units: metres, radians. All positions are in one world frame: the robot's root link.
+
+Example::
+
+    robot = chompjax.load_robot("pr2")
+    p, R = robot.fk("left", robot.home("left"))      # (3,), (3, 3)
+    centres, radii = robot.spheres("left", q)        # (..., S, 3), (S,)
+    sol = robot.ik("left", p, R)                     # IKResult
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from chompjax import robots as _robots
+
+HINGE, SLIDE, FIXED = 0, 1, 2
+
+
+# --------------------------------------------------------------------------------------
+# Data
+# --------------------------------------------------------------------------------------
+@functools.partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["base_rot", "base_pos", "rot0", "pos0", "axis", "jpos", "lower", "upper",
+                 "sphere_centres", "sphere_radii"],
+    meta_fields=["joint_names", "link_names", "jtype", "qidx", "sphere_link", "grasp_link"],
+)
+@dataclass(frozen=True)
+class ArmChain:
+    """Kinematic chain of one arm, from its base link to its grasp frame.
+
+    Element ``e`` of the chain is one link (body) on the path; its frame is
+    ``T_e = T_{e-1} @ [rot0_e | pos0_e] @ joint_e(q)``. Arrays are constants.
+
+    Attributes:
+      base_rot, base_pos: world pose of the base link (3, 3), (3,).
+      rot0, pos0: fixed transform of each link from its parent (E, 3, 3), (E, 3).
+      axis, jpos: joint axis and anchor in the link frame (E, 3).
+      lower, upper: joint limits of the arm's movable joints (n,), +-inf if continuous.
+      sphere_centres, sphere_radii: collision spheres in their link's frame (S, 3), (S,).
+      joint_names, link_names: static names; jtype: HINGE/SLIDE/FIXED per element;
+      qidx: index in q of each element's joint (-1 for fixed); sphere_link: element
+      index of each sphere; grasp_link: element index of the grasp frame.
+    """
+
+    base_rot: jax.Array
+    base_pos: jax.Array
+    rot0: jax.Array
+    pos0: jax.Array
+    axis: jax.Array
+    jpos: jax.Array
+    lower: jax.Array
+    upper: jax.Array
+    sphere_centres: jax.Array
+    sphere_radii: jax.Array
+    joint_names: tuple = field(default=())
+    link_names: tuple = field(default=())
+    jtype: tuple = field(default=())
+    qidx: tuple = field(default=())
+    sphere_link: tuple = field(default=())
+    grasp_link: int = -1
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+
+class IKResult(NamedTuple):
+    """Inverse kinematics result for a batch of targets.
+
+    Attributes:
+      q: joint solutions (..., n) [rad].
+      success: bool (...,): within the position and orientation tolerances.
+      pos_error: position residual (...,) [m].
+      rot_error: orientation residual (...,) [rad] (0 in position-only mode).
+    """
+
+    q: jax.Array
+    success: jax.Array
+    pos_error: jax.Array
+    rot_error: jax.Array
+
+
+# --------------------------------------------------------------------------------------
+# Pure kinematics functions
+# --------------------------------------------------------------------------------------
+def _rodrigues(axis: jax.Array, angle: jax.Array) -> jax.Array:
+    """Rotation by ``angle`` (...,) about a fixed unit ``axis`` (3,): (..., 3, 3)."""
+    k = jnp.array(
+        [[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]],
+        dtype=angle.dtype,
+    )
+    s = jnp.sin(angle)[..., None, None]
+    c = jnp.cos(angle)[..., None, None]
+    eye = jnp.eye(3, dtype=angle.dtype)
+    return eye + s * k + (1.0 - c) * (k @ k)
+
+
+def link_frames(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """World frames of every link of the arm chain.
+
+    Args:
+      chain: the arm.
+      q: joint angles (..., n) [rad] (prismatic joints in m).
+
+    Returns:
+      rotations (..., E, 3, 3) and positions (..., E, 3) [m] of the E chain links.
+    """
+    dt = q.dtype
+    batch = q.shape[:-1]
+    rot = jnp.broadcast_to(chain.base_rot.astype(dt), batch + (3, 3))
+    pos = jnp.broadcast_to(chain.base_pos.astype(dt), batch + (3,))
+    rots, poss = [], []
+    for e, (jt, qi) in enumerate(zip(chain.jtype, chain.qidx)):
+        pos = pos + jnp.einsum("...ij,j->...i", rot, chain.pos0[e].astype(dt))
+        rot = jnp.einsum("...ij,jk->...ik", rot, chain.rot0[e].astype(dt))
+        if jt == HINGE:
+            rj = _rodrigues(chain.axis[e].astype(dt), q[..., qi])
+            anchor = chain.jpos[e].astype(dt)
+            offset = anchor - jnp.einsum("...ij,j->...i", rj, anchor)
+            pos = pos + jnp.einsum("...ij,...j->...i", rot, offset)
+            rot = jnp.einsum("...ij,...jk->...ik", rot, rj)
+        elif jt == SLIDE:
+            pos = pos + jnp.einsum("...ij,j->...i", rot, chain.axis[e].astype(dt)) * q[..., qi, None]
+        rots.append(rot)
+        poss.append(pos)
+    return jnp.stack(rots, axis=-3), jnp.stack(poss, axis=-2)
+
+
+def grasp_frame(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Position (..., 3) [m] and rotation (..., 3, 3) of the grasp frame."""
+    rots, poss = link_frames(chain, q)
+    return poss[..., chain.grasp_link, :], rots[..., chain.grasp_link, :, :]
+
+
+def sphere_centres(chain: ArmChain, q: jax.Array) -> jax.Array:
+    """World centres (..., S, 3) [m] of the arm's collision spheres."""
+    rots, poss = link_frames(chain, q)
+    idx = np.asarray(chain.sphere_link, dtype=np.int32)
+    r = rots[..., idx, :, :]
+    p = poss[..., idx, :]
+    return jnp.einsum("...sij,sj->...si", r, chain.sphere_centres.astype(q.dtype)) + p
+
+
+def rotation_error(r_target: jax.Array, r: jax.Array) -> jax.Array:
+    """Orientation error vector (..., 3): ``0.5 vee(E - E^T)`` of ``E = R_t R^T``.
+
+    Equals ``sin(theta) * axis``: smooth and NaN-free; used as the IK residual.
+    """
+    e = jnp.einsum("...ij,...kj->...ik", r_target, r)
+    return 0.5 * jnp.stack(
+        [e[..., 2, 1] - e[..., 1, 2], e[..., 0, 2] - e[..., 2, 0], e[..., 1, 0] - e[..., 0, 1]],
+        axis=-1,
+    )
+
+
+def rotation_angle(r_target: jax.Array, r: jax.Array) -> jax.Array:
+    """Angle (...,) [rad] of the rotation between two rotation matrices."""
+    e = jnp.einsum("...ij,...kj->...ik", r_target, r)
+    c = jnp.clip((jnp.trace(e, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    return jnp.arccos(c)
+
+
+def _ik_residual(chain, q, target_pos, target_rot, rot_weight, full_pose):
+    p, r = grasp_frame(chain, q)
+    res = target_pos - p
+    if full_pose:
+        # 9-d residual of the rotation matrices: its only minimum is R = R_t (the
+        # 3-d vee residual also vanishes at a half turn)
+        res = jnp.concatenate([res, rot_weight * (target_rot - r).reshape(-1)])
+    return res
+
+
+@functools.partial(jax.jit, static_argnames=("full_pose", "iters", "n_seeds"))
+def solve_ik(
+    chain: ArmChain,
+    target_pos: jax.Array,
+    target_rot: jax.Array,
+    q_seed: jax.Array,
+    key: jax.Array,
+    *,
+    full_pose: bool,
+    iters: int = 80,
+    n_seeds: int = 8,
+    damping: float = 1e-3,
+    rot_weight: float = 0.3,
+    pos_tol: float = 1e-3,
+    rot_tol: float = np.deg2rad(1.0),
+) -> IKResult:
+    """Batched damped-least-squares (Levenberg-Marquardt) IK within joint limits.
+
+    For each target, ``n_seeds`` starts (``q_seed`` and ``n_seeds - 1`` uniform random
+    in-limit configurations) are iterated ``iters`` times with
+    ``dq = J^T (J J^T + lambda^2 I)^-1 e``, ``lambda^2 = damping * (1 + |e|^2)``,
+    clipped to the joint limits; the start with the smallest residual is returned.
+
+    Args:
+      chain: the arm.
+      target_pos: (..., 3) [m]; target_rot: (..., 3, 3) (ignored if not full_pose).
+      q_seed: (..., n) [rad] start configuration(s), broadcast against the targets.
+      key: PRNG key for the random seeds.
+      full_pose: position and orientation (True) or position only (False).
+
+    Returns:
+      IKResult with leading shape of the targets.
+    """
+    dt = target_pos.dtype
+    batch = target_pos.shape[:-1]
+    n = chain.n_joints
+    target_rot = jnp.broadcast_to(target_rot, batch + (3, 3)).astype(dt)
+    q_seed = jnp.broadcast_to(q_seed, batch + (n,)).astype(dt)
+    lo = chain.lower.astype(dt)
+    hi = chain.upper.astype(dt)
+    lo_s = jnp.where(jnp.isfinite(lo), lo, -jnp.pi)
+    hi_s = jnp.where(jnp.isfinite(hi), hi, jnp.pi)
+    u = jax.random.uniform(key, batch + (n_seeds - 1, n), dtype=dt)
+    seeds = jnp.concatenate([q_seed[..., None, :], lo_s + u * (hi_s - lo_s)], axis=-2)
+
+    def solve_one(tp, tr, q0):
+        res = functools.partial(
+            _ik_residual, chain, target_pos=tp, target_rot=tr,
+            rot_weight=rot_weight, full_pose=full_pose,
+        )
+
+        def step(q, _):
+            e = res(q)
+            jac = -jax.jacfwd(res)(q)
+            lam2 = damping * (1.0 + e @ e)
+            m = jac @ jac.T + lam2 * jnp.eye(jac.shape[0], dtype=dt)
+            dq = jac.T @ jnp.linalg.solve(m, e)
+            # trust region: at most 0.5 rad per joint per iteration
+            dq = dq * jnp.minimum(1.0, 0.5 / (jnp.max(jnp.abs(dq)) + 1e-12))
+            return jnp.clip(q + dq, lo, hi), None
+
+        q, _ = jax.lax.scan(step, q0, None, length=iters)
+        p, r = grasp_frame(chain, q)
+        pe = jnp.linalg.norm(tp - p)
+        re = rotation_angle(tr, r) if full_pose else jnp.zeros((), dt)
+        return q, pe, re
+
+    solve_seeds = jax.vmap(solve_one, in_axes=(None, None, 0))
+    flat_tp = target_pos.reshape((-1, 3))
+    flat_tr = target_rot.reshape((-1, 3, 3))
+    flat_seeds = seeds.reshape((-1, n_seeds, n))
+    qs, pe, re = jax.vmap(solve_seeds)(flat_tp, flat_tr, flat_seeds)
+    score = pe / pos_tol + re / rot_tol
+    best = jnp.argmin(score, axis=-1)
+    take = lambda a: jnp.take_along_axis(a, best[:, None], axis=1)[:, 0]
+    q = jnp.take_along_axis(qs, best[:, None, None], axis=1)[:, 0]
+    pe, re = take(pe), take(re)
+    ok = (pe <= pos_tol) & (re <= rot_tol)
+    return IKResult(
+        q=q.reshape(batch + (n,)),
+        success=ok.reshape(batch),
+        pos_error=pe.reshape(batch),
+        rot_error=re.reshape(batch),
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Collision sphere fitting
+# --------------------------------------------------------------------------------------
+def _quat_to_mat(quat) -> np.ndarray:
+    m = np.zeros(9)
+    mujoco.mju_quat2Mat(m, np.asarray(quat, dtype=np.float64))
+    return m.reshape(3, 3)
+
+
+def _rpy_to_mat(rpy) -> np.ndarray:
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * i / n)
+    th = np.pi * (1 + 5**0.5) * i
+    return np.stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)], -1)
+
+
+def geom_surface_points(model: mujoco.MjModel, g: int) -> np.ndarray:
+    """Points on the surface of MuJoCo geom ``g`` in its body's frame (mesh vertices
+    for meshes, sampled surfaces for primitives)."""
+    gt, size = int(model.geom_type[g]), model.geom_size[g]
+    if gt == mujoco.mjtGeom.mjGEOM_MESH:
+        mid = model.geom_dataid[g]
+        a, n = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+        pts = model.mesh_vert[a : a + n].astype(np.float64)
+    elif gt == mujoco.mjtGeom.mjGEOM_SPHERE:
+        pts = size[0] * _fibonacci_sphere(64)
+    elif gt == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+        pts = size[:3] * _fibonacci_sphere(64)
+    elif gt in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE):
+        r, h = size[0], size[1]
+        th = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+        ring = np.stack([r * np.cos(th), r * np.sin(th)], -1)
+        zs = np.linspace(-h, h, 9)
+        pts = [np.column_stack([ring, np.full(len(th), z)]) for z in zs]
+        if gt == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            s = _fibonacci_sphere(64) * r
+            pts += [s[s[:, 2] >= 0] + [0, 0, h], s[s[:, 2] < 0] - [0, 0, h]]
+        else:
+            for z in (-h, h):
+                for f in (0.33, 0.66):
+                    pts.append(np.column_stack([f * ring, np.full(len(th), z)]))
+                pts.append(np.array([[0.0, 0.0, z]]))
+        pts = np.concatenate(pts)
+    elif gt == mujoco.mjtGeom.mjGEOM_BOX:
+        g1 = np.linspace(-1, 1, 7)
+        a, b = np.meshgrid(g1, g1)
+        a, b = a.ravel(), b.ravel()
+        faces = []
+        for ax in range(3):
+            for s in (-1.0, 1.0):
+                f = np.zeros((a.size, 3))
+                f[:, ax] = s
+                f[:, (ax + 1) % 3] = a
+                f[:, (ax + 2) % 3] = b
+                faces.append(f)
+        pts = np.concatenate(faces) * size[:3]
+    else:
+        return np.zeros((0, 3))
+    rot = _quat_to_mat(model.geom_quat[g])
+    return pts @ rot.T + model.geom_pos[g]
+
+
+def fit_spheres(points: np.ndarray, max_per_axis: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres covering a point set: a grid over its principal axes, one sphere per
+    occupied cell, centred on the cell's points' bounding box with the radius of the
+    farthest point (every input point lies inside some sphere).
+
+    Args:
+      points: (P, 3) [m].
+
+    Returns:
+      centres (S, 3) [m] and radii (S,) [m].
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    mean = pts.mean(0)
+    _, _, vt = np.linalg.svd(pts - mean, full_matrices=False)
+    local = (pts - mean) @ vt.T
+    lo, hi = local.min(0), local.max(0)
+    ext = np.maximum(hi - lo, 1e-9)
+    cell = max(0.75 * np.sort(ext)[1], ext.max() / max_per_axis)
+    counts = np.clip(np.ceil(ext / cell).astype(int), 1, max_per_axis)
+    idx = np.minimum(((local - lo) / ext * counts).astype(int), counts - 1)
+    keys = (idx[:, 0] * counts[1] + idx[:, 1]) * counts[2] + idx[:, 2]
+    centres, radii = [], []
+    for k in np.unique(keys):
+        sel = local[keys == k]
+        c = 0.5 * (sel.min(0) + sel.max(0))
+        centres.append(c @ vt + mean)
+        radii.append(np.linalg.norm(sel - c, axis=1).max())
+    return np.array(centres), np.maximum(np.array(radii), 1e-3)
+
+
+def sphere_coverage(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> dict:
+    """Coverage of a point set by spheres: the fraction of points inside some sphere and
+    the mean excess radius (sphere radius minus the mean distance of the points it
+    covers from its centre) [m]."""
+    d = np.linalg.norm(points[:, None, :] - centres[None], axis=-1) - radii[None]
+    inside = (d <= 1e-9).any(axis=1)
+    owner = np.argmin(d, axis=1)
+    excess = []
+    for s in range(len(radii)):
+        sel = owner == s
+        if sel.any():
+            excess.append(radii[s] - np.linalg.norm(points[sel] - centres[s], axis=1).mean())
+    return {"coverage": float(inside.mean()), "mean_excess_radius": float(np.mean(excess))}
+
+
+# --------------------------------------------------------------------------------------
+# Robot
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A robot loaded from a URDF with named arms.
+
+    Use :func:`load_robot` to build one. ``chains`` maps arm name to :class:`ArmChain`;
+    ``fixed_sphere_centres``/``fixed_sphere_radii`` are the collision spheres of the
+    bodies that do not move with an arm (torso, head, base) in the world frame.
+    """
+
+    name: str
+    urdf_path: str
+    chains: dict
+    fixed_sphere_centres: np.ndarray
+    fixed_sphere_radii: np.ndarray
+    fixed_joints: dict
+    strand_axis: np.ndarray
+    mjcf_urdf: str = dataclasses.field(repr=False)
+    coverage: dict = dataclasses.field(repr=False, default_factory=dict)
+
+    @property
+    def arms(self) -> tuple:
+        return tuple(self.chains)
+
+    def chain(self, arm: str) -> ArmChain:
+        if arm not in self.chains:
+            raise ValueError(f"unknown arm {arm!r} of robot {self.name!r}: use one of "
+                             f"{sorted(self.chains)}")
+        return self.chains[arm]
+
+    def joint_names(self, arm: str) -> tuple:
+        """Names of the arm's movable joints, in the order of ``q``."""
+        return self.chain(arm).joint_names
+
+    def joint_limits(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper joint limits (n,) [rad]; +-inf for continuous joints."""
+        c = self.chain(arm)
+        return np.asarray(c.lower), np.asarray(c.upper)
+
+    def home(self, arm: str) -> np.ndarray:
+        """A neutral in-limit configuration: mid-range, 0 for continuous joints."""
+        lo, hi = self.joint_limits(arm)
+        finite = np.isfinite(lo) & np.isfinite(hi)
+        return np.where(finite, 0.5 * (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)), 0.0)
+
+    def _check_q(self, arm: str, q) -> jax.Array:
+        c = self.chain(arm)
+        if isinstance(q, jax.core.Tracer):
+            if q.shape[-1:] != (c.n_joints,):
+                raise ValueError(f"q must have shape (..., {c.n_joints}) for arm {arm!r}, "
+                                 f"got {q.shape}")
+            return q
+        arr = np.asarray(q)
+        if arr.ndim == 0 or arr.shape[-1] != c.n_joints:
+            raise ValueError(f"q must have shape (..., {c.n_joints}) for arm {arm!r}, "
+                             f"got {arr.shape}")
+        if not np.issubdtype(arr.dtype, np.floating):
+            arr = arr.astype(np.float64)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"q contains NaN or inf: {arr[~np.isfinite(arr)][:4]} "
+                             f"(at flat index {np.flatnonzero(~np.isfinite(arr))[:4]})")
+        return jnp.asarray(arr)
+
+    def fk(self, arm: str, q) -> tuple[jax.Array, jax.Array]:
+        """Grasp-frame position (..., 3) [m] and rotation (..., 3, 3) for q (..., n)."""
+        return grasp_frame(self.chain(arm), self._check_q(arm, q))
+
+    def link_frames(self, arm: str, q) -> tuple[jax.Array, jax.Array]:
+        """Rotations (..., E, 3, 3) and positions (..., E, 3) of every link of the arm."""
+        return link_frames(self.chain(arm), self._check_q(arm, q))
+
+    def link_names(self, arm: str) -> tuple:
+        return self.chain(arm).link_names
+
+    def spheres(self, arm: str, q) -> tuple[jax.Array, jax.Array]:
+        """World centres (..., S, 3) [m] and radii (S,) [m] of the arm's spheres."""
+        c = self.chain(arm)
+        return sphere_centres(c, self._check_q(arm, q)), c.sphere_radii
+
+    def ik(self, arm: str, target_pos, target_rot=None, q_seed=None, *, key=None,
+           iters: int = 80, n_seeds: int = 8, pos_tol: float = 1e-3,
+           rot_tol: float = np.deg2rad(1.0)) -> IKResult:
+        """Inverse kinematics of the grasp frame, batched over targets (see
+        :func:`solve_ik`). Position-only when ``target_rot`` is None."""
+        c = self.chain(arm)
+        tp = np.asarray(target_pos, dtype=np.float64)
+        if tp.shape[-1:] != (3,) or not np.all(np.isfinite(tp)):
+            raise ValueError(f"target_pos must be finite with shape (..., 3), got {tp.shape}")
+        full = target_rot is not None
+        tr = np.eye(3) if target_rot is None else np.asarray(target_rot, dtype=np.float64)
+        if tr.shape[-2:] != (3, 3) or not np.all(np.isfinite(tr)):
+            raise ValueError(f"target_rot must be finite with shape (..., 3, 3), got {tr.shape}")
+        seed = self.home(arm) if q_seed is None else np.asarray(self._check_q(arm, q_seed))
+        key = jax.random.PRNGKey(0) if key is None else key
+        return solve_ik(c, jnp.asarray(tp), jnp.asarray(tr), jnp.asarray(seed), key,
+                        full_pose=full, iters=iters, n_seeds=n_seeds,
+                        pos_tol=pos_tol, rot_tol=rot_tol)
+
+    def mj_model(self) -> mujoco.MjModel:
+        """The robot compiled by MuJoCo (collision geometry only)."""
+        return mujoco.MjModel.from_xml_string(self.mjcf_urdf)
+
+
+def _body_path(model: mujoco.MjModel, base: int, tip: int) -> list[int]:
+    path = [tip]
+    while path[-1] != base:
+        parent = int(model.body_parentid[path[-1]])
+        if path[-1] == 0:
+            raise ValueError(
+                f"link {model.body(tip).name!r} is not below link {model.body(base).name!r}"
+            )
+        path.append(parent)
+    return path[::-1][1:]
+
+
+def _body_id(model: mujoco.MjModel, name: str, what: str) -> int:
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+    if bid < 0:
+        names = sorted(model.body(i).name for i in range(1, model.nbody))
+        raise ValueError(f"unknown {what} link {name!r}; the URDF has links: {names}")
+    return bid
+
+
+def _pose(data: mujoco.MjData, b: int) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3] = data.xmat[b].reshape(3, 3)
+    t[:3, 3] = data.xpos[b]
+    return t
+
+
+def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple[ArmChain, set, dict]:
+    base = _body_id(model, base_name, "base")
+    tip = _body_id(model, tip_name, "tip")
+    path = _body_path(model, base, tip)
+    rot0, pos0, axis, jpos, jtype, qidx, jnames, lower, upper = [], [], [], [], [], [], [], [], []
+    for b in path:
+        rot0.append(_quat_to_mat(model.body_quat[b]))
+        pos0.append(model.body_pos[b].copy())
+        nj = model.body_jntnum[b]
+        if nj > 1:
+            raise ValueError(f"link {model.body(b).name!r} has {nj} joints; one is supported")
+        if nj == 1:
+            j = model.body_jntadr[b]
+            jt = int(model.jnt_type[j])
+            if jt not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+                raise ValueError(f"joint {model.joint(j).name!r} is not revolute/prismatic")
+            jtype.append(HINGE if jt == int(mujoco.mjtJoint.mjJNT_HINGE) else SLIDE)
+            qidx.append(len(jnames))
+            jnames.append(model.joint(j).name)
+            axis.append(model.jnt_axis[j].copy())
+            jpos.append(model.jnt_pos[j].copy())
+            if model.jnt_limited[j]:
+                lower.append(model.jnt_range[j, 0])
+                upper.append(model.jnt_range[j, 1])
+            else:
+                lower.append(-np.inf)
+                upper.append(np.inf)
+        else:
+            jtype.append(FIXED)
+            qidx.append(-1)
+            axis.append(np.zeros(3))
+            jpos.append(np.zeros(3))
+    if not jnames:
+        raise ValueError(f"no movable joint between {base_name!r} and {tip_name!r}")
+    # bodies that move with the arm: the subtree below the first movable joint
+    first = next(b for b, t in zip(path, jtype) if t != FIXED)
+    on_path = {b: e for e, b in enumerate(path)}
+    moving = set()
+    s_centres, s_radii, s_link = [], [], []
+    cover = {}
+    for b in range(1, model.nbody):
+        a = b
+        while a != first and a != 0:
+            a = int(model.body_parentid[a])
+        if a != first:
+            continue
+        moving.add(b)
+        anc = b
+        while anc not in on_path:
+            anc = int(model.body_parentid[anc])
+        pts = geom_points.get(b)
+        if pts is None or len(pts) == 0:
+            continue
+        rel = np.linalg.inv(_pose(data, anc)) @ _pose(data, b)
+        pts_anc = pts @ rel[:3, :3].T + rel[:3, 3]
+        c, r = fit_spheres(pts_anc)
+        cover[model.body(b).name] = sphere_coverage(pts_anc, c, r)
+        s_centres.append(c)
+        s_radii.append(r)
+        s_link += [on_path[anc]] * len(r)
+    base_t = _pose(data, base)
+    chain = ArmChain(
+        base_rot=jnp.asarray(base_t[:3, :3]),
+        base_pos=jnp.asarray(base_t[:3, 3]),
+        rot0=jnp.asarray(np.array(rot0)),
+        pos0=jnp.asarray(np.array(pos0)),
+        axis=jnp.asarray(np.array(axis)),
+        jpos=jnp.asarray(np.array(jpos)),
+        lower=jnp.asarray(np.array(lower)),
+        upper=jnp.asarray(np.array(upper)),
+        sphere_centres=jnp.asarray(np.concatenate(s_centres) if s_centres else np.zeros((0, 3))),
+        sphere_radii=jnp.asarray(np.concatenate(s_radii) if s_radii else np.zeros((0,))),
+        joint_names=tuple(jnames),
+        link_names=tuple(model.body(b).name for b in path),
+        jtype=tuple(jtype),
+        qidx=tuple(qidx),
+        sphere_link=tuple(s_link),
+        grasp_link=len(path) - 1,
+    )
+    return chain, moving, cover
+
+
+def _dae_points(urdf_text: str, model, data) -> dict:
+    """World points of DAE collision meshes (loaded with trimesh), per link name."""
+    out = {}
+    meshes = _robots.dae_collision_meshes(urdf_text)
+    if not meshes:
+        return out
+    import trimesh
+
+    for link, items in meshes.items():
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, link)
+        if bid < 0:
+            continue
+        pts_all = []
+        for path, xyz, rpy in items:
+            try:
+                mesh = trimesh.load(path, force="mesh")
+            except Exception:  # noqa: BLE001 - a mesh trimesh cannot read is skipped
+                continue
+            v = np.asarray(mesh.vertices, dtype=np.float64)
+            if len(v) > 4000:
+                v = v[np.random.default_rng(0).choice(len(v), 4000, replace=False)]
+            v = v @ _rpy_to_mat(rpy).T + np.asarray(xyz)
+            pts_all.append(v)
+        if pts_all:
+            out[bid] = np.concatenate(pts_all)
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tuple,
+                 name: str) -> Robot:
+    text = _robots.read_urdf(urdf_path)
+    mj_text = _robots.mujoco_urdf(text)
+    try:
+        model = mujoco.MjModel.from_xml_string(mj_text)
+    except ValueError as err:
+        raise ValueError(f"MuJoCo could not compile URDF {urdf_path!r}: {err}") from err
+    data = mujoco.MjData(model)
+    fixed = dict(fixed_key)
+    for jn, val in fixed.items():
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
+        if j < 0:
+            raise ValueError(f"unknown fixed joint {jn!r} in {urdf_path!r}")
+        if model.jnt_limited[j] and not (model.jnt_range[j, 0] <= val <= model.jnt_range[j, 1]):
+            raise ValueError(f"{jn} = {val} is outside its limits {tuple(model.jnt_range[j])}")
+        data.qpos[model.jnt_qposadr[j]] = val
+    mujoco.mj_kinematics(model, data)
+    # collision points of each body, in the body frame
+    geom_points: dict = {}
+    for g in range(model.ngeom):
+        b = int(model.geom_bodyid[g])
+        if model.geom_rbound[g] < 3e-3 and model.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH:
+            continue  # markers (e.g. Baxter's 1 mm spheres) are not collision bodies
+        pts = geom_surface_points(model, g)
+        geom_points[b] = np.concatenate([geom_points.get(b, np.zeros((0, 3))), pts])
+    for b, wpts in _dae_points(text, model, data).items():
+        inv = np.linalg.inv(_pose(data, b))
+        geom_points[b] = np.concatenate(
+            [geom_points.get(b, np.zeros((0, 3))), wpts @ inv[:3, :3].T + inv[:3, 3]]
+        )
+    chains, moving, coverage = {}, set(), {}
+    for arm, (base, tip) in arms_key:
+        chains[arm], mv, cov = _build_chain(model, data, base, tip, geom_points)
+        moving |= mv
+        coverage.update(cov)
+    fc, fr = [], []
+    for b, pts in geom_points.items():
+        if b in moving or b == 0 or len(pts) == 0:
+            continue
+        t = _pose(data, b)
+        c, r = fit_spheres(pts)
+        coverage[model.body(b).name] = sphere_coverage(pts, c, r)
+        fc.append(c @ t[:3, :3].T + t[:3, 3])
+        fr.append(r)
+    return Robot(
+        name=name,
+        urdf_path=urdf_path,
+        chains=chains,
+        fixed_sphere_centres=np.concatenate(fc) if fc else np.zeros((0, 3)),
+        fixed_sphere_radii=np.concatenate(fr) if fr else np.zeros((0,)),
+        fixed_joints=fixed,
+        strand_axis=np.asarray(strand, dtype=np.float64),
+        mjcf_urdf=mj_text,
+        coverage=coverage,
+    )
+
+
+def load_robot(name_or_urdf_path: str, arms: dict | None = None, *,
+               fixed_joints: dict | None = None, torso_height: float | None = None,
+               strand_axis=(1.0, 0.0, 0.0)) -> Robot:
+    """Load a robot for planning.
+
+    Args:
+      name_or_urdf_path: ``"pr2"``, ``"baxter"`` (example-robot-data URDFs) or a URDF path.
+      arms: arm name -> (base_link, tip_link); required for a URDF path, optional
+        override for a built-in robot.
+      fixed_joints: values of joints outside the arms (held fixed), e.g.
+        ``{"torso_lift_joint": 0.2}``.
+      torso_height: PR2 only, shorthand for ``torso_lift_joint`` [m] (0 to 0.33).
+      strand_axis: for URDF paths, the grasp-frame axis along which the ring is held.
+
+    Raises:
+      ValueError: unknown robot name, unknown links, bad parameters.
+      FileNotFoundError: the URDF file does not exist.
+    """
+    if not isinstance(name_or_urdf_path, str):
+        raise ValueError(f"robot must be a name or a URDF path, got {name_or_urdf_path!r}")
+    key = name_or_urdf_path.lower()
+    if key in _robots.BUILTIN_ROBOTS:
+        spec = _robots.BUILTIN_ROBOTS[key]
+        path = _robots.builtin_urdf_path(key)
+        arms = dict(spec.arms if arms is None else arms)
+        fixed = dict(spec.fixed_joints)
+        strand = spec.strand_axis
+        name = key
+    elif name_or_urdf_path.endswith(".urdf") or os.path.sep in name_or_urdf_path:
+        path = os.path.abspath(name_or_urdf_path)
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"URDF file not found: {name_or_urdf_path!r}")
+        if not arms:
+            raise ValueError("arms={name: (base_link, tip_link)} is required for a URDF path")
+        fixed, strand = {}, tuple(strand_axis)
+        name = os.path.splitext(os.path.basename(path))[0]
+    else:
+        raise ValueError(f"unknown robot {name_or_urdf_path!r}: use one of "
+                         f"{sorted(_robots.BUILTIN_ROBOTS)} or a path to a .urdf file")
+    fixed.update(fixed_joints or {})
+    if torso_height is not None:
+        if key != "pr2":
+            raise ValueError(f"torso_height applies to the PR2 only, not {name_or_urdf_path!r}")
+        if not np.isfinite(torso_height):
+            raise ValueError(f"torso_height must be finite, got {torso_height!r}")
+        fixed["torso_lift_joint"] = float(torso_height)
+    for arm, link_pair in arms.items():
+        if not (isinstance(link_pair, (tuple, list)) and len(link_pair) == 2):
+            raise ValueError(f"arms[{arm!r}] must be (base_link, tip_link), got {link_pair!r}")
+    return _load_cached(
+        path,
+        tuple((a, tuple(v)) for a, v in arms.items()),
+        tuple(sorted(fixed.items())),
+        tuple(float(v) for v in strand),
+        name,
+    )

@@ -1,0 +1,234 @@
+"""Kinematics against two independent oracles: pytorch-kinematics and MuJoCo."""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+
+import chompjax
+from chompjax import robots as rb
+from chompjax.kinematics import fit_spheres, link_frames, load_robot, sphere_coverage
+
+N_CONFIGS = 50
+PANDA = ("panda", "panda_description/urdf/panda.urdf", {"arm": ("panda_link0", "panda_hand_tcp")})
+
+
+def _random_q(robot, arm, n, seed=0):
+    lo, hi = robot.joint_limits(arm)
+    lo = np.where(np.isfinite(lo), lo, -np.pi)
+    hi = np.where(np.isfinite(hi), hi, np.pi)
+    return np.random.default_rng(seed).uniform(lo, hi, size=(n, len(lo)))
+
+
+def _robot(name):
+    if name == "panda":
+        return load_robot(os.path.join(rb.robots_root(), PANDA[1]), arms=PANDA[2])
+    return load_robot(name)
+
+
+ROBOT_ARMS = [("pr2", "left"), ("pr2", "right"), ("baxter", "left"), ("baxter", "right"),
+              ("panda", "arm")]
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return {name: _robot(name) for name in ("pr2", "baxter", "panda")}
+
+
+def _pk_chain(robot, arm):
+    import pytorch_kinematics as pk
+    import torch
+    from pytorch_kinematics.urdf_parser_py.xml_reflection import core
+
+    core.on_error = lambda m: None
+    text = rb.read_urdf(robot.urdf_path)
+    root = mujoco.MjModel.from_xml_string(robot.mjcf_urdf).body(1).name
+    tip = robot.link_names(arm)[-1]
+    chain = pk.build_serial_chain_from_urdf(text.encode(), tip, root)
+    return chain.to(dtype=torch.float64), torch
+
+
+@pytest.mark.parametrize("name,arm", ROBOT_ARMS)
+def test_fk_matches_pytorch_kinematics(robots, name, arm):
+    robot = robots[name]
+    chain, torch = _pk_chain(robot, arm)
+    q = _random_q(robot, arm, N_CONFIGS, seed=1)
+    pk_names = chain.get_joint_parameter_names()
+    full = np.zeros((N_CONFIGS, len(pk_names)))
+    for j, jn in enumerate(pk_names):
+        if jn in robot.joint_names(arm):
+            full[:, j] = q[:, robot.joint_names(arm).index(jn)]
+        else:
+            full[:, j] = robot.fixed_joints.get(jn, 0.0)
+    m = chain.forward_kinematics(torch.tensor(full)).get_matrix().numpy()
+    p, r = robot.fk(arm, q)
+    # pytorch-kinematics parses URDF angles in float32: agreement ~1e-7 at best
+    np.testing.assert_allclose(np.asarray(p), m[:, :3, 3], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(r), m[:, :3, :3], atol=1e-6)
+
+
+@pytest.mark.parametrize("name,arm", ROBOT_ARMS)
+def test_fk_every_link_matches_mujoco(robots, name, arm):
+    robot = robots[name]
+    model = robot.mj_model()
+    data = mujoco.MjData(model)
+    q = _random_q(robot, arm, N_CONFIGS, seed=2)
+    rots, poss = robot.link_frames(arm, q)
+    ids = [model.body(n).id for n in robot.link_names(arm)]
+    for i in range(N_CONFIGS):
+        data.qpos[:] = 0.0
+        for jn, v in robot.fixed_joints.items():
+            data.qpos[model.jnt_qposadr[model.joint(jn).id]] = v
+        for jn, v in zip(robot.joint_names(arm), q[i]):
+            data.qpos[model.jnt_qposadr[model.joint(jn).id]] = v
+        mujoco.mj_kinematics(model, data)
+        np.testing.assert_allclose(np.asarray(poss[i]), data.xpos[ids], atol=1e-9)
+        np.testing.assert_allclose(
+            np.asarray(rots[i]), data.xmat[ids].reshape(-1, 3, 3), atol=1e-9
+        )
+
+
+def test_fk_jacobian_matches_finite_differences(robots):
+    robot = robots["pr2"]
+    chain = robot.chain("left")
+    q = jnp.asarray(_random_q(robot, "left", 1, seed=3)[0])
+    f = lambda q: chompjax.kinematics.grasp_frame(chain, q)[0]
+    jac = jax.jacfwd(f)(q)
+    h = 1e-6
+    num = np.stack([(f(q + h * e) - f(q - h * e)) / (2 * h) for e in jnp.eye(7)], axis=1)
+    np.testing.assert_allclose(np.asarray(jac), num, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(jax.jacrev(f)(q)), np.asarray(jac), atol=1e-12)
+    check_grads(f, (q,), order=2, modes=("fwd", "rev"))
+    check_grads(lambda q: chompjax.kinematics.sphere_centres(chain, q), (q,), order=1)
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (4, 3)])
+def test_batch_shapes_equal_loop(robots, shape):
+    robot = robots["baxter"]
+    n = int(np.prod(shape)) if shape else 1
+    q = _random_q(robot, "left", n, seed=4).reshape(shape + (7,))
+    p, r = robot.fk("left", q)
+    c, rad = robot.spheres("left", q)
+    assert p.shape == shape + (3,) and r.shape == shape + (3, 3)
+    assert c.shape == shape + (len(rad), 3)
+    flat = q.reshape(-1, 7)
+    for i, qi in enumerate(flat):
+        pi, ri = robot.fk("left", qi)
+        np.testing.assert_allclose(np.asarray(p).reshape(-1, 3)[i], pi, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(r).reshape(-1, 3, 3)[i], ri, atol=1e-12)
+        ci, _ = robot.spheres("left", qi)
+        np.testing.assert_allclose(np.asarray(c).reshape(-1, len(rad), 3)[i], ci, atol=1e-12)
+
+
+def test_float32_and_jit_vmap(robots):
+    robot = robots["pr2"]
+    chain = robot.chain("right")
+    q = _random_q(robot, "right", 16, seed=5)
+    f = jax.jit(jax.vmap(lambda q: chompjax.kinematics.grasp_frame(chain, q)))
+    p32, _ = f(jnp.asarray(q, jnp.float32))
+    p64, _ = f(jnp.asarray(q))
+    assert p32.dtype == jnp.float32 and p64.dtype == jnp.float64
+    np.testing.assert_allclose(np.asarray(p32), np.asarray(p64), atol=1e-5)
+
+
+def test_continuous_joints_unlimited_and_limits_from_urdf(robots):
+    pr2 = robots["pr2"]
+    lo, hi = pr2.joint_limits("left")
+    names = pr2.joint_names("left")
+    for jn in ("l_forearm_roll_joint", "l_wrist_roll_joint"):
+        assert np.isneginf(lo[names.index(jn)]) and np.isposinf(hi[names.index(jn)])
+    i = names.index("l_elbow_flex_joint")
+    assert lo[i] == pytest.approx(-2.3213, abs=1e-3) and hi[i] == pytest.approx(0.0)
+    assert robots["baxter"].joint_names("right")[0] == "right_s0"
+    assert robots["baxter"].link_names("left")[-1] == "left_gripper"
+
+
+def test_pr2_torso_height_moves_arms():
+    low = load_robot("pr2", torso_height=0.05)
+    high = load_robot("pr2", torso_height=0.25)
+    q = low.home("left")
+    dz = np.asarray(high.fk("left", q)[0] - low.fk("left", q)[0])
+    np.testing.assert_allclose(dz, [0, 0, 0.2], atol=1e-12)
+
+
+@pytest.mark.parametrize("name,arm", [("pr2", "left"), ("baxter", "right")])
+def test_spheres_cover_collision_geometry(robots, name, arm):
+    robot = robots[name]
+    assert len(robot.chain(arm).sphere_radii) > 10
+    cov = robot.coverage
+    assert min(v["coverage"] for v in cov.values()) == 1.0
+    assert np.mean([v["mean_excess_radius"] for v in cov.values()]) < 0.03
+    assert len(robot.fixed_sphere_radii) > 3
+
+
+def test_fit_spheres_cover_a_box():
+    g = np.linspace(-1, 1, 11)
+    pts = np.stack(np.meshgrid(g, g, g), -1).reshape(-1, 3) * [0.3, 0.05, 0.02]
+    c, r = fit_spheres(pts)
+    cov = sphere_coverage(pts, c, r)
+    assert cov["coverage"] == 1.0
+    assert 0.0 < cov["mean_excess_radius"] < 0.05
+    assert len(r) >= 3
+
+
+@pytest.mark.parametrize("name,arm", [("pr2", "left"), ("pr2", "right"), ("baxter", "left"),
+                                      ("baxter", "right")])
+def test_ik_solves_random_reachable_targets(robots, name, arm):
+    robot = robots[name]
+    q_true = _random_q(robot, arm, 200, seed=7)
+    p, r = robot.fk(arm, q_true)
+    # seed from a perturbed configuration (as the planner does from the current one)
+    seed = q_true + np.random.default_rng(8).normal(0, 0.3, q_true.shape)
+    lo, hi = robot.joint_limits(arm)
+    seed = np.clip(seed, lo, hi)
+    sol = robot.ik(arm, p, r, q_seed=seed)
+    assert np.mean(np.asarray(sol.success)) >= 0.99
+    ok = np.asarray(sol.success)
+    assert np.all(np.asarray(sol.pos_error)[ok] <= 1e-3)
+    assert np.all(np.asarray(sol.rot_error)[ok] <= np.deg2rad(1.0))
+    qs = np.asarray(sol.q)
+    assert np.all((qs >= lo - 1e-12) & (qs <= hi + 1e-12))
+    p2, r2 = robot.fk(arm, qs)
+    assert np.all(np.linalg.norm(np.asarray(p2) - np.asarray(p), axis=-1)[ok] <= 1e-3)
+
+
+def test_ik_position_only_from_home(robots):
+    robot = robots["pr2"]
+    q_true = _random_q(robot, "left", 50, seed=9)
+    p, _ = robot.fk("left", q_true)
+    sol = robot.ik("left", p, n_seeds=16)
+    assert np.mean(np.asarray(sol.success)) >= 0.96
+    assert np.all(np.asarray(sol.rot_error) == 0.0)
+
+
+def test_bad_input_errors(robots, tmp_path):
+    with pytest.raises(ValueError, match="unknown robot 'hal9000'"):
+        load_robot("hal9000")
+    with pytest.raises(FileNotFoundError, match="nope.urdf"):
+        load_robot(str(tmp_path / "nope.urdf"), arms={"a": ("x", "y")})
+    panda = os.path.join(rb.robots_root(), PANDA[1])
+    with pytest.raises(ValueError, match="unknown tip link 'panda_link99'"):
+        load_robot(panda, arms={"arm": ("panda_link0", "panda_link99")})
+    with pytest.raises(ValueError, match="arms="):
+        load_robot(panda)
+    robot = robots["pr2"]
+    with pytest.raises(ValueError, match=r"shape \(\.\.\., 7\).*\(5,\)"):
+        robot.fk("left", np.zeros(5))
+    with pytest.raises(ValueError, match="NaN"):
+        robot.fk("left", np.array([0, 0, np.nan, 0, 0, 0, 0.0]))
+    with pytest.raises(ValueError, match="unknown arm 'middle'"):
+        robot.fk("middle", np.zeros(7))
+    with pytest.raises(ValueError, match="outside its limits"):
+        load_robot("pr2", torso_height=1.0)
+
+
+def test_link_frames_jit(robots):
+    chain = robots["baxter"].chain("left")
+    rots, poss = jax.jit(link_frames)(chain, jnp.zeros(7))
+    assert rots.shape == (len(chain.link_names), 3, 3)
+    np.testing.assert_allclose(np.asarray(rots @ jnp.swapaxes(rots, -1, -2)),
+                               np.broadcast_to(np.eye(3), rots.shape), atol=1e-12)

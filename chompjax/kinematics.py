@@ -116,6 +116,10 @@ def _rodrigues(axis: jax.Array, angle: jax.Array) -> jax.Array:
 def link_frames(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """World frames of every link of the arm chain.
 
+    The chain is walked with ``lax.scan`` over its links (one compiled link body,
+    whatever the chain length), each link applying its fixed transform and then its
+    joint motion (hinge: rotation about the axis through the anchor; slide: translation).
+
     Args:
       chain: the arm.
       q: joint angles (..., n) [rad] (prismatic joints in m).
@@ -125,23 +129,29 @@ def link_frames(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """
     dt = q.dtype
     batch = q.shape[:-1]
+    jt = np.asarray(chain.jtype)
+    qi = np.maximum(np.asarray(chain.qidx), 0)
+    angle = jnp.moveaxis(q[..., qi], -1, 0)                     # (E, ...)
+    hinge = jnp.asarray(jt == HINGE, dt)
+    slide = jnp.asarray(jt == SLIDE, dt)
+    xs = (chain.rot0.astype(dt), chain.pos0.astype(dt), chain.axis.astype(dt),
+          chain.jpos.astype(dt), hinge, slide, angle)
+
+    def link(carry, x):
+        rot, pos = carry
+        rot0, pos0, axis, anchor, is_hinge, is_slide, a = x
+        pos = pos + jnp.einsum("...ij,j->...i", rot, pos0)
+        rot = jnp.einsum("...ij,jk->...ik", rot, rot0)
+        rj = _rodrigues(axis, a * is_hinge)
+        offset = anchor - jnp.einsum("...ij,j->...i", rj, anchor) + axis * (a * is_slide)[..., None]
+        pos = pos + jnp.einsum("...ij,...j->...i", rot, offset)
+        rot = jnp.einsum("...ij,...jk->...ik", rot, rj)
+        return (rot, pos), (rot, pos)
+
     rot = jnp.broadcast_to(chain.base_rot.astype(dt), batch + (3, 3))
     pos = jnp.broadcast_to(chain.base_pos.astype(dt), batch + (3,))
-    rots, poss = [], []
-    for e, (jt, qi) in enumerate(zip(chain.jtype, chain.qidx)):
-        pos = pos + jnp.einsum("...ij,j->...i", rot, chain.pos0[e].astype(dt))
-        rot = jnp.einsum("...ij,jk->...ik", rot, chain.rot0[e].astype(dt))
-        if jt == HINGE:
-            rj = _rodrigues(chain.axis[e].astype(dt), q[..., qi])
-            anchor = chain.jpos[e].astype(dt)
-            offset = anchor - jnp.einsum("...ij,j->...i", rj, anchor)
-            pos = pos + jnp.einsum("...ij,...j->...i", rot, offset)
-            rot = jnp.einsum("...ij,...jk->...ik", rot, rj)
-        elif jt == SLIDE:
-            pos = pos + jnp.einsum("...ij,j->...i", rot, chain.axis[e].astype(dt)) * q[..., qi, None]
-        rots.append(rot)
-        poss.append(pos)
-    return jnp.stack(rots, axis=-3), jnp.stack(poss, axis=-2)
+    _, (rots, poss) = jax.lax.scan(link, (rot, pos), xs)
+    return jnp.moveaxis(rots, 0, -3), jnp.moveaxis(poss, 0, -2)
 
 
 def grasp_frame(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -152,11 +162,15 @@ def grasp_frame(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 def sphere_centres(chain: ArmChain, q: jax.Array) -> jax.Array:
     """World centres (..., S, 3) [m] of the arm's collision spheres."""
-    rots, poss = link_frames(chain, q)
+    return sphere_centres_from_frames(chain, *link_frames(chain, q))
+
+
+def sphere_centres_from_frames(chain: ArmChain, rots: jax.Array, poss: jax.Array) -> jax.Array:
+    """Sphere centres (..., S, 3) [m] from link frames computed by :func:`link_frames`."""
     idx = np.asarray(chain.sphere_link, dtype=np.int32)
     r = rots[..., idx, :, :]
     p = poss[..., idx, :]
-    return jnp.einsum("...sij,sj->...si", r, chain.sphere_centres.astype(q.dtype)) + p
+    return jnp.einsum("...sij,sj->...si", r, chain.sphere_centres.astype(poss.dtype)) + p
 
 
 def rotation_error(r_target: jax.Array, r: jax.Array) -> jax.Array:
@@ -346,7 +360,7 @@ def geom_surface_points(model: mujoco.MjModel, g: int) -> np.ndarray:
     return pts @ rot.T + model.geom_pos[g]
 
 
-def fit_spheres(points: np.ndarray, max_per_axis: int = 6) -> tuple[np.ndarray, np.ndarray]:
+def fit_spheres(points: np.ndarray, max_per_axis: int = 5) -> tuple[np.ndarray, np.ndarray]:
     """Spheres covering a point set: a grid over its principal axes, one sphere per
     occupied cell, centred on the cell's points' bounding box with the radius of the
     farthest point (every input point lies inside some sphere).
@@ -363,7 +377,7 @@ def fit_spheres(points: np.ndarray, max_per_axis: int = 6) -> tuple[np.ndarray, 
     local = (pts - mean) @ vt.T
     lo, hi = local.min(0), local.max(0)
     ext = np.maximum(hi - lo, 1e-9)
-    cell = max(0.75 * np.sort(ext)[1], ext.max() / max_per_axis)
+    cell = max(np.sort(ext)[1], ext.max() / max_per_axis)
     counts = np.clip(np.ceil(ext / cell).astype(int), 1, max_per_axis)
     idx = np.minimum(((local - lo) / ext * counts).astype(int), counts - 1)
     keys = (idx[:, 0] * counts[1] + idx[:, 1]) * counts[2] + idx[:, 2]

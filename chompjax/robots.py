@@ -41,9 +41,9 @@ BUILTIN_ROBOTS = {
             "left": ("torso_lift_link", "l_gripper_tool_frame"),
             "right": ("torso_lift_link", "r_gripper_tool_frame"),
         },
-        # PR2 fingers close along the tool frame's y; the held strand runs along x
-        # (the approach axis) when the gripper points down at the ring.
-        strand_axis=(1.0, 0.0, 0.0),
+        # PR2 tool frame: x is the approach axis, the fingers close along y, so the
+        # held piece of ring (the finger pads' width) runs along z.
+        strand_axis=(0.0, 0.0, 1.0),
         fixed_joints={"torso_lift_joint": 0.15},
     ),
     "baxter": BuiltinRobot(
@@ -52,7 +52,8 @@ BUILTIN_ROBOTS = {
             "left": ("torso", "left_gripper"),
             "right": ("torso", "right_gripper"),
         },
-        # Baxter's gripper frame: z is the approach axis, fingers close along y.
+        # Baxter's gripper frame: z is the approach axis, the fingers close along y,
+        # so the held piece of ring runs along x.
         strand_axis=(1.0, 0.0, 0.0),
         fixed_joints={},
     ),

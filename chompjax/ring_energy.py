@@ -1,0 +1,695 @@
+"""Elastic-ring model: stiffness, deformation and spring energy (paper sec. 3 and 5.2).
+
+The ring (o-ring or rubber band) held by the two grippers is modelled, as in the paper
+(eq. 1, Fig. 2), as two springs ``s_in`` and ``s_out`` in series closing the loop, plus the
+two pieces of length ``g_w`` held inside the grippers. Everything here is a pure JAX function
+(``jit`` / ``vmap`` / ``grad``-able, float32 and float64, any leading batch shape on points).
+
+Conventions (decided by the lead):
+
+* All points are in CYLINDER-CENTRED coordinates [m]: the origin lies on the cylinder axis at
+  the centre of its TOP face, ``z`` runs along the axis out of the top (the cylinder occupies
+  ``r <= R, -h <= z <= 0``) and ``x`` is the assembly direction (the grippers advance in ``+x``;
+  once inserted the ring is caught on the cylinder with the grippers ahead, ``x > 0``, and below
+  the top).
+* Each gripper holds a piece of ring of length ``g_w`` whose two ends are the grasp points
+  ``g_in`` / ``g_out`` (computed by the caller from forward kinematics). ``s_in`` joins
+  ``gL_in``-``gR_in`` (the ``-x`` strand that wraps around the BACK of the cylinder once the
+  ring is caught); ``s_out`` joins ``gL_out``-``gR_out`` (the ``+x`` strand that drapes OVER THE
+  TOP while the ring is pulled on and is straight, in front, once inserted).
+* ``L0 = pi * d_ring`` with ``d_ring`` the undeformed INNER diameter (eq. 1; the PR2 ring of
+  sec. 6.1 has inner radius 49.9 mm on a 50 mm-radius cylinder). ``A0 = pi t^2 / 4`` with ``t``
+  the cross-section thickness; a rubber band's (rectangular) section is treated as circular of
+  that thickness. ``k = E A0 / L0`` (eq. 8).
+
+Spring lengths (each includes the ``+ g_w`` of one gripper piece):
+
+* straight (eqs. 11, 13): ``||b - a|| + g_w``;
+* wrapped (eq. 12): the taut strand around the SIDE of the cylinder. In the xy projection it is
+  tangent segment + arc + tangent segment, taken the SHORTER way round, i.e. on the side of the
+  circle centre that the straight xy segment passes (the strand is pushed off the disk away from
+  the centre; for ``s_in`` behind the axis this is the back, ``-x``, side). At a line through the
+  centre both ways have equal length, so the choice is continuous. It is lifted to 3D as
+  ``sqrt(l_xy^2 + dz^2)`` (a taut string on a developable surface). If the segment does not
+  cross the disk it equals the straight length; endpoints inside the circle in xy are clamped
+  radially onto it (a point on the axis is pushed to ``+x``). Crossing test: the polar angle
+  between the endpoints exceeds the sum of their tangent half-angles ``acos(R / d)`` (for
+  endpoints outside the disk, exactly "the xy segment crosses the open disk").
+* draped (eq. 14): the strand over the TOP face. In the vertical plane through ``a`` and ``b``,
+  the xy chord of the segment through the disk gives two rim points at ``z = 0``; the length is
+  the upper convex hull path ``a -> (rim points on the hull, n = 0, 1, 2) -> b`` (n + 1
+  segments). It equals the straight length when the segment clears the top or misses the disk.
+
+Mode choice in :func:`ring_deformation` (the paper's contact tests):
+
+* ``s_in`` is wrapped when its xy segment crosses the disk and at least one endpoint is below
+  the top (``z < 0``) -- and, using ``h``, not both below the bottom face (``z < -h``: the
+  strand passes under the cylinder); otherwise straight. The switch at ``z = 0`` is the paper's
+  and is NOT continuous (it is not a tangency); the tangency switch in xy is continuous.
+* ``s_out`` is straight when its xy segment misses the disk. Otherwise it takes the SHORTEST of
+  draped over the top (eq. 14), draped under the bottom face (eq. 14 mirrored about
+  ``z = -h/2``, rim points at ``z = -h``) and -- when both endpoints are outside the disk in xy
+  and the spring spans the cylinder's z range -- wrapped around the side (eq. 12). While the
+  ring is being pulled on (strand crossing the disk near its centre, a few mm below the top) the
+  draped path is by far the shortest, so this is the paper's eq. 14; the extra candidates are a
+  deliberate extension: eq. 14 alone jumps when the xy segment becomes tangent to the circle with
+  the strand below the top edge (the strand slips off the edge), and with the side wrap as a
+  candidate ``x_d`` is continuous across every tangency switch.
+
+Eq. 10 (stretch test ``2(||P_L - P_R|| + g_w) > L0``) is :func:`is_stretched`; it is the special
+case, with both springs straight and equal, of ``x_d > 0``, which the energy uses instead.
+
+NaN safety follows the jaxlie style double ``where``: risky branches (norms, square roots,
+divisions) are evaluated on a substituted safe input and then selected, so values AND gradients
+are finite at coincident grasp points, points on the circle or on the axis, exact tangency,
+zero-length and vertical segments.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = [
+    "DEFAULT_GRIPPER_WIDTH",
+    "MATERIALS",
+    "N_ARC",
+    "N_POLY",
+    "RINGS",
+    "Material",
+    "Ring",
+    "RingShape",
+    "cross_section_area",
+    "is_stretched",
+    "ring_deformation",
+    "ring_energy",
+    "ring_energy_from_grasp",
+    "ring_from_material",
+    "ring_shape",
+    "ring_stiffness",
+    "rest_length",
+    "spring_length_draped",
+    "spring_length_straight",
+    "spring_length_wrapped",
+]
+
+#: Default gripper width g_w [m] for the PR2 and Baxter presets. ASSUMPTION: the paper does not
+#: state g_w; 2 cm is the order of a PR2 / Baxter parallel-jaw finger pad.
+DEFAULT_GRIPPER_WIDTH = 0.02
+
+#: Number of arc samples in a wrapped spring's polyline, and polyline length (arc + 2 ends).
+N_ARC = 16
+N_POLY = N_ARC + 2
+
+
+# --------------------------------------------------------------------------------------------
+# Ring parameters
+# --------------------------------------------------------------------------------------------
+
+
+def _check_value(name: str, value, *, allow_zero: bool = False) -> None:
+    """Raise ValueError if a Python / NumPy value is NaN, infinite or (non-)positive.
+
+    JAX arrays and tracers are not checked: JAX rebuilds a Ring through its constructor when
+    unflattening (grad cotangents, ``tree_map`` results, internal sentinels), and those need
+    not be physical parameters.
+    """
+    if isinstance(value, (str, bytes)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if not isinstance(value, (int, float, np.integer, np.floating, np.ndarray)):
+        return
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if allow_zero:
+        if np.any(arr < 0):
+            raise ValueError(f"{name} must be >= 0, got {value!r}")
+    elif np.any(arr <= 0):
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+
+
+def _as_leaf(value):
+    if isinstance(value, (int, float, np.integer, np.floating, np.ndarray)):
+        return jnp.asarray(np.asarray(value, dtype=float))
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class Ring:
+    """Elastic ring parameters (a JAX pytree; ``name`` is static, the rest are array leaves).
+
+    Attributes:
+        d_ring: undeformed INNER diameter [m] (eq. 1: ``L0 = pi d_ring``).
+        thickness: cross-section diameter t [m]; ``A0 = pi t^2 / 4`` (a rubber band's section
+            is treated as circular of that thickness).
+        youngs_modulus: Young's modulus E [Pa] (eq. 8).
+        density: density [kg/m^3].
+        elongation_at_break: strain at break [-] (e.g. 3.5 = 350 %).
+        g_w: gripper width [m], length of ring held by each gripper (eqs. 10-14); may be 0.
+        name: label (static pytree metadata).
+
+    Python / NumPy values are validated (ValueError naming the field and value: non-finite,
+    non-positive, negative ``g_w``) and stored as float arrays. JAX arrays are taken as they
+    are, unchecked, so that pytree transforms (``grad`` w.r.t. a Ring, ``tree_map``) work.
+    """
+
+    d_ring: jax.Array
+    thickness: jax.Array
+    youngs_modulus: jax.Array
+    density: jax.Array
+    elongation_at_break: jax.Array
+    g_w: jax.Array
+    name: str = dataclasses.field(default="ring", metadata=dict(static=True))
+
+    def __post_init__(self):
+        for field in ("d_ring", "thickness", "youngs_modulus", "density", "elongation_at_break"):
+            value = getattr(self, field)
+            _check_value(field, value)
+            object.__setattr__(self, field, _as_leaf(value))
+        _check_value("g_w", self.g_w, allow_zero=True)
+        object.__setattr__(self, "g_w", _as_leaf(self.g_w))
+
+    @property
+    def rest_length(self) -> jax.Array:
+        """Undeformed length L0 = pi d_ring [m] (eq. 1)."""
+        return rest_length(self)
+
+    @property
+    def cross_section_area(self) -> jax.Array:
+        """Cross-section area A0 = pi t^2 / 4 [m^2] (eq. 8)."""
+        return cross_section_area(self)
+
+    @property
+    def stiffness(self) -> jax.Array:
+        """Spring stiffness k = E A0 / L0 [N/m] (eq. 8)."""
+        return ring_stiffness(self)
+
+
+jax.tree_util.register_dataclass(
+    Ring,
+    data_fields=["d_ring", "thickness", "youngs_modulus", "density", "elongation_at_break", "g_w"],
+    meta_fields=["name"],
+)
+
+
+def rest_length(ring: Ring) -> jax.Array:
+    """Undeformed ring length ``L0 = pi d_ring`` [m] (eq. 1; each spring rests at L0 / 2)."""
+    return jnp.pi * jnp.asarray(ring.d_ring)
+
+
+def cross_section_area(ring: Ring) -> jax.Array:
+    """Cross-section area ``A0 = pi t^2 / 4`` [m^2] (eq. 8; circular section of thickness t)."""
+    t = jnp.asarray(ring.thickness)
+    return 0.25 * jnp.pi * t * t
+
+
+def ring_stiffness(ring: Ring) -> jax.Array:
+    """Ideal spring stiffness ``k = E A0 / L0`` [N/m] (eq. 8)."""
+    return jnp.asarray(ring.youngs_modulus) * cross_section_area(ring) / rest_length(ring)
+
+
+@dataclasses.dataclass(frozen=True)
+class Material:
+    """Elastomer properties: E [Pa], density [kg/m^3], elongation at break [-]."""
+
+    youngs_modulus: float
+    density: float
+    elongation_at_break: float
+
+
+MATERIALS: dict[str, Material] = {
+    # Nitrile rubber (NBR) o-ring: E = 4.125 MPa from the paper (sec. 6.1 / 7, manufacturer
+    # datasheet). Density 1200 kg/m^3 and elongation at break 350 % are typical values of
+    # compounded 70 Shore A NBR o-ring datasheets (handbook/datasheet values, not from the paper).
+    "nitrile": Material(youngs_modulus=4.125e6, density=1200.0, elongation_at_break=3.5),
+    # Silicone rubber (VMQ) o-ring: E = 2.0 MPa, density 1150 kg/m^3, elongation at break 400 %
+    # -- typical handbook values for 40-60 Shore A silicone (E ~ 1-5 MPa, 1.1-1.3 g/cm^3,
+    # 200-700 %). The paper only says it is less stiff than the nitrile o-ring.
+    "silicone": Material(youngs_modulus=2.0e6, density=1150.0, elongation_at_break=4.0),
+    # Natural rubber (NR) rubber band: E = 1.5 MPa (small-strain, shear modulus ~0.5 MPa, E=3G),
+    # density 930 kg/m^3, elongation at break 700 % -- typical handbook values for NR gum
+    # vulcanisate. The paper only says it is the least stiff of the three.
+    "natural-rubber": Material(youngs_modulus=1.5e6, density=930.0, elongation_at_break=7.0),
+}
+
+
+def ring_from_material(
+    name: str,
+    d_ring: float,
+    thickness: float,
+    g_w: float = DEFAULT_GRIPPER_WIDTH,
+    *,
+    label: str | None = None,
+) -> Ring:
+    """Build a :class:`Ring` from a :data:`MATERIALS` entry.
+
+    Args:
+        name: material key in :data:`MATERIALS` (``nitrile``, ``silicone``, ``natural-rubber``).
+        d_ring: undeformed inner diameter [m] (eq. 1).
+        thickness: cross-section thickness [m] (eq. 8).
+        g_w: gripper width [m].
+        label: ring name (defaults to the material name).
+
+    Raises:
+        ValueError: unknown material or invalid size.
+    """
+    if name not in MATERIALS:
+        raise ValueError(f"unknown material {name!r}; known: {sorted(MATERIALS)}")
+    m = MATERIALS[name]
+    return Ring(
+        d_ring=d_ring,
+        thickness=thickness,
+        youngs_modulus=m.youngs_modulus,
+        density=m.density,
+        elongation_at_break=m.elongation_at_break,
+        g_w=g_w,
+        name=name if label is None else label,
+    )
+
+
+#: Preset rings of the paper. ``pr2-paper``: sec. 6.1 simulation (inner radius 49.9 mm,
+#: thickness 3 mm, E = 4.125 MPa, on a 50 mm-radius cylinder). The others are Table 4 (Baxter
+#: experiments, 50 mm-diameter cylinder): inner diameters 49.4 / 49.7 / 47.0 mm.
+RINGS: dict[str, Ring] = {
+    "pr2-paper": ring_from_material("nitrile", 2 * 0.0499, 0.003, label="pr2-paper"),
+    "nitrile": ring_from_material("nitrile", 0.0494, 0.0030, label="nitrile"),
+    "silicone": ring_from_material("silicone", 0.0497, 0.0035, label="silicone"),
+    "rubber-band": ring_from_material("natural-rubber", 0.0470, 0.0010, label="rubber-band"),
+}
+
+
+# --------------------------------------------------------------------------------------------
+# NaN-safe helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _safe_norm(x: jax.Array, axis: int = -1) -> jax.Array:
+    """Euclidean norm with a finite (zero) gradient at the origin (double ``where``)."""
+    sq = jnp.sum(x * x, axis=axis)
+    pos = sq > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+
+
+def _safe_sqrt(x: jax.Array) -> jax.Array:
+    """sqrt(max(x, 0)) with a finite (zero) gradient at and below 0."""
+    pos = x > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
+
+
+def _float_dtype(*xs):
+    return jnp.promote_types(jnp.result_type(*xs), jnp.float32)
+
+
+def _cross2(u: jax.Array, v: jax.Array) -> jax.Array:
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def _dot(u: jax.Array, v: jax.Array) -> jax.Array:
+    return jnp.sum(u * v, axis=-1)
+
+
+# --------------------------------------------------------------------------------------------
+# Spring lengths
+# --------------------------------------------------------------------------------------------
+
+
+def spring_length_straight(a: jax.Array, b: jax.Array, g_w) -> jax.Array:
+    """Straight spring length ``||b - a|| + g_w`` [m] (eqs. 11 and 13).
+
+    Args:
+        a, b: spring end points ``(..., 3)`` [m].
+        g_w: gripper width [m].
+    """
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    return _safe_norm(b - a) + jnp.asarray(g_w, _float_dtype(a, b))
+
+
+def _wrap(a: jax.Array, b: jax.Array, R) -> dict:
+    """Shortest xy path around the disk of radius R (tangent + arc + tangent), lifted to 3D."""
+    dtype = _float_dtype(a, b)
+    R = jnp.asarray(R, dtype)
+    a2, b2 = a[..., :2], b[..., :2]
+    unit_x = jnp.array([1.0, 0.0], dtype)
+
+    def clamp(p2):
+        r = _safe_norm(p2)
+        pos = r > 0
+        u = jnp.where(pos[..., None], p2 / jnp.where(pos, r, 1.0)[..., None], unit_x)
+        return jnp.where((r < R)[..., None], R[..., None] * u, p2)
+
+    a2c, b2c = clamp(a2), clamp(b2)
+    da = jnp.maximum(_safe_norm(a2c), R)
+    db = jnp.maximum(_safe_norm(b2c), R)
+    ta = _safe_sqrt((da - R) * (da + R))  # tangent lengths
+    tb = _safe_sqrt((db - R) * (db + R))
+    alpha_a = jnp.arctan2(ta, R)  # = acos(R / d), tangent half-angle
+    alpha_b = jnp.arctan2(tb, R)
+    cr = _cross2(a2c, b2c)
+    dphi = jnp.arctan2(jnp.abs(cr), _dot(a2c, b2c))  # polar angle between ends, in [0, pi]
+    arc = dphi - alpha_a - alpha_b
+    wrapped = arc > 0
+    chord = _safe_norm(b2c - a2c)
+    l_xy = jnp.where(wrapped, ta + tb + R * jnp.maximum(arc, 0.0), chord)
+    dz = b[..., 2] - a[..., 2]
+    length = _safe_norm(jnp.stack([l_xy, dz], axis=-1))
+    side = jnp.where(cr >= 0, 1.0, -1.0).astype(dtype)
+    return dict(
+        length=length,
+        wrapped=wrapped,
+        l_xy=l_xy,
+        ta=ta,
+        arc=jnp.maximum(arc, 0.0),
+        alpha_a=alpha_a,
+        alpha_b=alpha_b,
+        side=side,
+        a2c=a2c,
+        b2c=b2c,
+        R=R,
+    )
+
+
+def spring_length_wrapped(a: jax.Array, b: jax.Array, R, g_w) -> jax.Array:
+    """Taut spring length around the SIDE of the cylinder [m] (eq. 12).
+
+    xy: tangent segment + arc + tangent segment the shorter way round (the side of the centre
+    the straight xy segment passes); lifted to 3D as ``sqrt(l_xy^2 + dz^2)``; plus ``g_w``.
+    Equals the straight length when the xy segment does not cross the disk; endpoints inside
+    the circle in xy are clamped radially onto it.
+
+    Args:
+        a, b: spring end points ``(..., 3)`` [m], cylinder-centred.
+        R: cylinder radius [m].
+        g_w: gripper width [m].
+    """
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    return _wrap(a, b, R)["length"] + jnp.asarray(g_w, _float_dtype(a, b))
+
+
+def _drape(a: jax.Array, b: jax.Array, R) -> dict:
+    """Upper-hull path from a to b over the rim points of the top face z = 0 (eq. 14)."""
+    dtype = _float_dtype(a, b)
+    R = jnp.asarray(R, dtype)
+    a2, b2 = a[..., :2], b[..., :2]
+    za, zb = a[..., 2], b[..., 2]
+    unit_x = jnp.array([1.0, 0.0], dtype)
+    d2 = b2 - a2
+    L = _safe_norm(d2)
+    lpos = L > 0
+    e = jnp.where(lpos[..., None], d2 / jnp.where(lpos, L, 1.0)[..., None], unit_x)
+    u_mid = -_dot(a2, e)
+    perp = a2 + u_mid[..., None] * e
+    dp2 = _dot(perp, perp)
+    half = _safe_sqrt((R - _safe_norm(perp)) * (R + _safe_norm(perp)))
+    u1, u2 = u_mid - half, u_mid + half
+    crossing = (dp2 < R * R) & (u2 > 0) & (u1 < L)
+    c1 = jnp.clip(u1, 0.0, L)
+    c2 = jnp.clip(u2, 0.0, L)
+    zero = jnp.zeros_like(za)
+    A = jnp.stack([zero, za], -1)
+    P1 = jnp.stack([c1, zero], -1)
+    P2 = jnp.stack([c2, zero], -1)
+    B = jnp.stack([L, zb], -1)
+
+    def cross(o, x, y):  # > 0 iff y lies above the line o -> x (o left of x)
+        return _cross2(x - o, y - o)
+
+    p1_ab = cross(A, B, P1) > 0
+    p2_ab = cross(A, B, P2) > 0
+    # P_i is a hull vertex iff it lies above the upper hull of the other three points; ">= 0"
+    # for P1 keeps exactly one of two coincident rim points (chord tangent or clipped).
+    has1 = crossing & jnp.where(p2_ab, cross(A, P2, P1) >= 0, p1_ab)
+    has2 = crossing & jnp.where(p1_ab, cross(P1, B, P2) > 0, p2_ab)
+    n_ab = _safe_norm(B - A)
+    n_a1, n_12, n_2b = _safe_norm(P1 - A), _safe_norm(P2 - P1), _safe_norm(B - P2)
+    n_a2, n_1b = _safe_norm(P2 - A), _safe_norm(B - P1)
+    generic = jnp.where(
+        has1,
+        jnp.where(has2, n_a1 + n_12 + n_2b, n_a1 + n_1b),
+        jnp.where(has2, n_a2 + n_2b, n_ab),
+    )
+    # Vertical segment (L == 0) inside the disk: the limit of the generic path.
+    both_below = crossing & (za < 0) & (zb < 0)
+    vertical = jnp.abs(zb - za) + jnp.where(
+        both_below, 2.0 * jnp.minimum(jnp.maximum(-za, 0.0), jnp.maximum(-zb, 0.0)), 0.0
+    )
+    length = jnp.where(lpos, generic, vertical)
+    has1 = jnp.where(lpos, has1, both_below)
+    has2 = jnp.where(lpos, has2, False)
+    p1_3d = jnp.concatenate([a2 + c1[..., None] * e, zero[..., None]], -1)
+    p2_3d = jnp.concatenate([a2 + c2[..., None] * e, zero[..., None]], -1)
+    return dict(length=length, crossing=crossing, has1=has1, has2=has2, p1=p1_3d, p2=p2_3d)
+
+
+def spring_length_draped(a: jax.Array, b: jax.Array, R, g_w) -> jax.Array:
+    """Spring length draped OVER THE TOP face of the cylinder [m] (eq. 14).
+
+    In the vertical plane through ``a`` and ``b`` the xy chord through the disk gives two rim
+    points at ``z = 0``; the length is the upper convex hull path ``a -> rim points on the hull
+    (n = 0, 1 or 2) -> b`` (n + 1 segments) plus ``g_w``. Equals the straight length when the
+    segment clears the top or misses the circle in xy.
+
+    Args:
+        a, b: spring end points ``(..., 3)`` [m], cylinder-centred.
+        R: cylinder radius [m].
+        g_w: gripper width [m].
+    """
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    return _drape(a, b, R)["length"] + jnp.asarray(g_w, _float_dtype(a, b))
+
+
+# --------------------------------------------------------------------------------------------
+# Ring deformation and shape
+# --------------------------------------------------------------------------------------------
+
+
+class RingShape(NamedTuple):
+    """Approximated ring shape (a pytree of fixed-size arrays; vmappable).
+
+    Attributes:
+        l_in, l_out: spring lengths incl. g_w [m] (eqs. 11-14).
+        x_d: deformation ``l_in + l_out - L0`` [m] (eq. 9), negative when slack.
+        in_wrapped: bool, s_in wrapped around the side (eq. 12).
+        out_mode: int32, s_out mode: 0 straight (eq. 13), 1 draped over the top (eq. 14),
+            2 draped under the bottom face, 3 wrapped around the side (eq. 12).
+        out_contacts: int32, number n of rim contact points of a draped s_out (0, 1, 2).
+        in_points, out_points: ``(..., N_POLY, 3)`` polylines from gL to gR [m] (padded by
+            repeating points; wrapped paths use the radially clamped end points).
+        in_contact_points: ``(..., 2, 3)`` tangent points pc1, pc2 of s_in (valid if wrapped).
+        out_contact_points: ``(..., 2, 3)`` contact points pc3, pc4 of s_out (rim points if
+            draped, tangent points if wrapped; a point not in contact repeats the nearer end).
+    """
+
+    l_in: jax.Array
+    l_out: jax.Array
+    x_d: jax.Array
+    in_wrapped: jax.Array
+    out_mode: jax.Array
+    out_contacts: jax.Array
+    in_points: jax.Array
+    out_points: jax.Array
+    in_contact_points: jax.Array
+    out_contact_points: jax.Array
+
+
+def _straight_poly(a, b):
+    s = jnp.linspace(0.0, 1.0, N_POLY, dtype=a.dtype)
+    return a[..., None, :] + s[:, None] * (b - a)[..., None, :]
+
+
+def _wrap_poly(w, a, b):
+    """Polyline (N_POLY, 3) and tangent points (2, 3) of a wrapped path."""
+    R = w["R"][..., None]
+    a2c, b2c = w["a2c"], w["b2c"]
+    phi_a = jnp.arctan2(a2c[..., 1], a2c[..., 0])
+    th0 = phi_a + w["side"] * w["alpha_a"]
+    s = jnp.linspace(0.0, 1.0, N_ARC, dtype=a.dtype)
+    th = th0[..., None] + (w["side"] * w["arc"])[..., None] * s
+    xy = jnp.stack([R * jnp.cos(th), R * jnp.sin(th)], -1)
+    l_xy = w["l_xy"]
+    lpos = l_xy > 0
+    frac = (w["ta"][..., None] + (w["R"] * w["arc"])[..., None] * s) / jnp.where(lpos, l_xy, 1.0)[
+        ..., None
+    ]
+    za, zb = a[..., 2], b[..., 2]
+    z = za[..., None] + (zb - za)[..., None] * jnp.where(lpos[..., None], frac, 0.0)
+    arc_pts = jnp.concatenate([xy, z[..., None]], -1)
+    ac = jnp.concatenate([a2c, za[..., None]], -1)
+    bc = jnp.concatenate([b2c, zb[..., None]], -1)
+    poly = jnp.concatenate([ac[..., None, :], arc_pts, bc[..., None, :]], -2)
+    contacts = jnp.stack([arc_pts[..., 0, :], arc_pts[..., -1, :]], -2)
+    return poly, contacts
+
+
+def _drape_poly(d, a, b):
+    p1 = jnp.where(d["has1"][..., None], d["p1"], a)
+    p2 = jnp.where(d["has2"][..., None], d["p2"], b)
+    pad = jnp.broadcast_to(b[..., None, :], b.shape[:-1] + (N_POLY - 3, 3))
+    poly = jnp.concatenate([a[..., None, :], p1[..., None, :], p2[..., None, :], pad], -2)
+    return poly, jnp.stack([p1, p2], -2)
+
+
+def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, *, polylines: bool) -> RingShape:
+    dtype = _float_dtype(gL_in, gL_out, gR_in, gR_out)
+    gL_in, gL_out, gR_in, gR_out = (jnp.asarray(p, dtype) for p in (gL_in, gL_out, gR_in, gR_out))
+    shape = jnp.broadcast_shapes(gL_in.shape, gL_out.shape, gR_in.shape, gR_out.shape)
+    gL_in, gL_out, gR_in, gR_out = (
+        jnp.broadcast_to(p, shape) for p in (gL_in, gL_out, gR_in, gR_out)
+    )
+    R = jnp.asarray(R, dtype)
+    h = jnp.asarray(h, dtype)
+    g_w = jnp.asarray(ring.g_w, dtype)
+    L0 = rest_length(ring).astype(dtype)
+
+    def spans(a, b):  # at least one end below the top and not both below the bottom
+        zmin = jnp.minimum(a[..., 2], b[..., 2])
+        zmax = jnp.maximum(a[..., 2], b[..., 2])
+        return (zmin < 0) & (zmax > -h)
+
+    # s_in: wrapped (eq. 12) or straight (eq. 11).
+    straight_in = _safe_norm(gR_in - gL_in)
+    w_in = _wrap(gL_in, gR_in, R)
+    in_wrapped = spans(gL_in, gR_in) & w_in["wrapped"]
+    l_in = jnp.where(in_wrapped, w_in["length"], straight_in) + g_w
+
+    # s_out: straight (eq. 13) or the shortest of draped over the top (eq. 14), draped under
+    # the bottom (eq. 14 mirrored) and wrapped around the side (eq. 12).
+    straight_out = _safe_norm(gR_out - gL_out)
+    top = _drape(gL_out, gR_out, R)
+    mirror = jnp.array([1.0, 1.0, -1.0], dtype)
+    shift = jnp.stack([jnp.zeros_like(h), jnp.zeros_like(h), -h], -1)
+    bot = _drape(mirror * gL_out + shift, mirror * gR_out + shift, R)
+    w_out = _wrap(gL_out, gR_out, R)
+    outside = (_safe_norm(gL_out[..., :2]) >= R) & (_safe_norm(gR_out[..., :2]) >= R)
+    wrap_ok = outside & spans(gL_out, gR_out) & w_out["wrapped"]
+    inf = jnp.asarray(jnp.inf, dtype)
+    cand = jnp.stack(
+        [
+            straight_out,
+            jnp.where(top["crossing"], top["length"], inf),
+            jnp.where(bot["crossing"], bot["length"], inf),
+            jnp.where(wrap_ok, w_out["length"], inf),
+        ],
+        -1,
+    )
+    crossing_out = top["crossing"]  # the xy segment crosses the disk (same test for bottom)
+    # Safe min: the straight candidate is always finite, so the min is finite.
+    l_out_c = jnp.min(jnp.where(crossing_out[..., None], cand[..., 1:], cand[..., :1]), -1)
+    mode = jnp.where(crossing_out, 1 + jnp.argmin(cand[..., 1:], axis=-1), 0).astype(jnp.int32)
+    l_out = l_out_c + g_w
+    n_top = top["has1"].astype(jnp.int32) + top["has2"].astype(jnp.int32)
+    n_bot = bot["has1"].astype(jnp.int32) + bot["has2"].astype(jnp.int32)
+    out_contacts = jnp.where(mode == 1, n_top, jnp.where(mode == 2, n_bot, 0)).astype(jnp.int32)
+    # a draped path without rim contacts is the straight spring
+    mode = jnp.where((mode == 1) | (mode == 2), jnp.where(out_contacts > 0, mode, 0), mode)
+    x_d = l_in + l_out - L0
+
+    if not polylines:
+        empty = jnp.zeros(shape[:-1] + (0, 3), dtype)
+        return RingShape(
+            l_in, l_out, x_d, in_wrapped, mode, out_contacts, empty, empty, empty, empty
+        )
+
+    wp_in, wc_in = _wrap_poly(w_in, gL_in, gR_in)
+    in_points = jnp.where(in_wrapped[..., None, None], wp_in, _straight_poly(gL_in, gR_in))
+    ends_in = jnp.stack([gL_in, gR_in], -2)
+    in_contact_points = jnp.where(in_wrapped[..., None, None], wc_in, ends_in)
+
+    tp, tc = _drape_poly(top, gL_out, gR_out)
+    bp, bc = _drape_poly(bot, mirror * gL_out + shift, mirror * gR_out + shift)
+    bp, bc = mirror * bp + shift[..., None, :], mirror * bc + shift[..., None, :]
+    wp, wc = _wrap_poly(w_out, gL_out, gR_out)
+    sp = _straight_poly(gL_out, gR_out)
+    ends_out = jnp.stack([gL_out, gR_out], -2)
+    m = mode[..., None, None]
+    out_points = jnp.where(m == 1, tp, jnp.where(m == 2, bp, jnp.where(m == 3, wp, sp)))
+    out_contact_points = jnp.where(
+        m == 1, tc, jnp.where(m == 2, bc, jnp.where(m == 3, wc, ends_out))
+    )
+    return RingShape(
+        l_in,
+        l_out,
+        x_d,
+        in_wrapped,
+        mode,
+        out_contacts,
+        in_points,
+        out_points,
+        in_contact_points,
+        out_contact_points,
+    )
+
+
+def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h) -> jax.Array:
+    """Ring deformation ``x_d = l_in + l_out - L0`` [m] (eq. 9; negative when slack).
+
+    ``l_in`` (gL_in-gR_in) is eq. 12 or 11, ``l_out`` (gL_out-gR_out) eq. 14 or 13; see the
+    module docstring for the mode choice.
+
+    Args:
+        gL_in, gL_out, gR_in, gR_out: grasp points ``(..., 3)`` [m], cylinder-centred.
+        ring: ring parameters.
+        R: cylinder radius [m].
+        h: cylinder height [m] (finite).
+    """
+    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, polylines=False).x_d
+
+
+def ring_shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h) -> RingShape:
+    """Approximated ring shape: lengths, x_d (eq. 9), contact flags and polylines [m].
+
+    Args:
+        gL_in, gL_out, gR_in, gR_out: grasp points ``(..., 3)`` [m], cylinder-centred.
+        ring: ring parameters.
+        R: cylinder radius [m].
+        h: cylinder height [m] (finite).
+
+    Returns:
+        A :class:`RingShape` with fixed-size arrays (polylines ``(..., N_POLY, 3)``).
+    """
+    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, polylines=True)
+
+
+def is_stretched(P_L, P_R, ring: Ring) -> jax.Array:
+    """Paper's stretch test ``2 (||P_R - P_L|| + g_w) > L0`` (eq. 10), bool.
+
+    Reference only: it assumes two equal straight springs; ``x_d > 0`` (eq. 9) generalises it.
+
+    Args:
+        P_L, P_R: gripper (grasp) positions ``(..., 3)`` [m].
+        ring: ring parameters.
+    """
+    P_L, P_R = jnp.asarray(P_L), jnp.asarray(P_R)
+    dtype = _float_dtype(P_L, P_R)
+    g_w = jnp.asarray(ring.g_w, dtype)
+    return 2.0 * (_safe_norm(P_R - P_L) + g_w) > rest_length(ring).astype(dtype)
+
+
+def ring_energy(x_d, ring: Ring) -> jax.Array:
+    """Spring potential energy ``U = 1/2 k max(x_d, 0)^2`` [J] (eq. 7; zero while slack).
+
+    Args:
+        x_d: deformation [m] (eq. 9), any shape.
+        ring: ring parameters (k from eq. 8).
+    """
+    x_d = jnp.asarray(x_d)
+    dtype = _float_dtype(x_d)
+    x = jnp.maximum(x_d.astype(dtype), 0.0)
+    return 0.5 * ring_stiffness(ring).astype(dtype) * x * x
+
+
+def ring_energy_from_grasp(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h) -> jax.Array:
+    """Ring energy from the four grasp points [J] (eqs. 7-14).
+
+    Args:
+        gL_in, gL_out, gR_in, gR_out: grasp points ``(..., 3)`` [m], cylinder-centred.
+        ring: ring parameters.
+        R: cylinder radius [m].
+        h: cylinder height [m].
+    """
+    return ring_energy(ring_deformation(gL_in, gL_out, gR_in, gR_out, ring, R, h), ring)

@@ -1,0 +1,60 @@
+"""Shared fixtures: real robots and a canonical PR2 step around a cylinder."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import chompjax  # noqa: F401  (enables float64)
+from chompjax import collision_sdf as sdf
+from chompjax import ring_energy as re
+from chompjax.functional import StepProblem
+from chompjax.kinematics import load_robot
+
+# gripper pointing down: tool x -> world -z, tool z (the held strand) -> world x
+DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+CYL_X, CYL_TOP, CYL_R, CYL_H = 0.60, 0.75, 0.05, 0.25
+
+
+@pytest.fixture(scope="session")
+def pr2():
+    return load_robot("pr2")
+
+
+def make_pr2_step(robot, start=(0.48, 0.03), goal=(0.70, 0.03), z=-0.03, right=(0.58, -0.09)):
+    """Left gripper from behind the cylinder to in front of it at a height below the top
+    (the straight joint line passes through the cylinder); right gripper fixed."""
+
+    def ik(arm, xy, seed=None):
+        p = np.array([xy[0], xy[1], CYL_TOP + z])
+        sol = robot.ik(arm, p, DOWN, q_seed=seed, n_seeds=32)
+        assert bool(sol.success), (arm, p)
+        return np.asarray(sol.q)
+
+    qa = ik("left", start)
+    qb = ik("left", goal, qa)
+    qr = ik("right", right)
+    ring = re.RINGS["pr2-paper"]
+    origin = jnp.array([CYL_X, 0.0, CYL_TOP])
+    p_r, r_r = robot.fk("right", qr)
+    s = r_r @ jnp.asarray(robot.strand_axis)
+    return StepProblem(
+        chain=robot.chain("left"),
+        scene=sdf.Scene.from_cylinder([CYL_X, 0.0, CYL_TOP - CYL_H / 2], [0, 0, 1], CYL_R, CYL_H),
+        q_start=jnp.asarray(qa),
+        q_goal=jnp.asarray(qb),
+        ring=ring,
+        other_in=p_r - 0.5 * ring.g_w * s - origin,
+        other_out=p_r + 0.5 * ring.g_w * s - origin,
+        cyl_rot=jnp.eye(3),
+        cyl_origin=origin,
+        cyl_radius=jnp.asarray(CYL_R),
+        cyl_height=jnp.asarray(CYL_H),
+        strand_axis=jnp.asarray(robot.strand_axis),
+        strand_sign=jnp.asarray(1.0),
+        moving_is_left=True,
+    )
+
+
+@pytest.fixture(scope="session")
+def pr2_step(pr2):
+    return make_pr2_step(pr2)

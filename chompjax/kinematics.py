@@ -221,7 +221,8 @@ def solve_ik(
     """Batched damped-least-squares (Levenberg-Marquardt) IK within joint limits.
 
     For each target, ``n_seeds`` starts (``q_seed`` and ``n_seeds - 1`` uniform random
-    in-limit configurations) are iterated ``iters`` times with
+    in-limit configurations) are iterated (at most ``iters`` times, stopping once every
+    target has a start within tolerance) with
     ``dq = J^T (J J^T + lambda^2 I)^-1 e``, ``lambda^2 = damping * (1 + |e|^2)``,
     clipped to the joint limits; the start with the smallest residual is returned.
 
@@ -247,33 +248,55 @@ def solve_ik(
     u = jax.random.uniform(key, batch + (n_seeds - 1, n), dtype=dt)
     seeds = jnp.concatenate([q_seed[..., None, :], lo_s + u * (hi_s - lo_s)], axis=-2)
 
-    def solve_one(tp, tr, q0):
+    flat_tp = target_pos.reshape((-1, 3))
+    flat_tr = target_rot.reshape((-1, 3, 3))
+    flat_seeds = seeds.reshape((-1, n_seeds, n))
+
+    def errors(tp, tr, q):
+        p, r = grasp_frame(chain, q)
+        pe = jnp.linalg.norm(tp - p)
+        re = rotation_angle(tr, r) if full_pose else jnp.zeros((), dt)
+        return pe, re
+
+    def step(tp, tr, q):
         res = functools.partial(
             _ik_residual, chain, target_pos=tp, target_rot=tr,
             rot_weight=rot_weight, full_pose=full_pose,
         )
+        e = res(q)
+        jac = -jax.jacfwd(res)(q)
+        lam2 = damping * (1.0 + e @ e)
+        m = jac @ jac.T + lam2 * jnp.eye(jac.shape[0], dtype=dt)
+        dq = jac.T @ jnp.linalg.solve(m, e)
+        # trust region: at most 0.5 rad per joint per iteration
+        dq = dq * jnp.minimum(1.0, 0.5 / (jnp.max(jnp.abs(dq)) + 1e-12))
+        return jnp.clip(q + dq, lo, hi)
 
-        def step(q, _):
-            e = res(q)
-            jac = -jax.jacfwd(res)(q)
-            lam2 = damping * (1.0 + e @ e)
-            m = jac @ jac.T + lam2 * jnp.eye(jac.shape[0], dtype=dt)
-            dq = jac.T @ jnp.linalg.solve(m, e)
-            # trust region: at most 0.5 rad per joint per iteration
-            dq = dq * jnp.minimum(1.0, 0.5 / (jnp.max(jnp.abs(dq)) + 1e-12))
-            return jnp.clip(q + dq, lo, hi), None
+    over_seeds = lambda f: jax.vmap(f, in_axes=(None, None, 0))
+    step_all = jax.vmap(over_seeds(step))
+    err_all = jax.vmap(over_seeds(errors))
 
-        q, _ = jax.lax.scan(step, q0, None, length=iters)
-        p, r = grasp_frame(chain, q)
-        pe = jnp.linalg.norm(tp - p)
-        re = rotation_angle(tr, r) if full_pose else jnp.zeros((), dt)
-        return q, pe, re
+    def converged(q):
+        pe, re = err_all(flat_tp, flat_tr, q)
+        ok = (pe <= pos_tol) & (re <= rot_tol)
+        return ok, pe, re
 
-    solve_seeds = jax.vmap(solve_one, in_axes=(None, None, 0))
-    flat_tp = target_pos.reshape((-1, 3))
-    flat_tr = target_rot.reshape((-1, 3, 3))
-    flat_seeds = seeds.reshape((-1, n_seeds, n))
-    qs, pe, re = jax.vmap(solve_seeds)(flat_tp, flat_tr, flat_seeds)
+    # iterate all targets x seeds together; a seed that has converged stays put, and
+    # the loop ends as soon as every target has a converged seed (or after ``iters``)
+    def cond(state):
+        it, q, ok = state
+        return (it < iters) & ~jnp.all(jnp.any(ok, axis=1))
+
+    def body(state):
+        it, q, ok = state
+        q_new = step_all(flat_tp, flat_tr, q)
+        q = jnp.where(ok[..., None], q, q_new)
+        ok, _, _ = converged(q)
+        return it + 1, q, ok
+
+    ok0, _, _ = converged(flat_seeds)
+    _, qs, _ = jax.lax.while_loop(cond, body, (jnp.asarray(0), flat_seeds, ok0))
+    _, pe, re = converged(qs)
     score = pe / pos_tol + re / rot_tol
     best = jnp.argmin(score, axis=-1)
     take = lambda a: jnp.take_along_axis(a, best[:, None], axis=1)[:, 0]
@@ -360,13 +383,17 @@ def geom_surface_points(model: mujoco.MjModel, g: int) -> np.ndarray:
     return pts @ rot.T + model.geom_pos[g]
 
 
-def fit_spheres(points: np.ndarray, max_per_axis: int = 5) -> tuple[np.ndarray, np.ndarray]:
+def fit_spheres(points: np.ndarray, max_per_axis: int = 5,
+                mid_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Spheres covering a point set: a grid over its principal axes, one sphere per
     occupied cell, centred on the cell's points' bounding box with the radius of the
     farthest point (every input point lies inside some sphere).
 
     Args:
       points: (P, 3) [m].
+      max_per_axis: most cells along the longest principal axis.
+      mid_factor: cell size as a fraction of the middle extent (smaller: more,
+        tighter spheres).
 
     Returns:
       centres (S, 3) [m] and radii (S,) [m].
@@ -377,7 +404,7 @@ def fit_spheres(points: np.ndarray, max_per_axis: int = 5) -> tuple[np.ndarray, 
     local = (pts - mean) @ vt.T
     lo, hi = local.min(0), local.max(0)
     ext = np.maximum(hi - lo, 1e-9)
-    cell = max(np.sort(ext)[1], ext.max() / max_per_axis)
+    cell = max(mid_factor * np.sort(ext)[1], ext.max() / max_per_axis)
     counts = np.clip(np.ceil(ext / cell).astype(int), 1, max_per_axis)
     idx = np.minimum(((local - lo) / ext * counts).astype(int), counts - 1)
     keys = (idx[:, 0] * counts[1] + idx[:, 1]) * counts[2] + idx[:, 2]
@@ -424,6 +451,7 @@ class Robot:
     fixed_sphere_radii: np.ndarray
     fixed_joints: dict
     strand_axis: np.ndarray
+    approach_axis: np.ndarray
     mjcf_urdf: str = dataclasses.field(repr=False)
     coverage: dict = dataclasses.field(repr=False, default_factory=dict)
 
@@ -573,6 +601,7 @@ def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple[ArmChai
         raise ValueError(f"no movable joint between {base_name!r} and {tip_name!r}")
     # bodies that move with the arm: the subtree below the first movable joint
     first = next(b for b, t in zip(path, jtype) if t != FIXED)
+    last_joint = max(e for e, t in enumerate(jtype) if t != FIXED)
     on_path = {b: e for e, b in enumerate(path)}
     moving = set()
     s_centres, s_radii, s_link = [], [], []
@@ -592,7 +621,10 @@ def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple[ArmChai
             continue
         rel = np.linalg.inv(_pose(data, anc)) @ _pose(data, b)
         pts_anc = pts @ rel[:3, :3].T + rel[:3, 3]
-        c, r = fit_spheres(pts_anc)
+        # the gripper (links after the last joint) works next to the obstacles: finer
+        fine = on_path[anc] >= last_joint
+        c, r = fit_spheres(pts_anc, max_per_axis=8 if fine else 5,
+                           mid_factor=0.5 if fine else 1.0)
         cover[model.body(b).name] = sphere_coverage(pts_anc, c, r)
         s_centres.append(c)
         s_radii.append(r)
@@ -649,7 +681,7 @@ def _dae_points(urdf_text: str, model, data) -> dict:
 
 @functools.lru_cache(maxsize=16)
 def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tuple,
-                 name: str) -> Robot:
+                 approach: tuple, name: str) -> Robot:
     text = _robots.read_urdf(urdf_path)
     mj_text = _robots.mujoco_urdf(text)
     try:
@@ -701,6 +733,7 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
         fixed_sphere_radii=np.concatenate(fr) if fr else np.zeros((0,)),
         fixed_joints=fixed,
         strand_axis=np.asarray(strand, dtype=np.float64),
+        approach_axis=np.asarray(approach, dtype=np.float64),
         mjcf_urdf=mj_text,
         coverage=coverage,
     )
@@ -708,7 +741,7 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
 
 def load_robot(name_or_urdf_path: str, arms: dict | None = None, *,
                fixed_joints: dict | None = None, torso_height: float | None = None,
-               strand_axis=(1.0, 0.0, 0.0)) -> Robot:
+               strand_axis=(1.0, 0.0, 0.0), approach_axis=(0.0, 0.0, 1.0)) -> Robot:
     """Load a robot for planning.
 
     Args:
@@ -719,6 +752,7 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, *,
         ``{"torso_lift_joint": 0.2}``.
       torso_height: PR2 only, shorthand for ``torso_lift_joint`` [m] (0 to 0.33).
       strand_axis: for URDF paths, the grasp-frame axis along which the ring is held.
+      approach_axis: for URDF paths, the grasp-frame axis pointing out of the gripper.
 
     Raises:
       ValueError: unknown robot name, unknown links, bad parameters.
@@ -732,7 +766,7 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, *,
         path = _robots.builtin_urdf_path(key)
         arms = dict(spec.arms if arms is None else arms)
         fixed = dict(spec.fixed_joints)
-        strand = spec.strand_axis
+        strand, approach = spec.strand_axis, spec.approach_axis
         name = key
     elif name_or_urdf_path.endswith(".urdf") or os.path.sep in name_or_urdf_path:
         path = os.path.abspath(name_or_urdf_path)
@@ -740,7 +774,7 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, *,
             raise FileNotFoundError(f"URDF file not found: {name_or_urdf_path!r}")
         if not arms:
             raise ValueError("arms={name: (base_link, tip_link)} is required for a URDF path")
-        fixed, strand = {}, tuple(strand_axis)
+        fixed, strand, approach = {}, tuple(strand_axis), tuple(approach_axis)
         name = os.path.splitext(os.path.basename(path))[0]
     else:
         raise ValueError(f"unknown robot {name_or_urdf_path!r}: use one of "
@@ -760,5 +794,6 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, *,
         tuple((a, tuple(v)) for a, v in arms.items()),
         tuple(sorted(fixed.items())),
         tuple(float(v) for v in strand),
+        tuple(float(v) for v in approach),
         name,
     )

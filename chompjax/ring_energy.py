@@ -463,6 +463,19 @@ def spring_length_draped(a: jax.Array, b: jax.Array, R, g_w) -> jax.Array:
     return _drape(a, b, R)["length"] + jnp.asarray(g_w, _float_dtype(a, b))
 
 
+@jax.jit
+def _wrap_fast(a, b, R) -> dict:
+    # Jitted, only the outputs x_d needs: keeps eager calls and nested autodiff cheap.
+    w = _wrap(a, b, R)
+    return dict(length=w["length"], wrapped=w["wrapped"])
+
+
+@jax.jit
+def _drape_fast(a, b, R) -> dict:
+    d = _drape(a, b, R)
+    return {k: d[k] for k in ("length", "crossing", "has1", "has2")}
+
+
 # --------------------------------------------------------------------------------------------
 # Ring deformation and shape
 # --------------------------------------------------------------------------------------------
@@ -551,20 +564,22 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, *, polylines: bool) -
         zmax = jnp.maximum(a[..., 2], b[..., 2])
         return (zmin < 0) & (zmax > -h)
 
+    wrap, drape = (_wrap, _drape) if polylines else (_wrap_fast, _drape_fast)
+
     # s_in: wrapped (eq. 12) or straight (eq. 11).
     straight_in = _safe_norm(gR_in - gL_in)
-    w_in = _wrap(gL_in, gR_in, R)
+    w_in = wrap(gL_in, gR_in, R)
     in_wrapped = spans(gL_in, gR_in) & w_in["wrapped"]
     l_in = jnp.where(in_wrapped, w_in["length"], straight_in) + g_w
 
     # s_out: straight (eq. 13) or the shortest of draped over the top (eq. 14), draped under
     # the bottom (eq. 14 mirrored) and wrapped around the side (eq. 12).
     straight_out = _safe_norm(gR_out - gL_out)
-    top = _drape(gL_out, gR_out, R)
+    top = drape(gL_out, gR_out, R)
     mirror = jnp.array([1.0, 1.0, -1.0], dtype)
     shift = jnp.stack([jnp.zeros_like(h), jnp.zeros_like(h), -h], -1)
-    bot = _drape(mirror * gL_out + shift, mirror * gR_out + shift, R)
-    w_out = _wrap(gL_out, gR_out, R)
+    bot = drape(mirror * gL_out + shift, mirror * gR_out + shift, R)
+    w_out = wrap(gL_out, gR_out, R)
     outside = (_safe_norm(gL_out[..., :2]) >= R) & (_safe_norm(gR_out[..., :2]) >= R)
     wrap_ok = outside & spans(gL_out, gR_out) & w_out["wrapped"]
     inf = jnp.asarray(jnp.inf, dtype)
@@ -625,6 +640,11 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, *, polylines: bool) -
     )
 
 
+@jax.jit
+def _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h) -> RingShape:
+    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, polylines=True)
+
+
 def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h) -> jax.Array:
     """Ring deformation ``x_d = l_in + l_out - L0`` [m] (eq. 9; negative when slack).
 
@@ -652,7 +672,7 @@ def ring_shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h) -> RingShape:
     Returns:
         A :class:`RingShape` with fixed-size arrays (polylines ``(..., N_POLY, 3)``).
     """
-    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, polylines=True)
+    return _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h)
 
 
 def is_stretched(P_L, P_R, ring: Ring) -> jax.Array:

@@ -25,12 +25,14 @@ class BuiltinRobot:
         movable joints on the path between them.
       strand_axis: unit vector in the grasp frame along which the gripper holds the
         ring (the piece of width g_w runs along it).
+      approach_axis: unit vector in the grasp frame pointing out of the gripper.
       fixed_joints: joint name -> value for joints outside the arms (e.g. PR2 torso).
     """
 
     urdf: str
     arms: dict
     strand_axis: tuple
+    approach_axis: tuple
     fixed_joints: dict
 
 
@@ -44,6 +46,7 @@ BUILTIN_ROBOTS = {
         # PR2 tool frame: x is the approach axis, the fingers close along y, so the
         # held piece of ring (the finger pads' width) runs along z.
         strand_axis=(0.0, 0.0, 1.0),
+        approach_axis=(1.0, 0.0, 0.0),
         fixed_joints={"torso_lift_joint": 0.15},
     ),
     "baxter": BuiltinRobot(
@@ -55,6 +58,7 @@ BUILTIN_ROBOTS = {
         # Baxter's gripper frame: z is the approach axis, the fingers close along y,
         # so the held piece of ring runs along x.
         strand_axis=(1.0, 0.0, 0.0),
+        approach_axis=(0.0, 0.0, 1.0),
         fixed_joints={},
     ),
 }

@@ -1,0 +1,304 @@
+"""Scenarios: robot, ring, cylinder, task-planner and step-planner parameters, from TOML.
+
+A scenario file (see ``chompjax/scenarios/*.toml``)::
+
+    name = "pr2-paper"
+    robot = "pr2"
+    torso_height = 0.15                 # PR2 only [m]
+    [ring]                              # a preset name, or explicit values
+    preset = "pr2-paper"                # d_ring, thickness, youngs_modulus, ... override
+    [cylinder]
+    top_centre = [0.60, 0.0, 0.75]      # world [m]
+    axis = [0.0, 0.0, 1.0]              # out of the top face
+    direction = [1.0, 0.0, 0.0]         # assembly direction (x of the cylinder frame)
+    radius = 0.05
+    height = 0.25
+    [start]                             # grasp-frame positions in the cylinder frame [m]
+    left = [-0.09, 0.035, 0.02]
+    right = [-0.09, -0.035, 0.02]
+    [task]                              # Algorithm 1
+    dX = 0.02
+    dz = 0.007
+    ...
+    [planner]                           # ChompParams fields
+    n = 300
+    [weights]
+    w_c = 1.0
+    w_s = 1e-5
+    w_e = 1e-3
+
+Every field is checked; a bad one raises ``ValueError`` naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+
+import numpy as np
+
+from chompjax import ring_energy as re
+from chompjax.functional import ChompParams
+
+SCENARIO_DIR = "scenarios"
+
+
+@dataclass(frozen=True)
+class TaskParams:
+    """Algorithm 1 parameters (sec. 4.1), in the cylinder frame [m, rad].
+
+    Attributes:
+      dX: least advance in x of a gripper over its previous key pose.
+      dz: descent per step; z_min: lowest key-pose height (relative to the top face).
+      d_alpha: alpha increment; dD: D increment as a fraction of d_ring.
+      D_init, D_max: first and largest D as fractions of d_ring (0.2, 1.2).
+      dx, dy: fall-back move (position controller tolerance).
+      min_gripper_distance: grasp points of the two grippers closer than this are a
+        (gripper-gripper) collision.
+      clearance: least sphere clearance of the arm at a key pose.
+      max_steps: the assembly gives up after this many steps.
+    """
+
+    dX: float = 0.02
+    dz: float = 0.007
+    z_min: float = -0.02
+    d_alpha: float = math.pi / 12
+    dD: float = 0.1
+    D_init: float = 0.2
+    D_max: float = 1.2
+    dx: float = 0.005
+    dy: float = 0.005
+    min_gripper_distance: float = 0.06
+    clearance: float = 0.005
+    max_steps: int = 12
+
+
+@dataclass(frozen=True)
+class CylinderSpec:
+    """The cylinder: world pose of its top face and its size [m]."""
+
+    top_centre: tuple
+    axis: tuple
+    direction: tuple
+    radius: float
+    height: float
+
+    def frame(self) -> np.ndarray:
+        """Rotation whose columns are the cylinder frame's x (assembly direction), y, z
+        (axis) in world coordinates."""
+        z = np.asarray(self.axis, float)
+        z = z / np.linalg.norm(z)
+        x = np.asarray(self.direction, float)
+        x = x - z * (x @ z)
+        if np.linalg.norm(x) < 1e-9:
+            raise ValueError(f"cylinder.direction {self.direction} is parallel to the axis "
+                             f"{self.axis}: give a direction across the axis")
+        x = x / np.linalg.norm(x)
+        return np.column_stack([x, np.cross(z, x), z])
+
+    def to_world(self, p_cyl) -> np.ndarray:
+        return np.asarray(self.top_centre) + np.asarray(p_cyl) @ self.frame().T
+
+    def to_cyl(self, p_world) -> np.ndarray:
+        return (np.asarray(p_world) - np.asarray(self.top_centre)) @ self.frame()
+
+    @property
+    def centre(self) -> np.ndarray:
+        """Mid-height point on the axis (world) [m]."""
+        r = self.frame()
+        return np.asarray(self.top_centre) - 0.5 * self.height * r[:, 2]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one assembly plan needs."""
+
+    name: str
+    robot: str
+    ring: re.Ring
+    cylinder: CylinderSpec
+    start_left: tuple
+    start_right: tuple
+    task: TaskParams = field(default_factory=TaskParams)
+    planner: ChompParams = field(default_factory=ChompParams)
+    torso_height: float | None = None
+    source: str = ""
+
+
+def _vec3(tbl: dict, key: str, where: str) -> tuple:
+    if key not in tbl:
+        raise ValueError(f"scenario field {where}.{key} is missing (a list of 3 numbers)")
+    v = tbl[key]
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        a = np.zeros(0)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"scenario field {where}.{key} must be 3 finite numbers, got {v!r}")
+    return tuple(float(x) for x in a)
+
+
+def _num(tbl: dict, key: str, where: str, default=None, *, positive=False, minimum=None):
+    if key not in tbl:
+        if default is None:
+            raise ValueError(f"scenario field {where}.{key} is missing")
+        return default
+    v = tbl[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"scenario field {where}.{key} must be a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise ValueError(f"scenario field {where}.{key} must be > 0, got {v!r}")
+    if minimum is not None and v < minimum:
+        raise ValueError(f"scenario field {where}.{key} must be >= {minimum}, got {v!r}")
+    return v
+
+
+def _check_keys(tbl: dict, allowed, where: str):
+    extra = sorted(set(tbl) - set(allowed))
+    if extra:
+        raise ValueError(f"unknown scenario field(s) {[f'{where}.{k}' for k in extra]}; "
+                         f"allowed: {sorted(allowed)}")
+
+
+RING_FIELDS = ("preset", "name", "d_ring", "thickness", "youngs_modulus", "density",
+               "elongation_at_break", "g_w")
+
+
+def _ring(tbl: dict) -> re.Ring:
+    _check_keys(tbl, RING_FIELDS, "ring")
+    base = None
+    if "preset" in tbl:
+        if tbl["preset"] not in re.RINGS:
+            raise ValueError(f"scenario field ring.preset = {tbl['preset']!r} is not a preset; "
+                             f"use one of {sorted(re.RINGS)}")
+        base = re.RINGS[tbl["preset"]]
+    vals = {}
+    for k in RING_FIELDS[2:]:
+        if k in tbl:
+            vals[k] = _num(tbl, k, "ring", minimum=0.0 if k == "g_w" else None,
+                           positive=k != "g_w")
+        elif base is not None:
+            vals[k] = float(getattr(base, k))
+        else:
+            raise ValueError(f"scenario field ring.{k} is missing (or give ring.preset)")
+    name = tbl.get("name", base.name if base is not None else "ring")
+    try:
+        return re.Ring(name=str(name), **vals)
+    except ValueError as err:
+        raise ValueError(f"scenario field ring: {err}") from err
+
+
+def scenario_from_dict(d: dict, source: str = "") -> Scenario:
+    """Build and validate a :class:`Scenario` from parsed TOML."""
+    _check_keys(d, ("name", "robot", "torso_height", "ring", "cylinder", "start", "task",
+                    "planner", "weights", "description"), "")
+    if "robot" not in d or not isinstance(d["robot"], str):
+        raise ValueError("scenario field robot is missing (e.g. robot = \"pr2\")")
+    for sec in ("ring", "cylinder", "start"):
+        if not isinstance(d.get(sec), dict):
+            raise ValueError(f"scenario section [{sec}] is missing")
+    ring = _ring(d["ring"])
+    c = d["cylinder"]
+    _check_keys(c, ("top_centre", "axis", "direction", "radius", "height"), "cylinder")
+    cyl = CylinderSpec(
+        top_centre=_vec3(c, "top_centre", "cylinder"),
+        axis=_vec3(c, "axis", "cylinder"),
+        direction=_vec3(c, "direction", "cylinder") if "direction" in c else (1.0, 0.0, 0.0),
+        radius=_num(c, "radius", "cylinder", positive=True),
+        height=_num(c, "height", "cylinder", positive=True),
+    )
+    if np.linalg.norm(cyl.axis) < 1e-9:
+        raise ValueError(f"scenario field cylinder.axis must be non-zero, got {cyl.axis}")
+    cyl.frame()
+    s = d["start"]
+    _check_keys(s, ("left", "right"), "start")
+    task_tbl = d.get("task", {})
+    _check_keys(task_tbl, [f.name for f in dataclasses.fields(TaskParams)], "task")
+    task_kw = {}
+    for f in dataclasses.fields(TaskParams):
+        if f.name in task_tbl:
+            if f.name == "max_steps":
+                v = task_tbl[f.name]
+                if not isinstance(v, int) or v < 1:
+                    raise ValueError(f"scenario field task.max_steps must be an integer >= 1, "
+                                     f"got {v!r}")
+                task_kw[f.name] = v
+            else:
+                task_kw[f.name] = _num(task_tbl, f.name, "task",
+                                       positive=f.name not in ("z_min",))
+    task = TaskParams(**task_kw)
+    if task.D_max <= task.D_init:
+        raise ValueError(f"scenario field task.D_max ({task.D_max}) must exceed task.D_init "
+                         f"({task.D_init})")
+    pl = dict(d.get("planner", {}))
+    w = d.get("weights", {})
+    _check_keys(w, ("w_c", "w_s", "w_e"), "weights")
+    fields_ = {f.name for f in dataclasses.fields(ChompParams)}
+    _check_keys(pl, fields_ - {"w_c", "w_s", "w_e"}, "planner")
+    for k, v in w.items():
+        pl[k] = _num(w, k, "weights", minimum=0.0)
+    try:
+        planner = ChompParams(**pl)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"scenario section [planner]/[weights]: {err}") from err
+    torso = d.get("torso_height")
+    if torso is not None:
+        torso = _num(d, "torso_height", "", positive=False, minimum=0.0)
+    return Scenario(
+        name=str(d.get("name", "scenario")),
+        robot=d["robot"],
+        ring=ring,
+        cylinder=cyl,
+        start_left=_vec3(s, "left", "start"),
+        start_right=_vec3(s, "right", "start"),
+        task=task,
+        planner=planner,
+        torso_height=torso,
+        source=source,
+    )
+
+
+def builtin_scenarios() -> dict:
+    """Built-in scenario name -> TOML path."""
+    out = {}
+    for entry in resources.files("chompjax").joinpath(SCENARIO_DIR).iterdir():
+        if entry.name.endswith(".toml"):
+            out[entry.name[:-5]] = str(entry)
+    return dict(sorted(out.items()))
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A built-in scenario by name, or a TOML file by path."""
+    builtins = builtin_scenarios()
+    if name_or_path in builtins:
+        path = builtins[name_or_path]
+    elif os.path.isfile(name_or_path):
+        path = name_or_path
+    elif name_or_path.endswith(".toml") or os.path.sep in name_or_path:
+        raise FileNotFoundError(f"scenario file not found: {name_or_path!r}")
+    else:
+        raise ValueError(f"unknown scenario {name_or_path!r}: use one of {sorted(builtins)} "
+                         f"or a path to a .toml file")
+    with open(path, "rb") as f:
+        try:
+            d = tomllib.load(f)
+        except tomllib.TOMLDecodeError as err:
+            raise ValueError(f"scenario file {path!r} is not valid TOML: {err}") from err
+    return scenario_from_dict(d, source=path)
+
+
+def scenario_text(sc: Scenario) -> str:
+    """The scenario's TOML source text (copied into plan folders)."""
+    if sc.source and os.path.isfile(sc.source):
+        with open(sc.source, encoding="utf-8") as f:
+            return f.read()
+    return ""
+
+
+def with_planner(sc: Scenario, **changes) -> Scenario:
+    """A copy of the scenario with planner fields changed (e.g. n, max_iters)."""
+    return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, **changes))

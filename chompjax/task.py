@@ -1,0 +1,359 @@
+"""Assembly task planning (sec. 4): key poses (Algorithm 1), the ending condition
+(sec. 4.2) and the dual-arm assembly loop that calls the step planner (sec. 5).
+
+Everything geometric is done in the CYLINDER FRAME (origin at the centre of the top
+face, z out of the top along the axis, x the assembly direction; see
+:class:`chompjax.scenario.CylinderSpec`), so any cylinder pose works by its transform.
+
+Choices where the paper is ambiguous (all in cylinder coordinates):
+
+* ``P_i`` in Algorithm 1 is the OTHER (fixed) gripper's grasp point; ``x_{i-1}``,
+  ``y_{i-1}`` are the moving gripper's own current coordinates.
+* ``z_{i+1} = z_i - dz`` uses the other gripper's height ``z_i``; the descent stops at
+  ``z_min``.
+* Line 11, ``x_{i+1} | D = ||P_{i+1} - P_i||``: the root ahead of the other gripper,
+  ``x_{i+1} = x_i + sqrt(max(D^2 - (y_{i+1} - y_i)^2 - (z_{i+1} - z_i)^2, 0))``.
+* Collision at a key pose: the moving arm's spheres (at the IK solution) closer than
+  ``task.clearance`` to the cylinder, or the two grasp points closer than
+  ``task.min_gripper_distance`` (the grippers would touch). Reachable: IK succeeds to
+  1 mm / 1 degree with the gripper orientation held.
+* The initial D of a step (sec. 4.1: "small at the beginning, d_ring while the ring is
+  being deformed, small again at the end"): ``D_init d_ring`` while both grippers are
+  above the top face or both are ahead of the axis (x > 0), ``d_ring`` otherwise.
+* The search order is Algorithm 1's: alpha from 0 to pi/2 in steps of d_alpha, then D
+  grows by dD d_ring up to D_max d_ring; all candidates of a step are checked in one
+  batched IK call and the first feasible one in that order is taken.
+* Ending condition (sec. 4.2): the line between the two outside grasp points
+  ``gL_out``-``gR_out`` does not cross the cylinder, and both grasp points are below
+  the top face and ahead of the axis (x > 0).
+* Each gripper keeps to its own side (left y > 0, right y < 0): a candidate across
+  is treated as a collision.
+* A step whose CHOMP trajectory is in collision is discarded and the next feasible
+  key pose of the search is planned instead (at most ``MAX_RETRIES`` times).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from chompjax import collision_sdf as sdf
+from chompjax import ring_energy as re
+from chompjax.functional import StepProblem, StepResult, solve_step
+from chompjax.kinematics import Robot, load_robot, sphere_centres
+from chompjax.scenario import Scenario, TaskParams
+
+ARMS = ("left", "right")
+MAX_RETRIES = 3
+
+
+# --------------------------------------------------------------------------------------
+# Geometry in the cylinder frame
+# --------------------------------------------------------------------------------------
+def grasp_rotation_cyl(robot: Robot) -> np.ndarray:
+    """Held gripper orientation in the cylinder frame: approach axis along -z (pointing
+    down the cylinder axis), the held strand along +x (the assembly direction)."""
+    a = np.asarray(robot.approach_axis, float)
+    s = np.asarray(robot.strand_axis, float)
+    c = np.cross(a, s)
+    tool = np.column_stack([a, s, c])              # tool-frame vectors
+    cyl = np.column_stack([[0, 0, -1.0], [1.0, 0, 0], np.cross([0, 0, -1.0], [1.0, 0, 0])])
+    return cyl @ tool.T                            # R such that R a = -z, R s = +x
+
+
+def segment_hits_cylinder(a, b, radius: float, height: float, samples: int = 200) -> bool:
+    """Whether segment a-b (cylinder frame) passes through the solid cylinder
+    (r < radius, -height < z < 0)."""
+    t = np.linspace(0.0, 1.0, samples)[:, None]
+    p = np.asarray(a) + t * (np.asarray(b) - np.asarray(a))
+    r = np.hypot(p[:, 0], p[:, 1])
+    return bool(np.any((r < radius) & (p[:, 2] < 0.0) & (p[:, 2] > -height)))
+
+
+def ring_inserted(gL_out, gR_out, pL, pR, radius: float, height: float) -> bool:
+    """Ending condition (sec. 4.2) from the grippers' positions (cylinder frame)."""
+    if segment_hits_cylinder(gL_out, gR_out, radius, height):
+        return False
+    return bool(pL[2] < 0.0 and pR[2] < 0.0 and pL[0] > 0.0 and pR[0] > 0.0)
+
+
+def initial_D(pL, pR, d_ring: float, task: TaskParams) -> float:
+    """First D of a step's search [m] (sec. 4.1; see the module docstring)."""
+    above = pL[2] > 0.0 and pR[2] > 0.0
+    ahead = pL[0] > 0.0 and pR[0] > 0.0
+    return (task.D_init if (above or ahead) else 1.0) * d_ring
+
+
+def key_pose_candidates(p_move, p_other, d_ring: float, task: TaskParams, D0: float):
+    """Algorithm 1's candidates in search order: (K, 3) points and their (D, alpha)."""
+    z_o = p_other[2]
+    z = z_o - task.dz if z_o > task.z_min else z_o
+    sgn = np.sign(p_other[1]) or 1.0
+    alphas = np.arange(0.0, np.pi / 2 + 1e-9, task.d_alpha)
+    Ds = np.arange(D0, task.D_max * d_ring + 1e-9, task.dD * d_ring)
+    D, al = np.meshgrid(Ds, alphas, indexing="ij")
+    D, al = D.ravel(), al.ravel()
+    y = p_other[1] - D * np.cos(al) * sgn
+    dx = np.sqrt(np.maximum(D**2 - (y - p_other[1]) ** 2 - (z - z_o) ** 2, 0.0))
+    x = p_other[0] + dx
+    pts = np.column_stack([x, y, np.full_like(x, z)])
+    return pts, D, al
+
+
+def key_pose_fallback(p_move, task: TaskParams) -> np.ndarray:
+    """Algorithm 1 lines 20-21: a small move ahead (dx) and outward (dy)."""
+    sgn = np.sign(p_move[1]) or 1.0
+    return np.array([p_move[0] + task.dx, p_move[1] + sgn * task.dy, p_move[2]])
+
+
+# --------------------------------------------------------------------------------------
+# The planner's records
+# --------------------------------------------------------------------------------------
+@dataclass
+class StepRecord:
+    """One executed assembly step."""
+
+    index: int
+    arm: str
+    key_pose: np.ndarray          # cylinder frame [m]
+    D: float
+    alpha: float
+    fallback: bool
+    result: dict                  # StepResult fields as numpy
+    trajectory: np.ndarray        # (n + 2, 7) of the moving arm
+    time_s: float
+    attempts: int
+    verified_sdf: bool = True
+    verified_mujoco: bool = True
+    inserted_after: bool = False
+
+
+@dataclass
+class AssemblyPlan:
+    """A whole assembly: both arms' joint trajectories and the per-step records."""
+
+    scenario: Scenario
+    robot: Robot
+    q_init: dict                  # arm -> (7,)
+    steps: list = field(default_factory=list)
+    inserted: bool = False
+    total_time_s: float = 0.0
+
+    def joint_trajectory(self) -> tuple[np.ndarray, np.ndarray, list, np.ndarray]:
+        """Time stamps (T,) [s], positions (T, 14) [rad], joint names, step index (T,)."""
+        q = {arm: np.asarray(self.q_init[arm]) for arm in ARMS}
+        rows, step_idx = [np.concatenate([q["left"], q["right"]])], [0]
+        for st in self.steps:
+            for qa in st.trajectory[1:]:
+                q[st.arm] = qa
+                rows.append(np.concatenate([q["left"], q["right"]]))
+                step_idx.append(st.index)
+        pos = np.array(rows)
+        t = np.arange(len(pos)) * float(self.scenario.planner.dt)
+        names = list(self.robot.joint_names("left")) + list(self.robot.joint_names("right"))
+        return t, pos, names, np.array(step_idx)
+
+
+# --------------------------------------------------------------------------------------
+# The assembly loop
+# --------------------------------------------------------------------------------------
+class Planner:
+    """Holds the robot, the cylinder and the ring of a scenario, and plans with them."""
+
+    def __init__(self, sc: Scenario):
+        self.sc = sc
+        self.robot = load_robot(sc.robot, torso_height=sc.torso_height)
+        cyl = sc.cylinder
+        self.cyl = cyl
+        self.cyl_rot = cyl.frame()
+        self.rot_world = self.cyl_rot @ grasp_rotation_cyl(self.robot)
+        self.scene = sdf.Scene.from_cylinder(cyl.centre, cyl.axis, cyl.radius, cyl.height)
+        self.ring = sc.ring
+        self.d_ring = float(sc.ring.d_ring)
+        self.strand_world = self.rot_world @ self.robot.strand_axis
+        self._check_inputs()
+
+    # -- checks ------------------------------------------------------------------------
+    def _check_inputs(self):
+        sc, ring = self.sc, self.ring
+        circumference = 2 * np.pi * sc.cylinder.radius
+        L0 = float(re.rest_length(ring))
+        if L0 >= circumference:
+            raise ValueError(
+                f"the ring (inner diameter {self.d_ring * 1e3:.1f} mm, length "
+                f"{L0 * 1e3:.1f} mm) is already larger than the cylinder (diameter "
+                f"{2e3 * sc.cylinder.radius:.1f} mm, circumference {circumference * 1e3:.1f} "
+                f"mm): there is nothing to stretch, no insertion to plan")
+        strain = circumference / L0 - 1.0
+        if strain > float(ring.elongation_at_break):
+            raise ValueError(
+                f"the cylinder needs a strain of {strain:.2f} of the ring, more than its "
+                f"elongation at break {float(ring.elongation_at_break):.2f}")
+        # the ring must at least go round the cylinder within D_max: the straight
+        # stretch 2 (D_max + g_w) bounds the reachable perimeter (eq. 10)
+        if 2 * (sc.task.D_max * self.d_ring + float(ring.g_w)) < 2 * 2 * sc.cylinder.radius:
+            raise ValueError(
+                f"D_max = {sc.task.D_max} d_ring = {sc.task.D_max * self.d_ring:.3f} m cannot "
+                f"span the cylinder (diameter {2 * sc.cylinder.radius:.3f} m): the ring would "
+                f"need more than D_max stretch")
+
+    # -- kinematics helpers --------------------------------------------------------------
+    def grasp_cyl(self, arm: str, q) -> np.ndarray:
+        p, _ = self.robot.fk(arm, q)
+        return self.cyl.to_cyl(np.asarray(p))
+
+    def grasp_points_cyl(self, arm: str, q) -> tuple[np.ndarray, np.ndarray]:
+        p, r = self.robot.fk(arm, q)
+        s = np.asarray(r) @ self.robot.strand_axis
+        half = 0.5 * float(self.ring.g_w)
+        p = np.asarray(p)
+        return self.cyl.to_cyl(p - half * s), self.cyl.to_cyl(p + half * s)
+
+    def arm_clearance(self, arm: str, q) -> np.ndarray:
+        c = sphere_centres(self.robot.chain(arm), jnp.asarray(q))
+        return np.asarray(
+            sdf.sphere_distance(self.scene, c, self.robot.chain(arm).sphere_radii).min(axis=-1)
+        )
+
+    def solve_ik(self, arm: str, p_cyl, seed) -> tuple[np.ndarray, np.ndarray]:
+        p_world = self.cyl.to_world(np.atleast_2d(p_cyl))
+        sol = self.robot.ik(arm, p_world, self.rot_world, q_seed=seed, n_seeds=8)
+        return np.asarray(sol.q), np.asarray(sol.success)
+
+    def start_configuration(self) -> dict:
+        q = {}
+        for arm, p in (("left", self.sc.start_left), ("right", self.sc.start_right)):
+            qa, ok = self.solve_ik(arm, np.asarray(p), self.robot.home(arm))
+            if not ok[0]:
+                raise ValueError(
+                    f"start.{arm} = {list(p)} (cylinder frame) is out of reach of the "
+                    f"{arm} arm with the gripper pointing down the cylinder axis: the "
+                    f"cylinder at {list(self.cyl.top_centre)} may be out of reach")
+            if self.arm_clearance(arm, qa[0]) < 0:
+                raise ValueError(f"start.{arm} = {list(p)} puts the {arm} arm in collision "
+                                 f"with the cylinder")
+            q[arm] = qa[0]
+        return q
+
+    def problem(self, arm: str, q_start, q_goal, q_other) -> StepProblem:
+        other = "right" if arm == "left" else "left"
+        o_in, o_out = self.grasp_points_cyl(other, q_other)
+        return StepProblem(
+            chain=self.robot.chain(arm),
+            scene=self.scene,
+            q_start=jnp.asarray(q_start),
+            q_goal=jnp.asarray(q_goal),
+            ring=self.ring,
+            other_in=jnp.asarray(o_in),
+            other_out=jnp.asarray(o_out),
+            cyl_rot=jnp.asarray(self.cyl_rot),
+            cyl_origin=jnp.asarray(self.cyl.top_centre),
+            cyl_radius=jnp.asarray(self.cyl.radius),
+            cyl_height=jnp.asarray(self.cyl.height),
+            strand_axis=jnp.asarray(self.robot.strand_axis),
+            strand_sign=jnp.asarray(1.0),
+            moving_is_left=arm == "left",
+        )
+
+    # -- Algorithm 1 ---------------------------------------------------------------------
+    def key_pose_search(self, arm: str, q: dict) -> list:
+        """Feasible key poses of Algorithm 1 in search order: list of
+        (P (3,), q_goal (7,), D, alpha, fallback)."""
+        other = "right" if arm == "left" else "left"
+        task = self.sc.task
+        p_move = self.grasp_cyl(arm, q[arm])
+        p_other = self.grasp_cyl(other, q[other])
+        pL = p_move if arm == "left" else p_other
+        pR = p_other if arm == "left" else p_move
+        D0 = initial_D(pL, pR, self.d_ring, task)
+        pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task, D0)
+        pts = np.vstack([pts, key_pose_fallback(p_move, task)])
+        qs, ok = self.solve_ik(arm, pts, q[arm])
+        ok = ok & (self.arm_clearance(arm, qs) >= task.clearance)
+        ok &= np.linalg.norm(pts - p_other, axis=1) >= task.min_gripper_distance
+        # each gripper keeps to its own side of the cylinder (crossing over would pass
+        # the arm, or the ring, through the cylinder)
+        side = 1.0 if arm == "left" else -1.0
+        ok &= side * pts[:, 1] > 0.0
+        ahead = pts[:, 0] - p_move[0] >= task.dX
+        ahead[-1] = True                    # the fall-back has no dX condition
+        ok &= ahead
+        out = []
+        for k in np.flatnonzero(ok):
+            fb = k == len(pts) - 1
+            out.append((pts[k], qs[k], float(Ds[k]) if not fb else float("nan"),
+                        float(als[k]) if not fb else float("nan"), bool(fb)))
+        return out
+
+    def inserted(self, q: dict) -> bool:
+        _, gl_out = self.grasp_points_cyl("left", q["left"])
+        _, gr_out = self.grasp_points_cyl("right", q["right"])
+        return ring_inserted(gl_out, gr_out, self.grasp_cyl("left", q["left"]),
+                             self.grasp_cyl("right", q["right"]),
+                             self.cyl.radius, self.cyl.height)
+
+    def plan(self, progress: Callable[[str], None] | None = None,
+             verify: Callable | None = None) -> AssemblyPlan:
+        """Run the assembly loop: left arm first, alternating, until inserted."""
+        say = progress or (lambda s: None)
+        t_all = time.perf_counter()
+        q = self.start_configuration()
+        plan = AssemblyPlan(self.sc, self.robot, {k: v.copy() for k, v in q.items()})
+        params = self.sc.planner
+        for i in range(1, self.sc.task.max_steps + 1):
+            arm = ARMS[(i - 1) % 2]
+            other = ARMS[i % 2]
+            t0 = time.perf_counter()
+            cands = self.key_pose_search(arm, q)
+            if not cands:
+                say(f"step {i}: {arm} arm: no feasible key pose; stopping")
+                break
+            chosen = None
+            for attempt, (P, q_goal, D, al, fb) in enumerate(cands[:MAX_RETRIES], start=1):
+                prob = self.problem(arm, q[arm], q_goal, q[other])
+                res = jax.device_get(solve_step(prob, params))
+                res = {k: np.asarray(v) for k, v in res._asdict().items()}
+                ok_sdf, ok_mj = True, True
+                if verify is not None and bool(res["collision_free"]):
+                    ok_sdf, ok_mj = verify(self, arm, res["trajectory"], q[other])
+                if bool(res["collision_free"]) and ok_sdf and ok_mj:
+                    chosen = (P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj)
+                    break
+                say(f"step {i}: {arm} arm: trajectory to {np.round(P, 3).tolist()} in "
+                    f"collision (clearance {float(res['min_clearance']) * 1e3:.1f} mm, "
+                    f"sdf {ok_sdf}, mujoco {ok_mj}); trying the next key pose")
+            if chosen is None:
+                say(f"step {i}: {arm} arm: no collision-free trajectory; stopping")
+                break
+            P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj = chosen
+            traj = res.pop("trajectory")
+            q[arm] = traj[-1].copy()
+            rec = StepRecord(i, arm, P, D, al, fb, res, traj, time.perf_counter() - t0,
+                             attempt, ok_sdf, ok_mj)
+            rec.inserted_after = self.inserted(q)
+            plan.steps.append(rec)
+            say(f"step {i}: {arm:5s} -> key pose {np.round(P, 3).tolist()} "
+                f"D={D:.3f} alpha={np.degrees(al):.0f}deg iters={int(res['iterations'])} "
+                f"x_d={float(res['max_deformation']) * 1e3:.1f}mm "
+                f"clearance={float(res['min_clearance']) * 1e3:.1f}mm "
+                f"({rec.time_s:.1f}s){'  inserted' if rec.inserted_after else ''}")
+            if rec.inserted_after:
+                plan.inserted = True
+                break
+        plan.total_time_s = time.perf_counter() - t_all
+        return plan
+
+
+def plan_assembly(sc: Scenario, progress=None, verify=None) -> AssemblyPlan:
+    """Plan a whole assembly for a scenario (see :class:`Planner`)."""
+    return Planner(sc).plan(progress=progress, verify=verify)
+
+
+def step_result_dict(res: StepResult) -> dict:
+    return {k: np.asarray(v) for k, v in dataclasses.asdict(res).items()}

@@ -22,13 +22,29 @@ def _cmd_robots(args) -> int:
         for arm in robot.arms:
             lo, hi = robot.joint_limits(arm)
             c = robot.chain(arm)
-            print(f"  arm {arm}: {c.link_names[0]} -> {c.link_names[-1]} (grasp frame), "
+            links = robot.link_names(arm)
+            print(f"  arm {arm}: {links[0]} -> {links[-1]} (grasp frame), "
                   f"{len(c.sphere_radii)} collision spheres")
             for jn, a, b in zip(robot.joint_names(arm), lo, hi):
                 rng = "continuous" if not (np.isfinite(a) and np.isfinite(b)) else \
                     f"[{a:+.3f}, {b:+.3f}] rad"
                 print(f"    {jn:28s} {rng}")
     return 0
+
+
+def _apply_overrides(sc, args):
+    import dataclasses
+
+    from chompjax.scenario import with_planner
+
+    changes = {k: v for k, v in (("n", args.n), ("max_iters", args.max_iters)) if v is not None}
+    if changes:
+        sc = with_planner(sc, **changes)
+    if args.max_steps is not None:
+        if args.max_steps < 1:
+            raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
+        sc = dataclasses.replace(sc, task=dataclasses.replace(sc.task, max_steps=args.max_steps))
+    return sc
 
 
 def _cmd_scenarios(args) -> int:
@@ -47,13 +63,10 @@ def _cmd_plan(args) -> int:
     import time
 
     from chompjax import report, verify
-    from chompjax.scenario import load_scenario, with_planner
+    from chompjax.scenario import load_scenario
     from chompjax.task import Planner
 
-    sc = load_scenario(args.scenario)
-    changes = {k: v for k, v in (("n", args.n), ("max_iters", args.max_iters)) if v is not None}
-    if changes:
-        sc = with_planner(sc, **changes)
+    sc = _apply_overrides(load_scenario(args.scenario), args)
     out = args.out or os.path.join("out", sc.name)
     print(f"chompjax plan: scenario {sc.name} ({sc.robot}), n = {sc.planner.n}, "
           f"max_iters = {sc.planner.max_iters}, output -> {out}", flush=True)
@@ -77,9 +90,67 @@ def _cmd_plan(args) -> int:
     if args.validate:
         from chompjax import physics
 
-        res = physics.validate(out)
-        print(f"physics: inserted_physics = {res['inserted_physics']}")
+        physics.main_validate(out)
     return 0 if rep["inserted"] else 1
+
+
+def _floats(text: str) -> tuple:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") \
+            from err
+
+
+def _cmd_sweep(args) -> int:
+    import json
+
+    from chompjax import report, sweep
+    from chompjax.scenario import load_scenario
+
+    sc = _apply_overrides(load_scenario(args.scenario), args)
+    grid = sweep.SweepGrid(
+        w_e=args.w_e, w_s=args.w_s, w_c=args.w_c,
+        cost_forms=tuple(args.forms.split(",")), runs=args.runs, seed=0,
+        perturbation=args.perturbation)
+    out = args.out or os.path.join("out", f"sweep-{sc.name}")
+    n = len(grid.members())
+    print(f"chompjax sweep: scenario {sc.name}, {n} members "
+          f"({len(grid.w_e)} w_e x {len(grid.w_s)} w_s x {len(grid.w_c)} w_c x "
+          f"{len(grid.cost_forms)} cost forms x {grid.runs} runs; runs > 0 start from the "
+          f"start grasp points perturbed by N(0, {grid.perturbation} m)), n = {sc.planner.n}, "
+          f"output -> {out}", flush=True)
+    summ = sweep.run_sweep(sc, grid, out, chunk_size=args.chunk_size, resume=args.resume,
+                           plot_paths=not args.no_plots)
+    rows = sweep.read_rows(summ["csv"])
+    paper = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared",
+                         "paper", "tables_1_3.csv")
+    paper = args.paper_csv or (paper if os.path.isfile(paper) else None)
+    report.atomic_write(os.path.join(out, "tables.md"),
+                        sweep.tables_markdown(rows, paper).encode())
+    figs = [] if args.no_plots else sweep.plot_paths(summ["paths"], out, sc.cylinder.radius)
+    info = {k: v for k, v in summ.items() if k != "paths"}
+    info["figures"] = figs
+    report.atomic_write(os.path.join(out, "summary.json"),
+                        (json.dumps(info, indent=2) + "\n").encode())
+    print(f"{summ['members_run']} members in {summ['seconds']:.1f} s on {summ['devices']} "
+          f"device(s), peak RSS {summ['peak_rss_mib']:.0f} MiB; wrote {out}/sweep.csv, "
+          f"tables.md {' '.join(figs)}")
+    for claim, ok, detail in sweep.findings(rows):
+        print(f"  [{'yes' if ok else 'NO '}] {claim}: {detail}")
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    from chompjax import physics
+
+    return physics.main_validate(args.folder, args.ring)
+
+
+def _cmd_view(args) -> int:
+    from chompjax import viz
+
+    return viz.main_view(args.folder, html=args.html, port=args.port) or 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -95,12 +166,47 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="output folder (default: out/SCENARIO)")
     s.add_argument("--n", type=int, help="waypoints per step (default: the scenario's)")
     s.add_argument("--max-iters", type=int, help="CHOMP iterations per step")
+    s.add_argument("--max-steps", type=int, help="give up after this many steps")
     s.add_argument("--no-verify", action="store_true",
                    help="skip the 10x SDF and MuJoCo re-checks of each step")
     s.add_argument("--no-html", action="store_true", help="do not write playback.html")
     s.add_argument("--validate", action="store_true",
                    help="replay the plan in a MuJoCo physics simulation afterwards")
     s.set_defaults(func=_cmd_plan)
+    from chompjax.sweep import PAPER_W_C, PAPER_W_E, PAPER_W_S
+
+    s = sub.add_parser("sweep", help="weight sweep as one batched solve (Tables 1-3)")
+    s.add_argument("scenario", nargs="?", default="pr2-paper")
+    s.add_argument("--out", help="output folder (default: out/sweep-SCENARIO)")
+    s.add_argument("--w-e", type=_floats, default=(0.0,) + PAPER_W_E,
+                   help="comma-separated energy weights (default: 0 and the paper's)")
+    s.add_argument("--w-s", type=_floats, default=PAPER_W_S)
+    s.add_argument("--w-c", type=_floats, default=PAPER_W_C)
+    s.add_argument("--forms", default="proposed,original",
+                   help="cost forms: proposed (eq. 17), original (eq. 16)")
+    s.add_argument("--runs", type=int, default=3)
+    s.add_argument("--perturbation", type=float, default=0.002,
+                   help="std of the start perturbation of runs > 0 [m]")
+    s.add_argument("--n", type=int)
+    s.add_argument("--max-iters", type=int)
+    s.add_argument("--max-steps", type=int)
+    s.add_argument("--chunk-size", type=int, default=0,
+                   help="members per batched solve (0: one chunk per cost form)")
+    s.add_argument("--resume", action="store_true", help="skip rows already in sweep.csv")
+    s.add_argument("--no-plots", action="store_true")
+    s.add_argument("--paper-csv", help="the paper's tables_1_3.csv (found automatically "
+                   "next to a checkout)")
+    s.set_defaults(func=_cmd_sweep)
+    s = sub.add_parser("validate", help="replay a plan with an elastic ring in MuJoCo")
+    s.add_argument("folder", help="a plan folder written by chompjax plan")
+    s.add_argument("--ring", help="replay with another ring: a preset name or a TOML file "
+                   "with a [ring] table (default: the plan's ring)")
+    s.set_defaults(func=_cmd_validate)
+    s = sub.add_parser("view", help="play a plan back in meshcat (live, or --html FILE)")
+    s.add_argument("folder", help="a plan folder written by chompjax plan")
+    s.add_argument("--html", help="write a self-contained HTML page instead of serving")
+    s.add_argument("--port", type=int, help="web port of the live viewer (127.0.0.1 only)")
+    s.set_defaults(func=_cmd_view)
     return p
 
 

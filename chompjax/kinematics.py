@@ -40,7 +40,7 @@ HINGE, SLIDE, FIXED = 0, 1, 2
     jax.tree_util.register_dataclass,
     data_fields=["base_rot", "base_pos", "rot0", "pos0", "axis", "jpos", "lower", "upper",
                  "sphere_centres", "sphere_radii"],
-    meta_fields=["joint_names", "link_names", "jtype", "qidx", "sphere_link", "grasp_link"],
+    meta_fields=["jtype", "qidx", "sphere_link", "grasp_link"],
 )
 @dataclass(frozen=True)
 class ArmChain:
@@ -55,7 +55,8 @@ class ArmChain:
       axis, jpos: joint axis and anchor in the link frame (E, 3).
       lower, upper: joint limits of the arm's movable joints (n,), +-inf if continuous.
       sphere_centres, sphere_radii: collision spheres in their link's frame (S, 3), (S,).
-      joint_names, link_names: static names; jtype: HINGE/SLIDE/FIXED per element;
+      jtype: HINGE/SLIDE/FIXED per element (static, like the fields below; names live
+      in :class:`Robot`, so mirrored arms share one compiled function);
       qidx: index in q of each element's joint (-1 for fixed); sphere_link: element
       index of each sphere; grasp_link: element index of the grasp frame.
     """
@@ -70,8 +71,6 @@ class ArmChain:
     upper: jax.Array
     sphere_centres: jax.Array
     sphere_radii: jax.Array
-    joint_names: tuple = field(default=())
-    link_names: tuple = field(default=())
     jtype: tuple = field(default=())
     qidx: tuple = field(default=())
     sphere_link: tuple = field(default=())
@@ -79,7 +78,7 @@ class ArmChain:
 
     @property
     def n_joints(self) -> int:
-        return len(self.joint_names)
+        return sum(1 for t in self.jtype if t != FIXED)
 
 
 class IKResult(NamedTuple):
@@ -447,6 +446,7 @@ class Robot:
     name: str
     urdf_path: str
     chains: dict
+    names: dict
     fixed_sphere_centres: np.ndarray
     fixed_sphere_radii: np.ndarray
     fixed_joints: dict
@@ -467,7 +467,8 @@ class Robot:
 
     def joint_names(self, arm: str) -> tuple:
         """Names of the arm's movable joints, in the order of ``q``."""
-        return self.chain(arm).joint_names
+        self.chain(arm)
+        return self.names[arm][0]
 
     def joint_limits(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper joint limits (n,) [rad]; +-inf for continuous joints."""
@@ -507,7 +508,10 @@ class Robot:
         return link_frames(self.chain(arm), self._check_q(arm, q))
 
     def link_names(self, arm: str) -> tuple:
-        return self.chain(arm).link_names
+        """Names of the arm's chain links, base to grasp frame (the frames of
+        :meth:`link_frames`)."""
+        self.chain(arm)
+        return self.names[arm][1]
 
     def spheres(self, arm: str, q) -> tuple[jax.Array, jax.Array]:
         """World centres (..., S, 3) [m] and radii (S,) [m] of the arm's spheres."""
@@ -565,7 +569,7 @@ def _pose(data: mujoco.MjData, b: int) -> np.ndarray:
     return t
 
 
-def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple[ArmChain, set, dict]:
+def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple:
     base = _body_id(model, base_name, "base")
     tip = _body_id(model, tip_name, "tip")
     path = _body_path(model, base, tip)
@@ -641,14 +645,13 @@ def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple[ArmChai
         upper=jnp.asarray(np.array(upper)),
         sphere_centres=jnp.asarray(np.concatenate(s_centres) if s_centres else np.zeros((0, 3))),
         sphere_radii=jnp.asarray(np.concatenate(s_radii) if s_radii else np.zeros((0,))),
-        joint_names=tuple(jnames),
-        link_names=tuple(model.body(b).name for b in path),
         jtype=tuple(jtype),
         qidx=tuple(qidx),
         sphere_link=tuple(s_link),
         grasp_link=len(path) - 1,
     )
-    return chain, moving, cover
+    names = (tuple(jnames), tuple(model.body(b).name for b in path))
+    return chain, names, moving, cover
 
 
 def _dae_points(urdf_text: str, model, data) -> dict:
@@ -711,9 +714,9 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
         geom_points[b] = np.concatenate(
             [geom_points.get(b, np.zeros((0, 3))), wpts @ inv[:3, :3].T + inv[:3, 3]]
         )
-    chains, moving, coverage = {}, set(), {}
+    chains, names, moving, coverage = {}, {}, set(), {}
     for arm, (base, tip) in arms_key:
-        chains[arm], mv, cov = _build_chain(model, data, base, tip, geom_points)
+        chains[arm], names[arm], mv, cov = _build_chain(model, data, base, tip, geom_points)
         moving |= mv
         coverage.update(cov)
     fc, fr = [], []
@@ -729,6 +732,7 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
         name=name,
         urdf_path=urdf_path,
         chains=chains,
+        names=names,
         fixed_sphere_centres=np.concatenate(fc) if fc else np.zeros((0, 3)),
         fixed_sphere_radii=np.concatenate(fr) if fr else np.zeros((0,)),
         fixed_joints=fixed,

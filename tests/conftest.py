@@ -58,3 +58,32 @@ def make_pr2_step(robot, start=(0.48, 0.03), goal=(0.70, 0.03), z=-0.03, right=(
 @pytest.fixture(scope="session")
 def pr2_step(pr2):
     return make_pr2_step(pr2)
+
+
+# CI-sized planner settings: fewer waypoints and iterations than the paper's n = 300
+CI_PLANNER = dict(n=100, max_iters=150)
+
+
+def plan_scenario(name_or_path: str, **planner):
+    from chompjax import verify
+    from chompjax.scenario import load_scenario, with_planner
+    from chompjax.task import Planner
+
+    sc = with_planner(load_scenario(name_or_path), **{**CI_PLANNER, **planner})
+    return Planner(sc).plan(verify=verify.verifier)
+
+
+@pytest.fixture(scope="session")
+def pr2_plan():
+    """The pr2-paper assembly planned with CI-sized settings (shared by several tests)."""
+    return plan_scenario("pr2-paper")
+
+
+@pytest.fixture(scope="session")
+def pr2_plan_dir(pr2_plan, tmp_path_factory):
+    """A plan folder written by chompjax.report.write_plan for pr2_plan."""
+    from chompjax import report
+
+    out = tmp_path_factory.mktemp("pr2-plan")
+    report.write_plan(pr2_plan, str(out))
+    return str(out)

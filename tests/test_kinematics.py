@@ -229,6 +229,13 @@ def test_bad_input_errors(robots, tmp_path):
 def test_link_frames_jit(robots):
     chain = robots["baxter"].chain("left")
     rots, poss = jax.jit(link_frames)(chain, jnp.zeros(7))
-    assert rots.shape == (len(chain.link_names), 3, 3)
+    assert rots.shape == (len(robots["baxter"].link_names("left")), 3, 3)
     np.testing.assert_allclose(np.asarray(rots @ jnp.swapaxes(rots, -1, -2)),
                                np.broadcast_to(np.eye(3), rots.shape), atol=1e-12)
+
+
+def test_mirrored_arms_share_one_compiled_function(robots):
+    # PR2's arms differ only in constants: the same treedef, one compile for both
+    pr2 = robots["pr2"]
+    left = jax.tree_util.tree_structure(pr2.chain("left"))
+    assert left == jax.tree_util.tree_structure(pr2.chain("right"))

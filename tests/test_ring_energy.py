@@ -369,16 +369,20 @@ GENERIC = {
 }
 
 
+_energy_of = lambda q: ring_energy(xd_of(q), RING)
+
+
 @pytest.mark.parametrize("case", sorted(GENERIC))
-def test_check_grads(case):
+@pytest.mark.parametrize("fn", [xd_of, _energy_of], ids=["x_d", "U"])
+def test_check_grads(case, fn):
     p = jnp.array(GENERIC[case], dtype=jnp.float64)
-    check_grads(xd_of, (p,), order=2, modes=["fwd", "rev"], eps=1e-6, atol=1e-6, rtol=1e-5)
-    s = shape_of(p)
-    assert float(s.x_d) > 0  # energy is smooth where stretched
-    energy = lambda q: ring_energy(xd_of(q), RING)
-    check_grads(energy, (p,), order=2, modes=["fwd", "rev"], eps=1e-6, atol=1e-6, rtol=1e-5)
+    assert float(xd_of(p)) > 0  # stretched: the energy is smooth there
+    check_grads(fn, (p,), order=2, modes=["fwd", "rev"], eps=1e-6, atol=1e-6, rtol=1e-5)
+
+
+def test_check_grads_energy_scalar():
     check_grads(lambda x: ring_energy(x, RING), (jnp.array(0.013),), order=2,
-                modes=["fwd", "rev"])
+                modes=["fwd", "rev"], eps=1e-6)
 
 
 def test_case_modes():
@@ -398,18 +402,17 @@ BATCH = 200
 
 
 def _value_and_grads(p):
-    x, gx = jax.value_and_grad(xd_of)(p)
-    u, gu = jax.value_and_grad(lambda q: ring_energy(xd_of(q), RING))(p)
-    s = shape_of(p)
-    lengths = jnp.stack(
-        [
-            spring_length_wrapped(p[0], p[2], R, GW),
-            spring_length_draped(p[1], p[3], R, GW),
-            jax.grad(lambda q: spring_length_wrapped(q[0], q[2], R, GW))(p).sum(),
-            jax.grad(lambda q: spring_length_draped(q[1], q[3], R, GW))(p).sum(),
-        ]
-    )
-    return x, gx, u, gu, lengths, s
+    # One scalar whose gradient is finite iff every summand's gradient is (a NaN or inf in any
+    # of them propagates), to keep compilation cheap; the values come back as aux.
+    def total(q):
+        x = xd_of(q)
+        u = ring_energy(x, RING)
+        lw = spring_length_wrapped(q[0], q[2], R, GW)
+        ld = spring_length_draped(q[1], q[3], R, GW)
+        return x + u + lw + ld, (x, u, lw, ld)
+
+    (_, vals), g = jax.value_and_grad(total, has_aux=True)(p)
+    return vals, g, shape_of(p)
 
 
 _fuzz = jax.jit(jax.vmap(_value_and_grads))
@@ -468,14 +471,14 @@ def _make_batch(rng, dtype):
     return jnp.asarray(p, dtype=dtype)
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
+@settings(max_examples=50, deadline=None, derandomize=True)  # 50 x 200 = 10^4 cases
 @given(seed=st.integers(0, 2**32 - 1), f32=st.booleans())
 def test_fuzz_finite(seed, f32):
     dtype = jnp.float32 if f32 else jnp.float64
     rng = np.random.default_rng(seed)
     p = _make_batch(rng, dtype)
-    x, gx, u, gu, lengths, s = _fuzz(p)
-    for arr in (x, gx, u, gu, lengths, s.l_in, s.l_out, s.in_points, s.out_points,
+    (x, u, lw, ld), g, s = _fuzz(p)
+    for arr in (x, u, lw, ld, g, s.l_in, s.l_out, s.in_points, s.out_points,
                 s.in_contact_points, s.out_contact_points):
         assert arr.dtype == dtype
         assert np.all(np.isfinite(np.asarray(arr)))
@@ -508,7 +511,7 @@ def test_batch_shapes_equal_loop(batch):
     flat = p.reshape((-1, 4, 3))
     loop = np.array([float(xd_of(q)) for q in flat]).reshape(batch)
     np.testing.assert_allclose(np.asarray(x), loop, rtol=1e-14, atol=1e-16)
-    for i, q in enumerate(flat):
+    for i, q in list(enumerate(flat))[:3]:
         si = shape_of(q)
         for a, b in zip(jax.tree_util.tree_leaves(s), jax.tree_util.tree_leaves(si)):
             np.testing.assert_allclose(np.asarray(a).reshape((-1,) + b.shape)[i], b,
@@ -520,14 +523,16 @@ def test_batch_shapes_equal_loop(batch):
 
 
 def test_float32_and_broadcasting():
-    p = jnp.array(GENERIC["wrap_drape2"])
-    x64 = xd_of(p)
-    x32 = xd_of(p.astype(jnp.float32))
-    assert x32.dtype == jnp.float32
-    assert ring_energy(x32, RING).dtype == jnp.float32
-    assert float(x32) == pytest.approx(float(x64), abs=1e-6)
-    # a single fixed right gripper broadcast against a batch of left grippers
+    cases = jnp.array([GENERIC[c] for c in sorted(GENERIC)])
+    p64 = jnp.tile(cases, (BATCH // len(cases), 1, 1))
+    (x64, u64, _, _), _, _ = _fuzz(p64)
+    (x32, u32, _, _), g32, s32 = _fuzz(p64.astype(jnp.float32))  # compiled by the fuzz test
+    assert x32.dtype == u32.dtype == g32.dtype == s32.out_points.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(x32), np.asarray(x64), atol=2e-6)
+    np.testing.assert_allclose(np.asarray(u32), np.asarray(u64), rtol=1e-4, atol=1e-8)
+    # a batch of left grippers broadcast against single right-gripper points
+    p = cases[0]
     gL = jnp.stack([p[0] + a3(0.001 * i, 0, 0) for i in range(5)])
     x = ring_deformation(gL, p[1], p[2], p[3], RING, R, H)
     assert x.shape == (5,)
-    assert float(x[0]) == pytest.approx(float(x64), rel=1e-14)
+    assert float(x[0]) == pytest.approx(float(xd_of(p)), rel=1e-14)

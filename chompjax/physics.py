@@ -1,0 +1,716 @@
+"""Physics validation of a plan: replay it with an elastic ring in MuJoCo (issue 7).
+
+The planner's success test (sec. 4.2) and its deformation ``x_d`` (eqs. 9-14) are estimates
+from the grippers' positions. :func:`validate` replays a plan folder written by
+``chompjax plan`` in a MuJoCo simulation of an elastic ring and measures whether the ring
+really ends up around the cylinder and how far it was stretched.
+
+Model (all in the cylinder frame of the plan: origin at the centre of the top face, z out of
+the top, x the assembly direction; gravity is the world's -z expressed in that frame):
+
+* the cylinder: a rigid ``cylinder`` geom (radius R, height h, friction 0.6) standing on a
+  rigid base plane at z = -h (the table it stands on);
+* the ring: ``flexcomp type="circle" dim="1"`` with N vertices (<= 48), centre-line rest
+  perimeter ``L0c = pi (d_ring + t)``, tube radius t/2, edge stiffness ``N k`` so that the
+  whole loop has ``k = E A0 / L0`` of eq. 8 (N springs in series), mass ``rho A0 L0c``;
+* the grippers: each holds ``n_hold`` consecutive vertices (spanning the gripper width g_w)
+  that are tied by ``connect`` equalities to mocap bodies, one per held vertex, driven along
+  the planned grasp segment ``g_in -> g_out`` (linear interpolation in time between the plan
+  samples), released at the end (``eq_active = 0``), then the ring settles.
+
+The ring starts with its held pieces on the start grasp segments and the two free strands
+hanging (circular arcs, bulging along gravity) if the ring is slack there, or straight
+(stretched) if the grippers start farther apart than the rest length.
+
+Quasi-static scaling: vertex masses are multiplied by ``MASS_SCALE`` = 10 and gravity divided
+by 10 (same weight, 10x inertia), which lets the stiff loop run at dt ~ 1e-4 s (see
+shared/notes/environment.md). Dynamics are therefore slowed ~3x (sqrt 10) but forces and
+the static equilibria are unchanged. Solver: ``implicitfast``, Newton, contact ``solref``
+time constant 2 dt, ``solimp`` 0.95-0.99, margin 0.2 mm, grip ``solimp`` 0.99-0.9999.
+
+MJX's JAX backend does not implement flex ("Flex not implemented"), so MuJoCo's C engine
+runs this simulation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+import tomllib
+
+import numpy as np
+
+from chompjax import ring_energy as re
+
+MASS_SCALE = 10.0
+MAX_ELEMENTS = 48
+FRICTION = 0.6
+#: bending springs are matched to the ring's EI at a bend of this angle per vertex [rad]
+BEND_MATCH_RAD = 1.0
+#: The stated tolerance of the planner's deformation model while the ring is taut:
+#: |simulated stretch - x_d| <= STRETCH_TOL_ABS + STRETCH_TOL_REL * |x_d| [m].
+STRETCH_TOL_ABS = 0.010
+STRETCH_TOL_REL = 0.15
+#: taut = the simulated perimeter exceeds its rest length by this strain
+TAUT_STRAIN = 0.01
+
+
+# --------------------------------------------------------------------------------------------
+# inputs
+# --------------------------------------------------------------------------------------------
+
+
+def _check_ring(ring: re.Ring) -> re.Ring:
+    for f in ("d_ring", "thickness", "youngs_modulus", "density"):
+        v = float(np.asarray(getattr(ring, f)))
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f"ring {ring.name!r}: {f} must be positive and finite, got {v!r}")
+    g = float(np.asarray(ring.g_w))
+    if not np.isfinite(g) or g < 0:
+        raise ValueError(f"ring {ring.name!r}: g_w must be >= 0, got {g!r}")
+    return ring
+
+
+def resolve_ring(ring, default: re.Ring | None = None) -> re.Ring:
+    """A ring from a preset name, a :class:`~chompjax.ring_energy.Ring`, a TOML file with a
+    ``[ring]`` table (same fields as a scenario's ``[ring]``), or ``None`` (``default``).
+
+    Raises:
+        ValueError: unknown preset, bad TOML or non-positive size / modulus / density.
+        FileNotFoundError: a path that does not exist.
+    """
+    from chompjax.scenario import _ring
+
+    if ring is None:
+        if default is None:
+            raise ValueError("no ring given and no default ring")
+        return _check_ring(default)
+    if isinstance(ring, re.Ring):
+        return _check_ring(ring)
+    if isinstance(ring, (str, os.PathLike)):
+        s = os.fspath(ring)
+        if s in re.RINGS:
+            return _check_ring(re.RINGS[s])
+        if os.path.isfile(s):
+            try:
+                with open(s, "rb") as f:
+                    d = tomllib.load(f)
+            except tomllib.TOMLDecodeError as err:
+                raise ValueError(f"ring file {s!r} is not valid TOML: {err}") from err
+            if not isinstance(d.get("ring"), dict):
+                raise ValueError(f"ring file {s!r} has no [ring] table")
+            return _check_ring(_ring(d["ring"]))
+        if s.endswith(".toml") or os.sep in s:
+            raise FileNotFoundError(f"ring file not found: {s!r}")
+        raise ValueError(f"unknown ring {s!r}: use a preset {sorted(re.RINGS)} or a TOML file "
+                         "with a [ring] table")
+    raise ValueError(f"ring must be a preset name, a Ring or a TOML file, got {type(ring)}")
+
+
+# --------------------------------------------------------------------------------------------
+# model
+# --------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class RingModel:
+    model: object
+    data: object
+    n_vert: int
+    hold_left: np.ndarray  # vertex indices held by the left gripper (gl_in -> gl_out)
+    hold_right: np.ndarray  # vertex indices held by the right gripper (gr_out -> gr_in)
+    rest_perimeter: float  # centre-line rest perimeter L0c [m]
+    edge_stiffness: float
+    vertex_mass: float  # real (unscaled) vertex mass [kg]
+    dt: float
+    bend_stiffness: float
+    cyl_geom: int
+    vert_qadr: np.ndarray  # (n_vert, 3) qpos addresses
+    vert_dadr: np.ndarray
+    vert_pos0: np.ndarray  # (n_vert, 3) model positions
+
+
+def _f(x) -> str:
+    return " ".join(f"{float(v):.9g}" for v in np.atleast_1d(x))
+
+
+def _strand(a, b, length, bulge, k):
+    """k interior points equally spaced along a path from a to b of the given length: a
+    circular arc bulging along ``bulge`` (unit, perpendicular to b - a) when the length exceeds
+    the chord, else the straight segment."""
+    c = float(np.linalg.norm(b - a))
+    u = np.arange(1, k + 1) / (k + 1)
+    if c < 1e-9 or length <= c * (1 + 1e-6):
+        return a + u[:, None] * (b - a)
+    # s / c = theta / (2 sin(theta / 2)), theta in (0, 2 pi): bisection
+    ratio = length / c
+    lo, hi = 1e-9, 2 * np.pi - 1e-9
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if mid / (2 * np.sin(mid / 2)) < ratio:
+            lo = mid
+        else:
+            hi = mid
+    th = 0.5 * (lo + hi)
+    r = c / (2 * np.sin(th / 2))
+    e = (b - a) / c
+    mid = 0.5 * (a + b)
+    centre = mid - bulge * r * np.cos(th / 2)  # the arc's far point lies at +bulge
+    # a is at angle pi/2 + th/2 in the (e, bulge) basis, b at pi/2 - th/2
+    angs = 0.5 * np.pi + 0.5 * th - u * th
+    return centre + r * (np.cos(angs)[:, None] * e + np.sin(angs)[:, None] * bulge)
+
+
+def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int | None = None,
+                dt: float | None = None, bending: bool = True):
+    """The MuJoCo model of the cylinder, the ring and the gripper mocap bodies.
+
+    Returns a :class:`RingModel` (mocap bodies at the vertices' model positions; move the
+    vertices with :func:`set_ring_shape`)."""
+    import mujoco
+
+    ring = _check_ring(ring)
+    d_ring, t = float(ring.d_ring), float(ring.thickness)
+    g_w = float(ring.g_w)
+    L0c = math.pi * (d_ring + t)
+    A0 = 0.25 * math.pi * t * t
+    k = float(re.ring_stiffness(ring))
+    n_max = int(L0c / (1.2 * t + 4e-4))
+    N = min(MAX_ELEMENTS, n_max) if n_elements is None else int(n_elements)
+    if N < 8:
+        raise ValueError(f"ring {ring.name!r} too thick for its size: {n_max} elements "
+                         f"(thickness {t} m, perimeter {L0c} m)")
+    s_e = L0c / N
+    n_hold = max(2, int(round(g_w / s_e)) + 1)
+    if (N - 2 * n_hold) % 2:
+        N -= 1
+        s_e = L0c / N
+    if N - 2 * n_hold < 4:
+        raise ValueError(f"gripper width {g_w} m too large for ring {ring.name!r}")
+    mass = ring.density * A0 * L0c
+    m_v = float(mass) / N
+    k_e = N * k
+    if dt is None:  # environment notes: dt <~ 0.4 sqrt(vertex mass / edge stiffness)
+        dt = min(1e-4, 0.4 * math.sqrt(MASS_SCALE * m_v / k_e))
+        dt = float(f"{dt:.2g}")
+    g = np.asarray(gravity, float) / MASS_SCALE
+    tc = 2 * dt
+    L = 4 * max(R, d_ring, h, 0.2)
+    geom_contact = (f'friction="{FRICTION} 0.005 0.0001" solref="{tc:.6g} 1" '
+                    'solimp="0.95 0.99 0.001" margin="0.0002"')
+
+    def xml(mocaps: str, eqs: str) -> str:
+        return f"""<mujoco model="chompjax-ring">
+  <option timestep="{dt:.6g}" integrator="implicitfast" solver="Newton" gravity="{_f(g)}"
+          iterations="50" ls_iterations="20"/>
+  <worldbody>
+    <geom name="base" type="plane" pos="0 0 {-h:.9g}" size="{L:.6g} {L:.6g} 0.01"
+          {geom_contact}/>
+    <geom name="cylinder" type="cylinder" pos="0 0 {-h / 2:.9g}" size="{R:.9g} {h / 2:.9g}"
+          {geom_contact}/>
+    <flexcomp name="ring" type="circle" dim="1" count="{N + 1} 1 1" spacing="{s_e:.9g} 1 1"
+              radius="{t / 2:.9g}" mass="{MASS_SCALE * mass:.9g}" pos="0 0 {2 * h + 1:.6g}">
+      <edge stiffness="{k_e:.9g}" damping="{0.02 * k_e * dt:.6g}"/>
+      <contact condim="3" {geom_contact} selfcollide="none"/>
+    </flexcomp>
+{mocaps}  </worldbody>
+  <equality>
+{eqs}  </equality>
+</mujoco>"""
+
+    m0 = mujoco.MjModel.from_xml_string(xml("", ""))
+    d0 = mujoco.MjData(m0)
+    mujoco.mj_kinematics(m0, d0)
+    ids = [mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_BODY, f"ring_{i}") for i in range(N)]
+    pos0 = d0.xpos[ids].copy()
+    hold_l = np.arange(n_hold)
+    start_r = n_hold + (N - 2 * n_hold) // 2
+    hold_r = np.arange(start_r, start_r + n_hold)
+    mocaps, eqs = [], []
+    for side, idx in (("l", hold_l), ("r", hold_r)):
+        for j, v in enumerate(idx):
+            mocaps.append(f'    <body name="hold_{side}{j}" mocap="true" pos="{_f(pos0[v])}">'
+                          '<geom type="sphere" size="0.001" contype="0" conaffinity="0" '
+                          'group="1"/></body>\n')
+            eqs.append(f'    <connect name="grip_{side}{j}" body1="ring_{v}" body2="hold_{side}{j}"'
+                       f' anchor="0 0 0" solref="{tc:.6g} 1" solimp="0.99 0.9999 0.001"/>\n')
+    spec = mujoco.MjSpec.from_string(xml("".join(mocaps), "".join(eqs)))
+    k_b = 0.0
+    if bending:
+        # a 1D flex has no bending stiffness: the slack strands would collapse onto each other
+        # like a string. Second-neighbour tendons that act only in compression (below their
+        # rest chord) resist folding; k_b matches the beam energy EI theta^2 / (2 s) of a bend
+        # theta* = 1 rad at one vertex (chord shortening s theta^2 / 4).
+        EI = float(ring.youngs_modulus) * math.pi * t**4 / 64
+        k_b = 16 * EI / s_e**3 / BEND_MATCH_RAD**2
+        for i in range(N):
+            spec.body(f"ring_{i}").add_site(name=f"v{i}", size=[t / 4, 0, 0], group=3)
+        for i in range(N):
+            j = (i + 2) % N
+            chord = float(np.linalg.norm(pos0[j] - pos0[i]))
+            td = spec.add_tendon(name=f"bend{i}", stiffness=k_b, springlength=[chord, 10.0],
+                                 damping=0.02 * k_b * dt)
+            td.wrap_site(f"v{i}")
+            td.wrap_site(f"v{j}")
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"ring_{i}") for i in range(N)]
+    qadr = np.array([[m.jnt_qposadr[m.body_jntadr[b] + a] for a in range(3)] for b in ids])
+    dadr = np.array([[m.jnt_dofadr[m.body_jntadr[b] + a] for a in range(3)] for b in ids])
+    axes = np.array([m.jnt_axis[m.body_jntadr[ids[0]] + a] for a in range(3)])
+    if not np.allclose(axes, np.eye(3)):
+        raise RuntimeError("unexpected flex vertex joint axes")
+    return RingModel(m, d, N, hold_l, hold_r, L0c, k_e, m_v, dt, k_b,
+                     mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cylinder"), qadr, dadr,
+                     pos0)
+
+
+def _hold_targets(rm: RingModel, gl_in, gl_out, gr_in, gr_out):
+    """Target positions (2 n_hold, 3) of the held vertices: left gl_in -> gl_out, right
+    gr_out -> gr_in (the ring's vertex order)."""
+    u = np.linspace(0.0, 1.0, len(rm.hold_left))[:, None]
+    return np.concatenate([gl_in + u * (gl_out - gl_in), gr_out + u * (gr_in - gr_out)])
+
+
+def initial_shape(rm: RingModel, gl_in, gl_out, gr_in, gr_out, gravity) -> np.ndarray:
+    """Vertex positions (N, 3): held pieces on the grasp segments, the free strands hanging
+    (arcs bulging along gravity) if the ring is slack, else straight."""
+    held = _hold_targets(rm, gl_in, gl_out, gr_in, gr_out)
+    n = len(rm.hold_left)
+    left, right = held[:n], held[n:]
+    k = (rm.n_vert - 2 * n) // 2
+    piece = (np.linalg.norm(gl_out - gl_in) + np.linalg.norm(gr_in - gr_out))
+    chord_a = np.linalg.norm(gr_out - gl_out)
+    chord_b = np.linalg.norm(gl_in - gr_in)
+    excess = rm.rest_perimeter - piece - chord_a - chord_b
+    gdir = np.asarray(gravity, float)
+    gdir = gdir / (np.linalg.norm(gdir) or 1.0)
+
+    def bulge(a, b):
+        e = b - a
+        e = e / (np.linalg.norm(e) or 1.0)
+        v = gdir - e * (gdir @ e)
+        if np.linalg.norm(v) < 1e-6:
+            v = np.cross(e, [0.0, 0.0, 1.0])
+        return v / np.linalg.norm(v)
+
+    extra = max(excess, 0.0) / 2
+    sa = _strand(left[-1], right[0], chord_a + extra, bulge(left[-1], right[0]), k)
+    sb = _strand(right[-1], left[0], chord_b + extra, bulge(right[-1], left[0]), k)
+    return np.concatenate([left, sa, right, sb])
+
+
+def set_ring_shape(rm: RingModel, pos: np.ndarray) -> None:
+    import mujoco
+
+    d = rm.data
+    d.qpos[rm.vert_qadr.ravel()] = (pos - rm.vert_pos0).ravel()
+    d.qvel[:] = 0
+    mujoco.mj_forward(rm.model, d)
+
+
+def _perimeter(p: np.ndarray) -> float:
+    return float(np.sum(np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)))
+
+
+def winding_number(p: np.ndarray) -> int:
+    """Winding number of the closed polygon ``p`` (N, >=2) about the z axis (xy plane)."""
+    a = np.arctan2(p[:, 1], p[:, 0])
+    da = np.diff(np.concatenate([a, a[:1]]))
+    da = (da + np.pi) % (2 * np.pi) - np.pi
+    return int(round(float(np.sum(da)) / (2 * np.pi)))
+
+
+# --------------------------------------------------------------------------------------------
+# simulation
+# --------------------------------------------------------------------------------------------
+
+
+def _interp(t, tq, arr):
+    i = int(np.clip(np.searchsorted(t, tq, side="right") - 1, 0, len(t) - 1))
+    if i >= len(t) - 1:
+        return arr[-1]
+    w = (tq - t[i]) / (t[i + 1] - t[i])
+    return (1 - w) * arr[i] + w * arr[i + 1]
+
+
+def simulate(rm: RingModel, arr: dict, *, speed: float = 1.0, settle_s: float = 1.0,
+             gravity=(0.0, 0.0, -9.81)) -> dict:
+    """Drive the grippers along the plan (played ``speed`` x faster), release, settle.
+
+    Returns per-plan-sample records and the final state."""
+    import mujoco
+
+    m, d = rm.model, rm.data
+    t = np.asarray(arr["t"], float) - float(arr["t"][0])
+    pts = [np.asarray(arr[k], float) for k in ("gl_in", "gl_out", "gr_in", "gr_out")]
+    set_ring_shape(rm, initial_shape(rm, *(p[0] for p in pts), gravity))
+    d.mocap_pos[:] = _hold_targets(rm, *(p[0] for p in pts))
+    mujoco.mj_forward(m, d)
+    held = np.concatenate([rm.hold_left, rm.hold_right])
+    n_hold = len(rm.hold_left)
+    T_drive = float(t[-1]) / speed
+    rec = {"t_sim": [], "perimeter": [], "slip": [], "contacts": [], "phase": [], "pos": []}
+    sample_times = list(t / speed)
+    j = 0
+    flew = False
+    wall0 = time.perf_counter()
+
+    def n_contacts():
+        c = 0
+        for i in range(d.ncon):
+            if rm.cyl_geom in (d.contact.geom1[i], d.contact.geom2[i]):
+                c += 1
+        return c
+
+    def record(phase, slip):
+        p = d.flexvert_xpos.copy()
+        rec["t_sim"].append(float(d.time))
+        rec["perimeter"].append(_perimeter(p))
+        rec["slip"].append(slip)
+        rec["contacts"].append(n_contacts())
+        rec["phase"].append(phase)
+        rec["pos"].append(p)
+        return p
+
+    # drive
+    while j < len(sample_times):
+        tp = float(d.time) * speed
+        targ = _hold_targets(rm, *(_interp(t, tp, p) for p in pts))
+        d.mocap_pos[:] = targ
+        if d.time + 1e-12 >= sample_times[j]:
+            slip = np.linalg.norm(d.flexvert_xpos[held] - targ, axis=1)
+            p = record("hold", float(slip.max()))
+            j += 1
+            if not np.all(np.isfinite(p)) or np.abs(p).max() > 2.0:
+                flew = True
+                break
+            if j >= len(sample_times):
+                break
+        mujoco.mj_step(m, d)
+    t_release = float(d.time)
+    d.eq_active[:] = 0
+    n_settle = int(round(settle_s / rm.dt))
+    rec_every = max(1, int(round(0.01 / rm.dt)))
+    for i in range(n_settle if not flew else 0):
+        mujoco.mj_step(m, d)
+        if (i + 1) % rec_every == 0:
+            p = record("settle", None)
+            if not np.all(np.isfinite(p)) or np.abs(p).max() > 2.0:
+                flew = True
+                break
+    wall = time.perf_counter() - wall0
+    vel = d.qvel[rm.vert_dadr].reshape(-1, 3)
+    return {
+        **{k: np.asarray(v) if k != "slip" else v for k, v in rec.items()},
+        "final": d.flexvert_xpos.copy(),
+        "final_speed": float(np.linalg.norm(vel, axis=1).max()) if np.all(
+            np.isfinite(vel)) else float("inf"),
+        "t_release": t_release,
+        "T_drive": T_drive,
+        "flew": flew,
+        "wall_s": wall,
+        "sim_s": float(d.time),
+        "n_hold": n_hold,
+        "final_contacts": n_contacts(),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# validation
+# --------------------------------------------------------------------------------------------
+
+
+def _runs(mask: np.ndarray, t: np.ndarray) -> list:
+    out, i = [], 0
+    while i < len(mask):
+        if mask[i]:
+            j = i
+            while j + 1 < len(mask) and mask[j + 1]:
+                j += 1
+            out.append([float(t[i]), float(t[j])])
+            i = j + 1
+        else:
+            i += 1
+    return out
+
+
+def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, write=True,
+             settle_s: float = 1.0, n_elements: int | None = None, plot: bool = True,
+             _debug: dict | None = None) -> dict:
+    """Replay the plan in ``folder`` with an elastic ring in MuJoCo and measure it.
+
+    Args:
+        folder: a plan folder written by ``chompjax plan`` (trajectory.npz, report.json,
+            scenario.toml).
+        ring: ``None`` (the plan's ring), a preset name of ``chompjax.ring_energy.RINGS``, a
+            :class:`~chompjax.ring_energy.Ring`, or a TOML file with a ``[ring]`` table.
+        realtime_factor: the plan is played this many times faster than planned (default 1,
+            or whatever fits ``max_sim_seconds``).
+        max_sim_seconds: cap on the simulated drive + settle time; the plan is sped up to fit.
+        write: write ``validation.json`` and ``validation.png`` into the folder (with a ring
+            other than the plan's: ``validation-<ring>.json`` / ``.png``).
+        settle_s: simulated seconds after the release.
+
+    Returns:
+        the ``validation.json`` dictionary.
+
+    Raises:
+        FileNotFoundError: no plan in ``folder`` / ring file missing.
+        ValueError: not a plan, or a ring with non-positive size, modulus or density.
+    """
+    import jax.numpy as jnp
+
+    from chompjax.report import atomic_write, load_plan
+    from chompjax.scenario import load_scenario
+
+    folder = os.fspath(folder)
+    arr, rep = load_plan(folder)
+    need = ("gl_in", "gl_out", "gr_in", "gr_out", "cylinder_frame", "cylinder_radius",
+            "cylinder_height", "step", "x_d")
+    missing = [k for k in need if k not in arr]
+    if missing:
+        raise ValueError(f"{folder!r}: trajectory.npz lacks {missing}")
+    sc_path = os.path.join(folder, "scenario.toml")
+    if not os.path.isfile(sc_path):
+        raise FileNotFoundError(f"{folder!r} is not a complete plan: scenario.toml is missing")
+    sc = load_scenario(sc_path)
+    plan_ring = sc.ring
+    rg = resolve_ring(ring, plan_ring)
+    replay = ring is not None and rg.name != plan_ring.name
+    R = float(arr["cylinder_radius"])
+    h = float(arr["cylinder_height"])
+    if not (R > 0 and h > 0):
+        raise ValueError(f"{folder!r}: cylinder radius/height must be positive ({R}, {h})")
+    F = np.asarray(arr["cylinder_frame"], float)
+    gravity = F.T @ np.array([0.0, 0.0, -9.81])  # world -z in the cylinder frame
+
+    t = np.asarray(arr["t"], float)
+    T_plan = float(t[-1] - t[0])
+    speed = 1.0 if realtime_factor is None else float(realtime_factor)
+    if not speed > 0:
+        raise ValueError(f"realtime_factor must be positive, got {realtime_factor!r}")
+    if max_sim_seconds is not None:
+        if not max_sim_seconds > 0:
+            raise ValueError(f"max_sim_seconds must be positive, got {max_sim_seconds!r}")
+        settle_s = min(settle_s, 0.4 * float(max_sim_seconds))
+        budget = float(max_sim_seconds) - settle_s
+        if T_plan / speed > budget:
+            speed = T_plan / budget
+
+    rm = build_model(rg, R, h, gravity, n_elements=n_elements)
+    sim = simulate(rm, arr, speed=speed, settle_s=settle_s, gravity=gravity)
+    if _debug is not None:
+        _debug.update(sim=sim, rm=rm)
+
+    # predicted deformation for this ring (eq. 9); planner's own x_d for its ring
+    pts = [jnp.asarray(arr[k]) for k in ("gl_in", "gl_out", "gr_in", "gr_out")]
+    x_pred = np.asarray(re.ring_deformation(*pts, rg, R, h), float)
+    hold = sim["phase"] == "hold"
+    n_rec = int(hold.sum())
+    per = sim["perimeter"]
+    L0c = rm.rest_perimeter
+    stretch = per - L0c  # simulated elongation of the centre line [m]
+    strain = per / L0c - 1
+    steps = np.asarray(arr["step"])[:n_rec]
+    xs = x_pred[:n_rec]
+    # a slack ring (x_d < 0) is not compressed: the physical prediction is max(x_d, 0)
+    err = stretch[:n_rec] - np.maximum(xs, 0.0)
+    taut = (strain[:n_rec] > TAUT_STRAIN) | (xs > TAUT_STRAIN * L0c)
+    tol = STRETCH_TOL_ABS + STRETCH_TOL_REL * np.abs(xs)
+    bad = taut & (np.abs(err) > tol)
+    t_plan = t[:n_rec]
+
+    per_step = []
+    for s in np.unique(np.asarray(arr["step"])):
+        mk = steps == s
+        if not mk.any():
+            continue
+        tk = taut[mk]
+        per_step.append({
+            "step": int(s),
+            "max_strain": float(strain[:n_rec][mk].max()),
+            "max_stretch_m": float(stretch[:n_rec][mk].max()),
+            "max_x_d_pred_m": float(xs[mk].max()),
+            "taut_samples": int(tk.sum()),
+            "max_abs_error_taut_m": float(np.abs(err[mk][tk]).max()) if tk.any() else None,
+            "mean_error_taut_m": float(err[mk][tk].mean()) if tk.any() else None,
+            "samples_over_tolerance": int(bad[mk].sum()),
+            "max_slip_m": float(max(np.asarray(sim["slip"][:n_rec], float)[mk])),
+            "max_contacts": int(np.asarray(sim["contacts"][:n_rec])[mk].max()),
+        })
+
+    final = sim["final"]
+    finite = bool(np.all(np.isfinite(final)))
+    wind = winding_number(final) if finite else 0
+    z = final[:, 2] if finite else np.array([np.inf])
+    below_top = bool(np.all(z < 0))
+    above_bottom = bool(np.all(z > -h))
+    inserted = finite and not sim["flew"] and abs(wind) == 1 and below_top and above_bottom
+    slip = np.asarray(sim["slip"][:n_rec], float)
+    slip_limit = max(float(rg.g_w), 0.01)
+    out = {
+        "plan": os.path.abspath(folder),
+        "scenario": sc.name,
+        "planner_inserted": bool(rep.get("inserted", False)),
+        "inserted_physics": bool(inserted),
+        "criteria": {
+            "winding_number": wind,
+            "all_below_top": below_top,
+            "all_above_bottom": above_bottom,
+            "flew_off": bool(sim["flew"]),
+            "final_z_range_m": [float(np.min(z)), float(np.max(z))],
+            "final_max_vertex_speed_m_s": sim["final_speed"],
+            "final_perimeter_m": float(per[-1]),
+            "final_strain": float(strain[-1]),
+        },
+        "ring": {
+            "name": rg.name, "replay_of_plan_ring": plan_ring.name if replay else None,
+            "d_ring_m": float(rg.d_ring), "thickness_m": float(rg.thickness),
+            "youngs_modulus_pa": float(rg.youngs_modulus), "density_kg_m3": float(rg.density),
+            "g_w_m": float(rg.g_w), "stiffness_n_per_m": float(re.ring_stiffness(rg)),
+            "rest_length_planner_m": float(re.rest_length(rg)),
+            "rest_perimeter_centre_line_m": L0c,
+        },
+        "max_strain": float(strain.max()),
+        "max_strain_while_held": float(strain[:n_rec].max()),
+        "per_step": per_step,
+        "stretch_model": {
+            "simulated_stretch": "centre-line perimeter - pi (d_ring + t)",
+            "predicted": "x_d of eq. 9 (ring_deformation) for this ring, rest pi d_ring",
+            "tolerance": f"|sim - max(x_d, 0)| <= {STRETCH_TOL_ABS} m + {STRETCH_TOL_REL} "
+                         f"|x_d| while taut (simulated or predicted strain > {TAUT_STRAIN})",
+            "taut_samples": int(taut.sum()),
+            "max_abs_error_taut_m": float(np.abs(err[taut]).max()) if taut.any() else None,
+            "mean_error_taut_m": float(err[taut].mean()) if taut.any() else None,
+            "within_tolerance": bool(not bad.any()),
+            "exceeded_at_plan_s": _runs(bad, t_plan),
+            "exceeded_max_m": float(np.abs(err[bad]).max()) if bad.any() else None,
+        },
+        "contact": {
+            "max_contacts_while_held": int(np.asarray(sim["contacts"][:n_rec]).max()),
+            "contacts_final": int(sim["final_contacts"]),
+            "in_contact_final": bool(sim["final_contacts"] > 0),
+        },
+        "grip": {
+            "held_vertices_per_gripper": sim["n_hold"],
+            "max_slip_m": float(slip.max()) if len(slip) else None,
+            "slip_limit_m": slip_limit,
+            "slipped": bool(len(slip) and slip.max() > slip_limit),
+        },
+        "simulation": {
+            "engine": "MuJoCo C engine " + _mj_version(),
+            "timestep_s": rm.dt, "integrator": "implicitfast", "solver": "Newton",
+            "n_elements": rm.n_vert, "edge_stiffness_n_per_m": rm.edge_stiffness,
+            "vertex_mass_kg": rm.vertex_mass,
+            "bending": "second-neighbour compression-only tendons, k_b = 16 EI / (s^3 "
+                       f"theta*^2), theta* = {BEND_MATCH_RAD} rad" if rm.bend_stiffness else None,
+            "bend_stiffness_n_per_m": rm.bend_stiffness, "mass_scale": MASS_SCALE,
+            "gravity_scale": 1 / MASS_SCALE, "friction": FRICTION,
+            "contact_solref_timeconst_s": 2 * rm.dt, "contact_solimp": [0.95, 0.99, 0.001],
+            "grip_solimp": [0.99, 0.9999, 0.001], "margin_m": 2e-4,
+            "base_plane_at_z_m": -h,
+            "realtime_factor": speed, "plan_duration_s": T_plan,
+            "drive_sim_s": sim["t_release"], "settle_sim_s": sim["sim_s"] - sim["t_release"],
+            "sim_s": sim["sim_s"], "wall_s": sim["wall_s"],
+            "sim_s_per_wall_s": sim["sim_s"] / max(sim["wall_s"], 1e-9),
+        },
+        "series": {
+            "t_plan_s": [float(v) for v in t_plan],
+            "step": [int(v) for v in steps],
+            "perimeter_m": [float(v) for v in per[:n_rec]],
+            "stretch_sim_m": [float(v) for v in stretch[:n_rec]],
+            "x_d_pred_m": [float(v) for v in xs],
+            "x_d_plan_m": [float(v) for v in np.asarray(arr["x_d"], float)[:n_rec]],
+            "slip_m": [float(v) for v in slip],
+            "settle_t_sim_s": [float(v) for v in sim["t_sim"][~hold]],
+            "settle_perimeter_m": [float(v) for v in per[~hold]],
+        },
+    }
+    if write:
+        suffix = "" if not replay else "-" + "".join(
+            c if c.isalnum() or c in "-_" else "_" for c in rg.name)
+        atomic_write(os.path.join(folder, f"validation{suffix}.json"),
+                     json.dumps(out, indent=1).encode())
+        if plot:
+            atomic_write(os.path.join(folder, f"validation{suffix}.png"), _plot(out))
+    return out
+
+
+def _mj_version() -> str:
+    import mujoco
+
+    return mujoco.__version__
+
+
+def _plot(v: dict) -> bytes:
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = v["series"]
+    tp = np.asarray(s["t_plan_s"])
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    ax.plot(tp, 1e3 * np.asarray(s["x_d_pred_m"]), label="predicted x_d (eq. 9)")
+    ax.plot(tp, 1e3 * np.asarray(s["stretch_sim_m"]), label="simulated stretch (MuJoCo)")
+    ax.axhline(0, color="k", lw=0.5)
+    steps = np.asarray(s["step"])
+    for i in np.nonzero(np.diff(steps))[0]:
+        ax.axvline(tp[i + 1], color="0.8", lw=0.5)
+    ax.set_xlabel("plan time [s]")
+    ax.set_ylabel("deformation [mm]")
+    ax.set_title(f"{v['scenario']}, ring {v['ring']['name']}: inserted in physics = "
+                 f"{v['inserted_physics']}, max strain {100 * v['max_strain']:.1f} %")
+    ax.legend()
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def summary(v: dict) -> str:
+    sm, st = v["stretch_model"], v["simulation"]
+    c = v["criteria"]
+    lines = [
+        f"physics validation of {v['plan']} ({v['scenario']}), ring {v['ring']['name']} "
+        f"(k = {v['ring']['stiffness_n_per_m']:.1f} N/m)",
+        f"  inserted in physics: {v['inserted_physics']} (planner: {v['planner_inserted']}); "
+        f"winding {c['winding_number']}, below top {c['all_below_top']}, above bottom "
+        f"{c['all_above_bottom']}, flew off {c['flew_off']}",
+        f"  max strain {100 * v['max_strain']:.1f} %; per step: " + ", ".join(
+            f"{p['step']}: {100 * p['max_strain']:.1f} %" for p in v["per_step"]),
+        f"  stretch vs x_d while taut ({sm['taut_samples']} samples): max |error| "
+        + (f"{1e3 * sm['max_abs_error_taut_m']:.1f} mm" if sm["max_abs_error_taut_m"]
+           is not None else "n/a")
+        + f"; within tolerance ({sm['tolerance']}): {sm['within_tolerance']}"
+        + ("" if sm["within_tolerance"] else
+           f", exceeded at plan t = {sm['exceeded_at_plan_s']} s by up to "
+           f"{1e3 * sm['exceeded_max_m']:.1f} mm"),
+        f"  ring-cylinder contacts at the end: {v['contact']['contacts_final']}; max grip slip "
+        f"{1e3 * (v['grip']['max_slip_m'] or 0):.2f} mm (slipped: {v['grip']['slipped']})",
+        f"  dt {st['timestep_s']} s, {st['integrator']}, {st['solver']}, {st['n_elements']} "
+        f"elements, plan x{st['realtime_factor']:.2f} speed; {st['sim_s']:.2f} sim s in "
+        f"{st['wall_s']:.1f} wall s ({st['sim_s_per_wall_s']:.2f} sim s / wall s)",
+    ]
+    return "\n".join(lines)
+
+
+def main_validate(folder, ring=None) -> int:
+    """CLI entry: validate and print a summary; 0 if inserted in physics, 1 if not, 2 on bad
+    input."""
+    import sys
+
+    try:
+        v = validate(folder, ring)
+    except (FileNotFoundError, ValueError) as err:
+        print(f"chompjax validate: error: {err}", file=sys.stderr)
+        return 2
+    print(summary(v))
+    return 0 if v["inserted_physics"] else 1

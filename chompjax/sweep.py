@@ -1,0 +1,456 @@
+"""Weight sweeps as one batched solve (sec. 6.2, Tables 1-3, Figs. 7-10).
+
+A sweep member is one (w_e, w_s, w_c, cost form, run); runs differ by a seeded
+perturbation of the start grasp points (``SweepGrid.perturbation`` [m], normal, per
+coordinate). The assembly loop advances every member by its own key poses; at each
+step the key poses of all members are searched in ONE batched IK call and their
+trajectories are planned in ONE ``jax.vmap``-ed :func:`~chompjax.functional.solve_step`
+call (problems and weights batched together), sharded over all JAX devices when there
+are several. A member stops when it is inserted or when its step has no feasible key
+pose or no collision-free trajectory (it is then reported not inserted); finished
+members stay in the batch (fixed shapes, no recompile) with their results ignored.
+In a sweep the key-pose search takes the first feasible candidate (no retry with the
+next one) and the MuJoCo re-check of ``chompjax plan`` is not run: the collision flag
+is the solver's (sphere model at the waypoints).
+
+Cost forms are a static switch, so each chunk holds members of one form.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import itertools
+import os
+import resource
+import sys
+import time
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from chompjax import collision_sdf as sdf
+from chompjax.functional import solve_step
+from chompjax.kinematics import grasp_frame, sphere_centres
+from chompjax.scenario import Scenario
+from chompjax.task import (
+    ARMS,
+    Planner,
+    initial_D,
+    key_pose_candidates,
+    key_pose_fallback,
+)
+
+PAPER_W_E = (0.0005, 0.001, 0.002)
+PAPER_W_S = (5e-6, 1e-5, 2e-5)
+PAPER_W_C = (0.5, 1.0, 2.0)
+CSV_FIELDS = ("w_e", "w_s", "w_c", "cost_form", "run", "collision_cost", "energy_cost",
+              "smoothness_cost", "inserted", "steps", "collision_free", "path_left_m",
+              "path_right_m", "max_deformation_m", "time_s")
+
+
+@dataclass(frozen=True)
+class SweepGrid:
+    """The sweep: every combination of the lists, ``runs`` times each."""
+
+    w_e: tuple = (0.0,) + PAPER_W_E
+    w_s: tuple = PAPER_W_S
+    w_c: tuple = PAPER_W_C
+    cost_forms: tuple = ("proposed", "original")
+    runs: int = 3
+    seed: int = 0
+    perturbation: float = 0.002
+
+    def __post_init__(self):
+        for name in ("w_e", "w_s", "w_c"):
+            vals = getattr(self, name)
+            if not vals or any((not np.isfinite(v)) or v < 0 for v in vals):
+                raise ValueError(f"sweep {name} must be a non-empty list of finite values >= 0, "
+                                 f"got {vals!r}")
+        for f in self.cost_forms:
+            if f not in sdf.COST_FORMS:
+                raise ValueError(f"cost form {f!r} is not one of {sdf.COST_FORMS}")
+        if self.runs < 1:
+            raise ValueError(f"runs must be >= 1, got {self.runs}")
+
+    def members(self) -> list:
+        out = []
+        for form, we, ws, wc, run in itertools.product(self.cost_forms, self.w_e, self.w_s,
+                                                       self.w_c, range(self.runs)):
+            out.append({"w_e": we, "w_s": ws, "w_c": wc, "cost_form": form, "run": run})
+        return out
+
+
+def member_key(m: dict) -> tuple:
+    return (float(m["w_e"]), float(m["w_s"]), float(m["w_c"]), str(m["cost_form"]),
+            int(m["run"]))
+
+
+def _stack(trees: list):
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *trees)
+
+
+def _shard(tree):
+    """Shard the leading (batch) axis over all devices when there are several."""
+    devs = jax.devices()
+    if len(devs) == 1:
+        return tree
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    mesh = Mesh(np.array(devs), ("batch",))
+    spec = NamedSharding(mesh, PartitionSpec("batch"))
+    return jax.tree_util.tree_map(lambda x: jax.device_put(x, spec), tree)
+
+
+_batched_solve = jax.jit(jax.vmap(solve_step))
+
+
+def _progress(i: int, total: int, label: str, t0: float):
+    width = 30
+    done = int(width * i / max(total, 1))
+    sys.stderr.write(f"\r[{'#' * done}{'.' * (width - done)}] {i}/{total} {label} "
+                     f"{time.perf_counter() - t0:6.1f}s")
+    sys.stderr.flush()
+    if i == total:
+        sys.stderr.write("\n")
+
+
+def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
+              show_progress: bool = True, keep_paths: bool = False) -> tuple[list, dict]:
+    """Run the assembly for a chunk of members (one cost form) in batched solves.
+
+    Returns one result row per member and, if ``keep_paths``, each member's grasp-point
+    paths per step (cylinder frame) for plots.
+    """
+    sc = planner.sc
+    form = members[0]["cost_form"]
+    assert all(m["cost_form"] == form for m in members)
+    B = len(members)
+    pad = (-B) % jax.device_count()
+    members_p = members + [members[-1]] * pad
+    Bp = len(members_p)
+    task = sc.task
+    # starts: run 0 unperturbed, run r > 0 perturbed by a normal offset seeded by r (the
+    # same for every weight combination, so weights are compared on equal starts)
+    q = {arm: np.zeros((Bp, 7)) for arm in ARMS}
+    for arm, p0 in (("left", sc.start_left), ("right", sc.start_right)):
+        offs = np.array([np.random.default_rng(1000 * m["run"] + (arm == "right")).normal(
+            0, perturbation, 3) for m in members_p])
+        offs[[m["run"] == 0 for m in members_p]] = 0.0
+        qs, ok = planner.solve_ik(arm, np.asarray(p0) + offs, planner.robot.home(arm))
+        if not ok.all():
+            raise ValueError(f"perturbed start of the {arm} arm out of reach")
+        q[arm] = np.array(qs)
+    params = [dataclasses.replace(sc.planner, w_c=m["w_c"], w_s=m["w_s"], w_e=m["w_e"],
+                                  cost_form=form) for m in members_p]
+    params_b = _shard(_stack(params))
+    active = np.ones(Bp, bool)
+    inserted = np.zeros(Bp, bool)
+    free_all = np.ones(Bp, bool)
+    steps = np.zeros(Bp, int)
+    sums = {k: np.zeros(Bp) for k in ("collision_cost", "energy_cost", "smoothness_cost")}
+    max_xd = np.full(Bp, -np.inf)
+    path = {arm: np.zeros(Bp) for arm in ARMS}
+    paths: dict = {}
+    t0 = time.perf_counter()
+    for i in range(1, task.max_steps + 1):
+        if not active.any():
+            break
+        arm, other = ARMS[(i - 1) % 2], ARMS[i % 2]
+        goals, found = _batched_key_poses(planner, arm, q, active)
+        problems = [planner.problem(arm, q[arm][b], goals[b] if found[b] else q[arm][b],
+                                    q[other][b]) for b in range(Bp)]
+        res = _batched_solve(_shard(_stack(problems)), params_b)
+        res = jax.device_get(res)
+        ok = found & np.asarray(res.collision_free) & active
+        traj = np.asarray(res.trajectory)
+        for b in np.flatnonzero(ok):
+            q[arm][b] = traj[b, -1]
+        # grasp-point paths of the moving arm (world, for path lengths)
+        p, _ = grasp_frame(planner.robot.chain(arm), jnp.asarray(traj))
+        p = np.asarray(p)
+        seg = np.linalg.norm(np.diff(p, axis=1), axis=-1).sum(axis=1)
+        path[arm] += np.where(ok, seg, 0.0)
+        if keep_paths:
+            paths[i] = (arm, planner.cyl.to_cyl(p), ok.copy())
+        for k, f in (("collision_cost", "obstacle_cost"), ("energy_cost", "energy_cost"),
+                     ("smoothness_cost", "smoothness_cost")):
+            sums[k] += np.where(ok, np.asarray(getattr(res, f)), 0.0)
+        max_xd = np.where(ok, np.maximum(max_xd, np.asarray(res.max_deformation)), max_xd)
+        steps += ok
+        free_all &= ~(active & ~ok)
+        now_in = np.array([ok[b] and planner.inserted({"left": q["left"][b],
+                                                       "right": q["right"][b]})
+                           for b in range(Bp)])
+        inserted |= now_in
+        active &= ok & ~now_in
+        if show_progress:
+            _progress(i, task.max_steps, f"step {i} ({arm}), {int(active.sum())} active", t0)
+    if show_progress and active.any():
+        _progress(task.max_steps, task.max_steps, "done", t0)
+    elapsed = (time.perf_counter() - t0) / B
+    rows = []
+    for b, m in enumerate(members):
+        rows.append({**m, "collision_cost": sums["collision_cost"][b],
+                     "energy_cost": sums["energy_cost"][b],
+                     "smoothness_cost": sums["smoothness_cost"][b],
+                     "inserted": bool(inserted[b]), "steps": int(steps[b]),
+                     "collision_free": bool(free_all[b]), "path_left_m": path["left"][b],
+                     "path_right_m": path["right"][b], "max_deformation_m": max_xd[b],
+                     "time_s": elapsed})
+    return rows, paths
+
+
+def _batched_key_poses(planner: Planner, arm: str, q: dict, active: np.ndarray):
+    """Algorithm 1 for every batch member at once (one IK call for all candidates)."""
+    other = "right" if arm == "left" else "left"
+    task = planner.sc.task
+    Bp = len(active)
+    cands, n_c = [], None
+    p_moves = np.array([planner.cyl.to_cyl(v) for v in
+                        np.asarray(grasp_frame(planner.robot.chain(arm),
+                                               jnp.asarray(q[arm]))[0])])
+    p_others = np.array([planner.cyl.to_cyl(v) for v in
+                         np.asarray(grasp_frame(planner.robot.chain(other),
+                                                jnp.asarray(q[other]))[0])])
+    D0s = []
+    for b in range(Bp):
+        pL, pR = (p_moves[b], p_others[b]) if arm == "left" else (p_others[b], p_moves[b])
+        D0s.append(initial_D(pL, pR, planner.d_ring, task))
+    # the same number of candidates for every member: search from the smallest D0
+    D0 = min(D0s)
+    for b in range(Bp):
+        pts, Ds, _ = key_pose_candidates(p_moves[b], p_others[b], planner.d_ring, task, D0)
+        pts = np.vstack([pts, key_pose_fallback(p_moves[b], task)])
+        valid = np.append(Ds >= D0s[b] - 1e-12, True)
+        cands.append((pts, valid))
+        n_c = len(pts)
+    pts = np.stack([c[0] for c in cands])                        # (B, K, 3)
+    valid = np.stack([c[1] for c in cands])
+    seeds = np.repeat(q[arm][:, None, :], n_c, axis=1)
+    p_world = planner.cyl.to_world(pts.reshape(-1, 3)).reshape(pts.shape)
+    sol = planner.robot.ik(arm, p_world, planner.rot_world, q_seed=seeds, n_seeds=8)
+    qs = np.asarray(sol.q)
+    ok = np.asarray(sol.success) & valid
+    c = sphere_centres(planner.robot.chain(arm), jnp.asarray(qs))
+    clear = np.asarray(sdf.sphere_distance(planner.scene, c,
+                                           planner.robot.chain(arm).sphere_radii).min(-1))
+    ok &= clear >= task.clearance
+    ok &= np.linalg.norm(pts - p_others[:, None], axis=-1) >= task.min_gripper_distance
+    side = 1.0 if arm == "left" else -1.0
+    ok &= side * pts[..., 1] > 0.0
+    ahead = pts[..., 0] - p_moves[:, None, 0] >= task.dX
+    ahead[:, -1] = True
+    ok &= ahead
+    found = ok.any(axis=1) & active
+    first = np.argmax(ok, axis=1)
+    goals = qs[np.arange(Bp), first]
+    return goals, found
+
+
+def read_done(csv_path: str) -> set:
+    """Keys of the members already in a sweep CSV (for ``--resume``)."""
+    if not os.path.isfile(csv_path):
+        return set()
+    done = set()
+    with open(csv_path, newline="") as f:
+        for row in csv.DictReader(f):
+            try:
+                done.add(member_key(row))
+            except (KeyError, ValueError, TypeError):
+                continue                      # a torn last line from an interruption
+    return done
+
+
+def append_rows(csv_path: str, rows: list) -> None:
+    """Append finished rows at once (one write, flushed and synced)."""
+    new = not os.path.isfile(csv_path) or os.path.getsize(csv_path) == 0
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_FIELDS, extrasaction="ignore")
+    if new:
+        w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in r.items()})
+    lines = buf.getvalue()
+    with open(csv_path, "a", newline="") as f:
+        f.write(lines)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def run_sweep(sc: Scenario, grid: SweepGrid, out_dir: str, *, chunk_size: int = 0,
+              resume: bool = False, show_progress: bool = True,
+              plot_paths: bool = True) -> dict:
+    """Run a sweep, appending each finished chunk to ``out_dir/sweep.csv``.
+
+    Args:
+      chunk_size: members per batched solve (0: all members of one cost form).
+      resume: skip members already in sweep.csv.
+
+    Returns:
+      a summary with the number of members run, seconds, peak RSS [MiB].
+    """
+    os.makedirs(out_dir, exist_ok=True)
+    csv_path = os.path.join(out_dir, "sweep.csv")
+    if not resume and os.path.exists(csv_path):
+        os.remove(csv_path)
+    done = read_done(csv_path) if resume else set()
+    planner = Planner(sc)
+    todo = [m for m in grid.members() if member_key(m) not in done]
+    t0 = time.perf_counter()
+    all_paths = {}
+    n_run = 0
+    for form in grid.cost_forms:
+        ms = [m for m in todo if m["cost_form"] == form]
+        size = chunk_size or len(ms) or 1
+        for k in range(0, len(ms), size):
+            chunk = ms[k:k + size]
+            if show_progress:
+                sys.stderr.write(f"chunk {form} {k // size + 1}: {len(chunk)} members\n")
+            rows, paths = run_chunk(planner, chunk, grid.perturbation, show_progress,
+                                    keep_paths=plot_paths)
+            append_rows(csv_path, rows)
+            n_run += len(chunk)
+            if plot_paths:
+                for b, m in enumerate(chunk):
+                    all_paths[member_key(m)] = {i: (a, p[b], o[b]) for i, (a, p, o)
+                                                in paths.items()}
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return {"members_run": n_run, "seconds": time.perf_counter() - t0, "peak_rss_mib": rss,
+            "csv": csv_path, "paths": all_paths, "devices": jax.device_count()}
+
+
+def read_rows(csv_path: str) -> list:
+    with open(csv_path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    out = []
+    for r in rows:
+        try:
+            out.append({k: (r[k] if k == "cost_form" else
+                            (r[k] == "True") if k in ("inserted", "collision_free")
+                            else float(r[k])) for k in CSV_FIELDS})
+        except (KeyError, ValueError):
+            continue
+    return out
+
+
+def _mean(rows, key, **match):
+    vals = [r[key] for r in rows if all(np.isclose(r[k], v) if isinstance(v, float)
+                                        else r[k] == v for k, v in match.items())]
+    return float(np.mean(vals)) if vals else float("nan"), len(vals)
+
+
+def findings(rows: list) -> list:
+    """The paper's claims (sec. 6.2), checked on our sweep: (claim, holds, detail)."""
+    out = []
+    prop = [r for r in rows if r["cost_form"] == "proposed"]
+    base = [r for r in prop if r["w_e"] == 0.0]
+    withe = [r for r in prop if r["w_e"] > 0.0]
+    if base and withe:
+        e0, e1 = np.mean([r["energy_cost"] for r in base]), np.mean([r["energy_cost"]
+                                                                     for r in withe])
+        p0 = np.mean([r["path_left_m"] + r["path_right_m"] for r in base])
+        p1 = np.mean([r["path_left_m"] + r["path_right_m"] for r in withe])
+        out.append(("w_e > 0 lowers the energy cost vs w_e = 0", bool(e1 < e0),
+                    f"mean energy cost {e1:.4g} (w_e > 0) vs {e0:.4g} (w_e = 0)"))
+        out.append(("w_e > 0 shortens the gripper paths vs w_e = 0", bool(p1 < p0),
+                    f"mean path (both grippers) {p1:.4f} m vs {p0:.4f} m"))
+    orig = [r for r in rows if r["cost_form"] == "original"]
+    if prop and orig:
+        pp = np.mean([r["path_left_m"] + r["path_right_m"] for r in prop])
+        po = np.mean([r["path_left_m"] + r["path_right_m"] for r in orig])
+        fp = np.mean([r["collision_free"] and r["inserted"] for r in prop])
+        fo = np.mean([r["collision_free"] and r["inserted"] for r in orig])
+        out.append(("eq. 17 gives shorter gripper paths than eq. 16", bool(pp < po),
+                    f"mean path {pp:.4f} m (eq. 17) vs {po:.4f} m (eq. 16); inserted and "
+                    f"collision-free: {fp:.0%} (eq. 17) vs {fo:.0%} (eq. 16)"))
+    if withe:
+        cc = np.array([r["collision_cost"] for r in withe])
+        spread = float(np.std(cc) / (np.mean(cc) + 1e-30))
+        out.append(("w_c and w_s change the collision cost little", bool(spread < 0.5),
+                    f"coefficient of variation of the collision cost over w_c, w_s, w_e > 0 "
+                    f"and runs: {spread:.2f}"))
+    return out
+
+
+def tables_markdown(rows: list, paper_csv: str | None = None) -> str:
+    """Tables 1-3 in the paper's layout, ours (eq. 17, mean over runs) beside the paper's."""
+    paper = {}
+    if paper_csv and os.path.isfile(paper_csv):
+        with open(paper_csv) as f:
+            for r in csv.DictReader(line for line in f if not line.startswith("#")):
+                paper[(float(r["w_e"]), float(r["w_s"]), float(r["w_c"]))] = (
+                    float(r["collision_cost"]), float(r["energy_cost"]))
+    prop = [r for r in rows if r["cost_form"] == "proposed"]
+    lines = ["# Weight sweep: Tables 1-3", "",
+             "Ours: summed collision cost (eq. 15, F_obs) and energy cost (eq. 5, F_energy) "
+             "over all assembly steps, mean over runs, proposed cost (eq. 17). Our units "
+             "are SI (see chompjax/functional.py); the paper's are not stated, so compare "
+             "trends, not values.", ""]
+    for t, we in enumerate(sorted({r["w_e"] for r in prop if r["w_e"] > 0}), start=1):
+        lines += [f"## Table {t}: w_e = {we:g}", "",
+                  "| w_s | w_c | collision cost (ours) | energy cost (ours) | inserted | "
+                  "collision cost (paper) | energy cost (paper) |", "|---|---|---|---|---|---|---|"]
+        for ws in sorted({r["w_s"] for r in prop}):
+            for wc in sorted({r["w_c"] for r in prop}):
+                c, n = _mean(prop, "collision_cost", w_e=we, w_s=ws, w_c=wc)
+                e, _ = _mean(prop, "energy_cost", w_e=we, w_s=ws, w_c=wc)
+                ins, _ = _mean(prop, "inserted", w_e=we, w_s=ws, w_c=wc)
+                pc, pe = paper.get((we, ws, wc), (float("nan"), float("nan")))
+                lines.append(f"| {ws:g} | {wc:g} | {c:.4g} | {e:.4g} | {ins:.0%} of {n} | "
+                             f"{pc:.4g} | {pe:.4g} |")
+        lines.append("")
+    lines += ["## Findings checked", "", "| claim (paper, sec. 6.2) | holds here | measured |",
+              "|---|---|---|"]
+    for claim, ok, detail in findings(rows):
+        lines.append(f"| {claim} | {'yes' if ok else 'NO'} | {detail} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def plot_paths(summary_paths: dict, out_dir: str, radius: float) -> list:
+    """Figs. 7-10 style plots: the moving gripper's path at steps 3 and 4."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from chompjax.report import _png, atomic_write
+
+    written = []
+    for step, fig_name, pick in (
+        (3, "fig7_step3_eq16_vs_eq17.png", lambda k: k[0] == 0.0 and k[4] == 0),
+        (3, "fig8_step3_collision_weights.png",
+         lambda k: k[0] == 0.0 and k[3] == "proposed" and k[4] == 0),
+        (3, "fig9_step3_energy_weight.png", lambda k: k[3] == "proposed" and k[4] == 0),
+        (4, "fig10_step4_energy_weight.png", lambda k: k[3] == "proposed" and k[4] == 0),
+    ):
+        fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+        n = 0
+        for key, steps in sorted(summary_paths.items()):
+            if step not in steps or not pick(key):
+                continue
+            arm, p, ok = steps[step]
+            if not ok:
+                continue
+            lab = f"w_e={key[0]:g} w_s={key[1]:g} w_c={key[2]:g} {key[3]}"
+            ls = "--" if key[3] == "original" else "-"
+            ax[0].plot(p[:, 0], p[:, 1], ls, label=lab, lw=1)
+            ax[1].plot(p[:, 1], p[:, 2], ls, lw=1)
+            n += 1
+            if n >= 12:
+                break
+        if n == 0:
+            plt.close(fig)
+            continue
+        ax[0].add_patch(plt.Circle((0, 0), radius, color="0.85"))
+        ax[0].set(aspect="equal", xlabel="x [m]", ylabel="y [m]", title=f"step {step}: top")
+        ax[1].set(xlabel="y [m]", ylabel="z [m]", title=f"step {step}: front")
+        ax[0].legend(fontsize=6)
+        atomic_write(os.path.join(out_dir, fig_name), _png(fig))
+        plt.close(fig)
+        written.append(fig_name)
+    return written

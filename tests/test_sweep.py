@@ -1,0 +1,127 @@
+"""Weight sweeps: batched solves, CSV/resume, findings, several devices."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from chompjax import sweep
+from chompjax.scenario import load_scenario, with_planner
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = ["--n", "40", "--max-iters", "60", "--max-steps", "2", "--no-plots"]
+
+
+def _run(args, env=None, **kw):
+    e = dict(os.environ)
+    e.update(env or {})
+    return subprocess.run([sys.executable, "-m", "chompjax.cli", "sweep", *args],
+                          capture_output=True, text=True, cwd=REPO, env=e, timeout=900, **kw)
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_grid_members_and_validation():
+    g = sweep.SweepGrid()
+    assert len(g.members()) == 4 * 3 * 3 * 2 * 3        # w_e (with 0) x w_s x w_c x forms x runs
+    with pytest.raises(ValueError, match="w_c"):
+        sweep.SweepGrid(w_c=(-1.0,))
+    with pytest.raises(ValueError, match="cost form 'fancy'"):
+        sweep.SweepGrid(cost_forms=("fancy",))
+
+
+@pytest.fixture(scope="module")
+def reduced_sweep(tmp_path_factory):
+    """w_e in {0, 0.002} x both cost forms, 1 run, CI-sized, the whole assembly."""
+    sc = with_planner(load_scenario("pr2-paper"), n=100, max_iters=150)
+    grid = sweep.SweepGrid(w_e=(0.0, 0.002), w_s=(1e-5,), w_c=(1.0,), runs=1)
+    out = str(tmp_path_factory.mktemp("sweep"))
+    summ = sweep.run_sweep(sc, grid, out, show_progress=False)
+    return out, summ, sweep.read_rows(summ["csv"])
+
+
+def test_reduced_sweep_rows_and_findings(reduced_sweep):
+    out, summ, rows = reduced_sweep
+    assert len(rows) == 4 and summ["members_run"] == 4
+    for r in rows:
+        assert np.isfinite(r["energy_cost"]) and np.isfinite(r["collision_cost"])
+        assert r["path_left_m"] > 0 and r["path_right_m"] > 0
+    prop = {r["w_e"]: r for r in rows if r["cost_form"] == "proposed"}
+    assert prop[0.0]["inserted"] and prop[0.002]["inserted"]
+    # the paper's finding: the energy term lowers the energy cost
+    assert prop[0.002]["energy_cost"] <= prop[0.0]["energy_cost"]
+    md = sweep.tables_markdown(rows, None)
+    assert "Table 1: w_e = 0.002" in md and "Findings checked" in md
+    assert summ["peak_rss_mib"] > 0
+
+
+def test_batched_step_equals_single_solves():
+    from chompjax.functional import solve_step
+    from chompjax.task import Planner
+
+    sc = with_planner(load_scenario("pr2-paper"), n=30, max_iters=20)
+    pl = Planner(sc)
+    q = pl.start_configuration()
+    P, q_goal, *_ = pl.key_pose_search("left", q)[0]
+    prob = pl.problem("left", q["left"], q_goal, q["right"])
+    import dataclasses
+
+    import jax
+
+    params = [dataclasses.replace(sc.planner, w_e=w) for w in (0.0, 1e-3, 3e-3)]
+    batch = sweep._batched_solve(sweep._stack([prob] * 3), sweep._stack(params))
+    for b, p in enumerate(params):
+        single = solve_step(prob, p)
+        np.testing.assert_allclose(np.asarray(batch.trajectory[b]),
+                                   np.asarray(single.trajectory), atol=1e-9)
+        assert int(batch.iterations[b]) == int(single.iterations)
+    assert jax.device_count() >= 1
+
+
+def test_four_devices_give_the_same_rows(tmp_path):
+    args = ["--w-e", "0,0.002", "--w-s", "1e-5", "--w-c", "1", "--runs", "1",
+            "--forms", "proposed", *TINY]
+    one = _run([*args, "--out", str(tmp_path / "one")])
+    assert one.returncode == 0, one.stderr
+    four = _run([*args, "--out", str(tmp_path / "four")],
+                env={"XLA_FLAGS": "--xla_force_host_platform_device_count=4"})
+    assert four.returncode == 0, four.stderr
+    assert "4 device(s)" in four.stdout
+    r1, r4 = _rows(tmp_path / "one" / "sweep.csv"), _rows(tmp_path / "four" / "sweep.csv")
+    assert len(r1) == len(r4) == 2
+    for a, b in zip(r1, r4):
+        for k in ("collision_cost", "energy_cost", "smoothness_cost", "path_left_m"):
+            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-6, abs=1e-12), k
+        assert a["inserted"] == b["inserted"] and a["steps"] == b["steps"]
+
+
+def test_resume_after_kill(tmp_path):
+    out = tmp_path / "sw"
+    args = ["--w-e", "0,0.001,0.002", "--w-s", "1e-5", "--w-c", "1", "--runs", "1",
+            "--forms", "proposed", "--chunk-size", "1", *TINY, "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "chompjax.cli", "sweep", *args], cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    csv_path = out / "sweep.csv"
+    t0 = time.time()
+    while time.time() - t0 < 600:
+        if csv_path.exists() and len(_rows(csv_path)) >= 1:
+            break
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = len(_rows(csv_path))
+    assert 1 <= done < 3
+    res = _run([*args, "--resume"])
+    assert res.returncode == 0, res.stderr
+    rows = _rows(csv_path)
+    keys = [(r["w_e"], r["run"], r["cost_form"]) for r in rows]
+    assert len(rows) == 3 and len(set(keys)) == 3
+    assert f"{3 - done} members" in res.stdout

@@ -1,0 +1,160 @@
+"""The assembly task planner end to end (sec. 4): real robots, real MuJoCo checks."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import plan_scenario
+
+from chompjax import report
+from chompjax.scenario import TaskParams, load_scenario
+from chompjax.task import (
+    grasp_rotation_cyl,
+    initial_D,
+    key_pose_candidates,
+    ring_inserted,
+    segment_hits_cylinder,
+)
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_pr2_paper_is_inserted(pr2_plan):
+    steps = pr2_plan.steps
+    assert pr2_plan.inserted
+    assert 4 <= len(steps) <= 8                       # the paper: 6 steps
+    assert [s.arm for s in steps] == ["left", "right"] * (len(steps) // 2) + \
+        ["left"] * (len(steps) % 2)
+    for s in steps:
+        assert bool(s.result["collision_free"]) and s.verified_sdf and s.verified_mujoco
+        assert float(s.result["min_clearance"]) > 0.0
+    xd = [float(s.result["max_deformation"]) for s in steps]
+    assert xd[0] <= 0.0 and xd[1] <= 0.0              # undeformed in the first steps (Fig. 15)
+    assert xd[-1] > xd[0]                             # and stretched at the end
+    assert steps[-1].inserted_after and not any(s.inserted_after for s in steps[:-1])
+
+
+def test_plan_outputs(pr2_plan_dir, pr2_plan):
+    arr, rep = report.load_plan(pr2_plan_dir)
+    assert rep["inserted"] is True and rep["n_steps"] == len(pr2_plan.steps)
+    for k in ("arm", "key_pose", "collision_free", "min_clearance_m", "max_deformation_m",
+              "energy_cost", "collision_cost", "smoothness_cost", "iterations", "time_s"):
+        assert k in rep["steps"][0]
+    assert "jax" in rep["versions"] and rep["total_time_s"] > 0
+    n = pr2_plan.scenario.planner.n
+    assert arr["q"].shape == (1 + len(pr2_plan.steps) * (n + 1), 14)
+    np.testing.assert_allclose(np.diff(arr["t"]), pr2_plan.scenario.planner.dt)
+    assert np.all(np.isfinite(arr["q"])) and np.all(np.isfinite(arr["qd"]))
+    lines = open(os.path.join(pr2_plan_dir, "trajectory.csv")).read().splitlines()
+    assert len(lines) == len(arr["t"]) + 1 and lines[0].startswith("t,step,l_shoulder_pan")
+    for f in ("report.md", "paths_top_front.png", "deformation.png", "scenario.toml"):
+        assert os.path.getsize(os.path.join(pr2_plan_dir, f)) > 100
+    assert not [f for f in os.listdir(pr2_plan_dir) if f.startswith(".tmp-")]
+    # the fixed arm does not move during a step
+    for s in pr2_plan.steps:
+        sl = slice(7, 14) if s.arm == "left" else slice(0, 7)
+        seg = arr["q"][arr["step"] == s.index][:, sl]
+        assert np.ptp(seg, axis=0).max() < 1e-12
+
+
+def test_baxter_nitrile_is_inserted():
+    plan = plan_scenario("baxter-nitrile")
+    assert plan.inserted
+    assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
+
+
+def test_key_pose_candidates_follow_algorithm_1():
+    task = TaskParams()
+    p_other = np.array([-0.05, -0.04, 0.02])
+    pts, D, al = key_pose_candidates(np.array([-0.08, 0.04, 0.02]), p_other, 0.1, task, 0.02)
+    # z descends by dz from the other gripper's height, D = |P - P_other| where reachable
+    assert np.allclose(pts[:, 2], 0.02 - task.dz)
+    dist = np.linalg.norm(pts - p_other, axis=1)
+    reach = D**2 >= (D * np.cos(al)) ** 2 + task.dz**2
+    np.testing.assert_allclose(dist[reach], D[reach], atol=1e-12)
+    # y lies D cos(alpha) across from the other gripper, x is ahead of it
+    np.testing.assert_allclose(pts[:, 1], p_other[1] + D * np.cos(al))
+    assert np.all(pts[:, 0] >= p_other[0])
+    assert D.min() == pytest.approx(0.02) and D.max() <= task.D_max * 0.1 + 1e-12
+    # search order: alpha first, then D
+    assert al[0] == 0 and al[1] == pytest.approx(task.d_alpha) and D[0] == D[1]
+
+
+def test_ending_condition_and_initial_D():
+    R, H = 0.05, 0.2
+    assert segment_hits_cylinder([-0.1, 0.06, -0.01], [-0.1, -0.06, -0.01], 0.2, H)
+    assert not segment_hits_cylinder([-0.1, 0.06, 0.01], [0.1, 0.06, 0.01], R, H)
+    # out line in front of the cylinder, grippers ahead and below the top: inserted
+    assert ring_inserted([0.07, 0.06, -0.01], [0.07, -0.06, -0.01],
+                         [0.06, 0.06, -0.01], [0.06, -0.06, -0.01], R, H)
+    # out line across the cylinder: not inserted
+    assert not ring_inserted([0.0, 0.06, -0.01], [0.0, -0.06, -0.01],
+                             [0.06, 0.06, -0.01], [0.06, -0.06, -0.01], R, H)
+    # above the top: not inserted
+    assert not ring_inserted([0.07, 0.06, 0.01], [0.07, -0.06, 0.01],
+                             [0.06, 0.06, 0.01], [0.06, -0.06, 0.01], R, H)
+    t = TaskParams()
+    assert initial_D([-0.1, 0.05, 0.01], [-0.1, -0.05, 0.01], 0.1, t) == pytest.approx(0.02)
+    assert initial_D([-0.1, 0.05, -0.01], [-0.1, -0.05, -0.01], 0.1, t) == pytest.approx(0.1)
+
+
+def test_grasp_orientation_points_down_the_axis(pr2):
+    r = grasp_rotation_cyl(pr2)
+    np.testing.assert_allclose(r @ pr2.approach_axis, [0, 0, -1], atol=1e-12)
+    np.testing.assert_allclose(r @ pr2.strand_axis, [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(r) == pytest.approx(1.0)
+
+
+def _bad(tmp_path, edit, name="bad.toml"):
+    src = open(load_scenario("pr2-paper").source).read()
+    path = tmp_path / name
+    path.write_text(edit(src))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "chompjax.cli", "plan", str(path),
+                           "--out", str(out), "--no-html"], capture_output=True, text=True,
+                          cwd=REPO, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert not out.exists()
+    return proc.stderr
+
+
+def test_bad_inputs_give_clear_errors_and_no_files(tmp_path):
+    err = _bad(tmp_path, lambda s: s.replace('preset = "pr2-paper"',
+                                             'preset = "pr2-paper"\nd_ring = 0.2'))
+    assert "already larger than the cylinder" in err
+    err = _bad(tmp_path, lambda s: s.replace("D_max = 1.8", "D_max = 0.5"))
+    assert "D_max" in err
+    err = _bad(tmp_path, lambda s: s.replace("top_centre = [0.60, 0.0, 0.75]",
+                                             "top_centre = [2.5, 0.0, 0.75]"))
+    assert "out of reach" in err
+    err = _bad(tmp_path, lambda s: s.replace("radius = 0.05", "radius = \"big\""))
+    assert "cylinder.radius" in err
+    err = _bad(tmp_path, lambda s: s.replace("w_c = 1.0", "w_c = -1.0"))
+    assert "weights.w_c" in err
+    err = _bad(tmp_path, lambda s: s.replace("w_e = 0.001", "w_e = nan"))
+    assert "weights.w_e" in err
+    err = _bad(tmp_path, lambda s: s + "\n[task]\n")
+    assert "not valid TOML" in err
+    err = _bad(tmp_path, lambda s: s.replace('preset = "pr2-paper"',
+                                             'preset = "pr2-paper"\nelongation_at_break = 0.0001'))
+    assert "elongation" in err
+
+
+def test_unknown_scenario_and_missing_file(tmp_path):
+    from chompjax.scenario import builtin_scenarios
+
+    assert {"pr2-paper", "baxter-nitrile", "baxter-silicone",
+            "baxter-rubber-band"} <= set(builtin_scenarios())
+    with pytest.raises(ValueError, match="unknown scenario 'nope'"):
+        load_scenario("nope")
+    with pytest.raises(FileNotFoundError, match="missing.toml"):
+        load_scenario(str(tmp_path / "missing.toml"))
+
+
+def test_report_json_is_valid(pr2_plan_dir):
+    rep = json.load(open(os.path.join(pr2_plan_dir, "report.json")))
+    assert rep["scenario"] == "pr2-paper" and isinstance(rep["steps"], list)

@@ -110,6 +110,8 @@ class ChompParams:
 
 
 def _is_number_like(v) -> bool:
+    if v is None:  # pytree prefixes (vmap in_axes) rebuild the dataclass with None leaves
+        return False
     try:
         np.asarray(v, dtype=np.float64)
         return True

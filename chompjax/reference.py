@@ -310,19 +310,31 @@ def _eq6(vel, acc, grad, val):
     speed = np.linalg.norm(vel, axis=-1)
     moving = speed > 0
     vhat = vel / np.where(moving, speed, 1.0)[..., None]
-    proj = lambda w: w - np.sum(vhat * w, axis=-1, keepdims=True) * vhat
+
+    def proj(w):
+        return w - np.sum(vhat * w, axis=-1, keepdims=True) * vhat
+
     kappa = proj(acc) / np.where(moving, speed * speed, 1.0)[..., None]
     out = speed[..., None] * (proj(grad) - val[..., None] * kappa)
     return np.where(moving[..., None], out, 0.0)
 
 
 _ring_potential_jit = jax.jit(fn.ring_potential)
+_U_CHUNK = 2048
 
 
 def ring_potential(problem, q) -> np.ndarray:
     """U(q) [J] (..., ) by the black box :func:`chompjax.functional.ring_potential`
     (value only)."""
-    return np.asarray(_ring_potential_jit(problem, np.asarray(q, np.float64)))
+    q = np.asarray(q, np.float64)
+    flat = q.reshape(-1, q.shape[-1])
+    out = []
+    for i in range(0, flat.shape[0], _U_CHUNK):  # fixed chunk size: one compiled shape
+        c = flat[i : i + _U_CHUNK]
+        c = np.concatenate([c, np.repeat(c[-1:], _U_CHUNK - c.shape[0], axis=0)])
+        out.append(np.asarray(_ring_potential_jit(problem, c)))
+    u = np.concatenate(out)[: flat.shape[0]] if out else np.zeros(0)
+    return u.reshape(q.shape[:-1])
 
 
 def ring_potential_gradient_fd(problem, q, h: float = 1e-6) -> np.ndarray:
@@ -427,7 +439,8 @@ def smoothness_functional_gradient(xi, q_start, q_goal, dt, kind: str = "velocit
 
 def objective(problem, params, xi) -> tuple[float, float, float, float, float, float]:
     """(U, F_obs, F_smooth, F_energy, min clearance, max x_d) as in
-    :func:`chompjax.functional.objective`."""
+    :func:`chompjax.functional.objective` (U and x_d values from the black-box ring
+    model, everything else in NumPy)."""
     f_obs = obstacle_cost(problem, params, xi)
     f_smooth = smoothness_cost(xi, problem.q_start, problem.q_goal, params.dt,
                                params.smoothness)

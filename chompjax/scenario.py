@@ -60,6 +60,9 @@ class TaskParams:
       min_gripper_distance: grasp points of the two grippers closer than this are a
         (gripper-gripper) collision.
       clearance: least sphere clearance of the arm at a key pose.
+      guard_height: the planning obstacle is the cylinder extended this far above its
+        top face, so grippers go round the sides, never over the top [m] (0: off; with
+        PR2's fitted spheres, 0.03 m left CHOMP without collision-free paths round it).
       max_steps: the assembly gives up after this many steps.
     """
 
@@ -74,6 +77,7 @@ class TaskParams:
     dy: float = 0.005
     min_gripper_distance: float = 0.06
     clearance: float = 0.005
+    guard_height: float = 0.0
     max_steps: int = 12
 
 
@@ -229,7 +233,8 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
                 task_kw[f.name] = v
             else:
                 task_kw[f.name] = _num(task_tbl, f.name, "task",
-                                       positive=f.name not in ("z_min",))
+                                       positive=f.name not in ("z_min", "guard_height"),
+                                       minimum=0.0 if f.name == "guard_height" else None)
     task = TaskParams(**task_kw)
     if task.D_max <= task.D_init:
         raise ValueError(f"scenario field task.D_max ({task.D_max}) must exceed task.D_init "

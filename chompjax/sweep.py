@@ -236,7 +236,7 @@ def _batched_key_poses(planner: Planner, arm: str, q: dict, active: np.ndarray):
     qs = np.asarray(sol.q)
     ok = np.asarray(sol.success) & valid
     c = sphere_centres(planner.robot.chain(arm), jnp.asarray(qs))
-    clear = np.asarray(sdf.sphere_distance(planner.scene, c,
+    clear = np.asarray(sdf.sphere_distance(planner.plan_scene, c,
                                            planner.robot.chain(arm).sphere_radii).min(-1))
     ok &= clear >= task.clearance
     ok &= np.linalg.norm(pts - p_others[:, None], axis=-1) >= task.min_gripper_distance

@@ -26,6 +26,9 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
 * Ending condition (sec. 4.2): the line between the two outside grasp points
   ``gL_out``-``gR_out`` does not cross the cylinder, and both grasp points are below
   the top face and ahead of the axis (x > 0).
+* Obstacle for planning: the cylinder extended above its top face by
+  ``task.guard_height``, so no gripper passes over the top (that would lift the ring
+  off the cylinder); the re-checks of each step use the real cylinder.
 * Each gripper keeps to its own side (left y > 0, right y < 0): a candidate across
   is treated as a collision.
 * A step whose CHOMP trajectory is in collision is discarded and the next feasible
@@ -173,7 +176,13 @@ class Planner:
         self.cyl = cyl
         self.cyl_rot = cyl.frame()
         self.rot_world = self.cyl_rot @ grasp_rotation_cyl(self.robot)
+        # the real cylinder (for the re-checks) and the planning obstacle: the cylinder
+        # extended above its top by task.guard_height, so the grippers go round the
+        # sides and never over the top (which would lift the ring off)
         self.scene = sdf.Scene.from_cylinder(cyl.centre, cyl.axis, cyl.radius, cyl.height)
+        g = sc.task.guard_height
+        self.plan_scene = sdf.Scene.from_cylinder(
+            cyl.centre + 0.5 * g * self.cyl_rot[:, 2], cyl.axis, cyl.radius, cyl.height + g)
         self.ring = sc.ring
         self.d_ring = float(sc.ring.d_ring)
         self.strand_world = self.rot_world @ self.robot.strand_axis
@@ -216,10 +225,10 @@ class Planner:
         return self.cyl.to_cyl(p - half * s), self.cyl.to_cyl(p + half * s)
 
     def arm_clearance(self, arm: str, q) -> np.ndarray:
+        """Smallest sphere clearance of the arm to the planning obstacle [m]."""
         c = sphere_centres(self.robot.chain(arm), jnp.asarray(q))
-        return np.asarray(
-            sdf.sphere_distance(self.scene, c, self.robot.chain(arm).sphere_radii).min(axis=-1)
-        )
+        return np.asarray(sdf.sphere_distance(self.plan_scene, c,
+                                              self.robot.chain(arm).sphere_radii).min(axis=-1))
 
     def solve_ik(self, arm: str, p_cyl, seed) -> tuple[np.ndarray, np.ndarray]:
         p_world = self.cyl.to_world(np.atleast_2d(p_cyl))
@@ -246,7 +255,7 @@ class Planner:
         o_in, o_out = self.grasp_points_cyl(other, q_other)
         return StepProblem(
             chain=self.robot.chain(arm),
-            scene=self.scene,
+            scene=self.plan_scene,
             q_start=jnp.asarray(q_start),
             q_goal=jnp.asarray(q_goal),
             ring=self.ring,

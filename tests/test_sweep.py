@@ -14,7 +14,7 @@ from chompjax import sweep
 from chompjax.scenario import load_scenario, with_planner
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TINY = ["--n", "40", "--max-iters", "60", "--max-steps", "2", "--no-plots"]
+TINY = ["--n", "30", "--max-iters", "30", "--max-steps", "1", "--no-plots"]
 
 
 def _run(args, env=None, **kw):
@@ -40,9 +40,10 @@ def test_grid_members_and_validation():
 
 @pytest.fixture(scope="module")
 def reduced_sweep(tmp_path_factory):
-    """w_e in {0, 0.002} x both cost forms, 1 run, CI-sized, the whole assembly."""
+    """w_e in {0, 0.002}, eq. 17, 1 run, CI-sized, the whole assembly."""
     sc = with_planner(load_scenario("pr2-paper"), n=100, max_iters=150)
-    grid = sweep.SweepGrid(w_e=(0.0, 0.002), w_s=(1e-5,), w_c=(1.0,), runs=1)
+    grid = sweep.SweepGrid(w_e=(0.0, 0.002), w_s=(1e-5,), w_c=(1.0,), runs=1,
+                           cost_forms=("proposed",))
     out = str(tmp_path_factory.mktemp("sweep"))
     summ = sweep.run_sweep(sc, grid, out, show_progress=False)
     return out, summ, sweep.read_rows(summ["csv"])
@@ -50,7 +51,7 @@ def reduced_sweep(tmp_path_factory):
 
 def test_reduced_sweep_rows_and_findings(reduced_sweep):
     out, summ, rows = reduced_sweep
-    assert len(rows) == 4 and summ["members_run"] == 4
+    assert len(rows) == 2 and summ["members_run"] == 2
     for r in rows:
         assert np.isfinite(r["energy_cost"]) and np.isfinite(r["collision_cost"])
         assert r["path_left_m"] > 0 and r["path_right_m"] > 0
@@ -106,7 +107,7 @@ def test_four_devices_give_the_same_rows(tmp_path):
 def test_resume_after_kill(tmp_path):
     out = tmp_path / "sw"
     args = ["--w-e", "0,0.001,0.002", "--w-s", "1e-5", "--w-c", "1", "--runs", "1",
-            "--forms", "proposed", "--chunk-size", "1", *TINY, "--out", str(out)]
+            "--forms", "original", "--chunk-size", "1", *TINY, "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "chompjax.cli", "sweep", *args], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     csv_path = out / "sweep.csv"

@@ -2,8 +2,6 @@
 
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -60,6 +58,13 @@ def test_plan_outputs(pr2_plan_dir, pr2_plan):
         assert np.ptp(seg, axis=0).max() < 1e-12
 
 
+def test_horizontal_cylinder_is_planned_as_well():
+    # same robot and shapes as pr2-paper: the compiled step planner is reused
+    plan = plan_scenario(os.path.join(REPO, "examples", "pr2-horizontal.toml"))
+    assert plan.inserted and len(plan.steps) <= 8
+    assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
+
+
 def test_baxter_nitrile_is_inserted():
     plan = plan_scenario("baxter-nitrile")
     assert plan.inserted
@@ -109,37 +114,38 @@ def test_grasp_orientation_points_down_the_axis(pr2):
     assert np.linalg.det(r) == pytest.approx(1.0)
 
 
-def _bad(tmp_path, edit, name="bad.toml"):
+def _bad(tmp_path, edit, capsys, name="bad.toml"):
+    """``chompjax plan`` on an edited pr2-paper file: exit code 2, no output folder."""
+    from chompjax.cli import main
+
     src = open(load_scenario("pr2-paper").source).read()
     path = tmp_path / name
     path.write_text(edit(src))
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "chompjax.cli", "plan", str(path),
-                           "--out", str(out), "--no-html"], capture_output=True, text=True,
-                          cwd=REPO, timeout=300)
-    assert proc.returncode == 2, proc.stderr
+    capsys.readouterr()
+    assert main(["plan", str(path), "--out", str(out), "--no-html"]) == 2
     assert not out.exists()
-    return proc.stderr
+    return capsys.readouterr().err
 
 
-def test_bad_inputs_give_clear_errors_and_no_files(tmp_path):
-    err = _bad(tmp_path, lambda s: s.replace('preset = "pr2-paper"',
+def test_bad_inputs_give_clear_errors_and_no_files(tmp_path, capsys):
+    err = _bad(tmp_path, capsys, lambda s: s.replace('preset = "pr2-paper"',
                                              'preset = "pr2-paper"\nd_ring = 0.2'))
     assert "already larger than the cylinder" in err
-    err = _bad(tmp_path, lambda s: s.replace("D_max = 1.8", "D_max = 0.5"))
+    err = _bad(tmp_path, capsys, lambda s: s.replace("D_max = 1.8", "D_max = 0.5"))
     assert "D_max" in err
-    err = _bad(tmp_path, lambda s: s.replace("top_centre = [0.60, 0.0, 0.75]",
+    err = _bad(tmp_path, capsys, lambda s: s.replace("top_centre = [0.60, 0.0, 0.75]",
                                              "top_centre = [2.5, 0.0, 0.75]"))
     assert "out of reach" in err
-    err = _bad(tmp_path, lambda s: s.replace("radius = 0.05", "radius = \"big\""))
+    err = _bad(tmp_path, capsys, lambda s: s.replace("radius = 0.05", "radius = \"big\""))
     assert "cylinder.radius" in err
-    err = _bad(tmp_path, lambda s: s.replace("w_c = 1.0", "w_c = -1.0"))
+    err = _bad(tmp_path, capsys, lambda s: s.replace("w_c = 1.0", "w_c = -1.0"))
     assert "weights.w_c" in err
-    err = _bad(tmp_path, lambda s: s.replace("w_e = 0.001", "w_e = nan"))
+    err = _bad(tmp_path, capsys, lambda s: s.replace("w_e = 0.001", "w_e = nan"))
     assert "weights.w_e" in err
-    err = _bad(tmp_path, lambda s: s + "\n[task]\n")
+    err = _bad(tmp_path, capsys, lambda s: s + "\n[task]\n")
     assert "not valid TOML" in err
-    err = _bad(tmp_path, lambda s: s.replace('preset = "pr2-paper"',
+    err = _bad(tmp_path, capsys, lambda s: s.replace('preset = "pr2-paper"',
                                              'preset = "pr2-paper"\nelongation_at_break = 0.0001'))
     assert "elongation" in err
 

@@ -74,6 +74,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from chompjax.collision_sdf import safe_norm
+
 __all__ = [
     "DEFAULT_GRIPPER_WIDTH",
     "MATERIALS",
@@ -289,11 +291,7 @@ RINGS: dict[str, Ring] = {
 # --------------------------------------------------------------------------------------------
 
 
-def _safe_norm(x: jax.Array, axis: int = -1) -> jax.Array:
-    """Euclidean norm with a finite (zero) gradient at the origin (double ``where``)."""
-    sq = jnp.sum(x * x, axis=axis)
-    pos = sq > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+_safe_norm = safe_norm  # the one NaN-safe norm of the package (collision_sdf.safe_norm)
 
 
 def _safe_sqrt(x: jax.Array) -> jax.Array:

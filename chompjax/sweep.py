@@ -346,7 +346,10 @@ def _mean(rows, key, **match):
 def findings(rows: list) -> list:
     """The paper's claims (sec. 6.2), checked on our sweep: (claim, holds, detail)."""
     out = []
-    prop = [r for r in rows if r["cost_form"] == "proposed"]
+    # compare completed assemblies only: a member that stopped early has fewer steps
+    # (smaller sums, shorter paths)
+    done = [r for r in rows if r["inserted"] and r["collision_free"]]
+    prop = [r for r in done if r["cost_form"] == "proposed"]
     base = [r for r in prop if r["w_e"] == 0.0]
     withe = [r for r in prop if r["w_e"] > 0.0]
     if base and withe:
@@ -358,12 +361,14 @@ def findings(rows: list) -> list:
                     f"mean energy cost {e1:.4g} (w_e > 0) vs {e0:.4g} (w_e = 0)"))
         out.append(("w_e > 0 shortens the gripper paths vs w_e = 0", bool(p1 < p0),
                     f"mean path (both grippers) {p1:.4f} m vs {p0:.4f} m"))
-    orig = [r for r in rows if r["cost_form"] == "original"]
+    orig = [r for r in done if r["cost_form"] == "original"]
     if prop and orig:
         pp = np.mean([r["path_left_m"] + r["path_right_m"] for r in prop])
         po = np.mean([r["path_left_m"] + r["path_right_m"] for r in orig])
-        fp = np.mean([r["collision_free"] and r["inserted"] for r in prop])
-        fo = np.mean([r["collision_free"] and r["inserted"] for r in orig])
+        fp = np.mean([r["collision_free"] and r["inserted"] for r in rows
+                      if r["cost_form"] == "proposed"])
+        fo = np.mean([r["collision_free"] and r["inserted"] for r in rows
+                      if r["cost_form"] == "original"])
         out.append(("eq. 17 gives shorter gripper paths than eq. 16", bool(pp < po),
                     f"mean path {pp:.4f} m (eq. 17) vs {po:.4f} m (eq. 16); inserted and "
                     f"collision-free: {fp:.0%} (eq. 17) vs {fo:.0%} (eq. 16)"))
@@ -390,8 +395,9 @@ def tables_markdown(rows: list, paper_csv: str | None = None) -> str:
              "over all assembly steps, mean over runs, proposed cost (eq. 17). Our units "
              "are SI (see chompjax/functional.py); the paper's are not stated, so compare "
              "trends, not values.", ""]
-    for t, we in enumerate(sorted({r["w_e"] for r in prop if r["w_e"] > 0}), start=1):
-        lines += [f"## Table {t}: w_e = {we:g}", "",
+    for we in sorted({r["w_e"] for r in prop if r["w_e"] > 0}):
+        t = {0.0005: "Table 1", 0.001: "Table 2", 0.002: "Table 3"}.get(we, "Table")
+        lines += [f"## {t}: w_e = {we:g}", "",
                   "| w_s | w_c | collision cost (ours) | energy cost (ours) | inserted | "
                   "collision cost (paper) | energy cost (paper) |", "|---|---|---|---|---|---|---|"]
         for ws in sorted({r["w_s"] for r in prop}):
@@ -403,7 +409,10 @@ def tables_markdown(rows: list, paper_csv: str | None = None) -> str:
                 lines.append(f"| {ws:g} | {wc:g} | {c:.4g} | {e:.4g} | {ins:.0%} of {n} | "
                              f"{pc:.4g} | {pe:.4g} |")
         lines.append("")
-    lines += ["## Findings checked", "", "| claim (paper, sec. 6.2) | holds here | measured |",
+    lines += ["## Findings checked", "",
+              "Path and cost comparisons use the members that completed the assembly "
+              "(inserted, every step collision-free).", "",
+              "| claim (paper, sec. 6.2) | holds here | measured |",
               "|---|---|---|"]
     for claim, ok, detail in findings(rows):
         lines.append(f"| {claim} | {'yes' if ok else 'NO'} | {detail} |")

@@ -60,7 +60,7 @@ def test_reduced_sweep_rows_and_findings(reduced_sweep):
     # the paper's finding: the energy term lowers the energy cost
     assert prop[0.002]["energy_cost"] <= prop[0.0]["energy_cost"]
     md = sweep.tables_markdown(rows, None)
-    assert "Table 1: w_e = 0.002" in md and "Findings checked" in md
+    assert "Table 3: w_e = 0.002" in md and "Findings checked" in md
     assert summ["peak_rss_mib"] > 0
 
 

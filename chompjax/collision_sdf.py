@@ -133,10 +133,14 @@ def sdf_cylinder(
     h = jnp.sum(rel * a, axis=-1)
     radial = rel - h[..., None] * a
     r = safe_norm(radial)
-    q = jnp.stack(
-        jnp.broadcast_arrays(r - _like(radius, x), jnp.abs(h) - 0.5 * _like(height, x)), axis=-1
-    )
-    return _sdf_from_q(q)
+    qr = r - _like(radius, x)
+    qh = jnp.abs(h) - 0.5 * _like(height, x)
+    # _sdf_from_q written out for the two components (no stacked axis to reduce)
+    a, b = jnp.maximum(qr, 0.0), jnp.maximum(qh, 0.0)
+    sq = a * a + b * b
+    pos = sq > 0
+    outside = jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+    return outside + jnp.minimum(jnp.maximum(qr, qh), 0.0)
 
 
 def sdf_box(
@@ -417,27 +421,27 @@ def scene_sdf(scene: Scene, x: jax.Array) -> jax.Array:
       Signed distance, shape ``x.shape[:-1]``; ``+inf`` for an empty scene.
     """
     x = _as_points(x)
-    xe = x[..., None, :]  # broadcast against the primitive axis
-    parts = []
-    if scene.cylinder_radii.shape[0]:
-        parts.append(
-            sdf_cylinder(
-                xe,
-                scene.cylinder_centres,
-                scene.cylinder_axes,
-                scene.cylinder_radii,
-                scene.cylinder_heights,
-            )
-        )
-    if scene.box_centres.shape[0]:
-        parts.append(sdf_box(xe, scene.box_centres, scene.box_rotations, scene.box_half_extents))
-    if scene.sphere_radii.shape[0]:
-        parts.append(sdf_sphere(xe, scene.sphere_centres, scene.sphere_radii))
-    if scene.halfspace_points.shape[0]:
-        parts.append(sdf_halfspace(xe, scene.halfspace_points, scene.halfspace_normals))
-    if not parts:
+    # one primitive at a time (counts are static and small) combined with a running
+    # minimum: no primitive axis to broadcast and reduce, which keeps the reverse pass of
+    # thousands of points cheap
+    d = None
+    for i in range(scene.cylinder_radii.shape[0]):
+        d = _min(d, sdf_cylinder(x, scene.cylinder_centres[i], scene.cylinder_axes[i],
+                                 scene.cylinder_radii[i], scene.cylinder_heights[i]))
+    for i in range(scene.box_centres.shape[0]):
+        d = _min(d, sdf_box(x, scene.box_centres[i], scene.box_rotations[i],
+                            scene.box_half_extents[i]))
+    for i in range(scene.sphere_radii.shape[0]):
+        d = _min(d, sdf_sphere(x, scene.sphere_centres[i], scene.sphere_radii[i]))
+    for i in range(scene.halfspace_points.shape[0]):
+        d = _min(d, sdf_halfspace(x, scene.halfspace_points[i], scene.halfspace_normals[i]))
+    if d is None:
         return jnp.full(x.shape[:-1], jnp.inf, dtype=x.dtype)
-    return jnp.min(jnp.concatenate(parts, axis=-1), axis=-1)
+    return d
+
+
+def _min(a, b):
+    return b if a is None else jnp.minimum(a, b)
 
 
 def sphere_distance(scene: Scene, centres: jax.Array, radii: Any) -> jax.Array:

@@ -166,10 +166,25 @@ def sphere_centres(chain: ArmChain, q: jax.Array) -> jax.Array:
 
 def sphere_centres_from_frames(chain: ArmChain, rots: jax.Array, poss: jax.Array) -> jax.Array:
     """Sphere centres (..., S, 3) [m] from link frames computed by :func:`link_frames`."""
-    idx = np.asarray(chain.sphere_link, dtype=np.int32)
-    r = rots[..., idx, :, :]
-    p = poss[..., idx, :]
-    return jnp.einsum("...sij,sj->...si", r, chain.sphere_centres.astype(poss.dtype)) + p
+    # x_s = R_{link(s)} c_s + p_{link(s)} as ONE dense matmul of the flattened link
+    # frames [R | p] (..., E * 12) with a constant (E * 12, S * 3) matrix: no gather, so
+    # the reverse pass has no scatter (slow on CPU), and the product is a GEMM
+    dt = poss.dtype
+    e_n = rots.shape[-3]
+    frames = jnp.concatenate([rots, poss[..., None]], axis=-1)        # (..., E, 3, 4)
+    w = _sphere_matrix(chain, e_n, dt)
+    x = frames.reshape(frames.shape[:-3] + (e_n * 12,)) @ w
+    return x.reshape(x.shape[:-1] + (-1, 3))
+
+
+def _sphere_matrix(chain: ArmChain, n_links: int, dtype) -> jax.Array:
+    """W with ``[R_e | p_e]`` flattened (E * 12) @ W = sphere centres (S * 3):
+    ``W[e, i, k, s, i'] = [link(s) = e] [i = i'] (c_s, 1)_k``."""
+    onehot = jnp.asarray(np.eye(n_links)[np.asarray(chain.sphere_link, int)], dtype)  # (S, E)
+    c = chain.sphere_centres.astype(dtype)
+    c1 = jnp.concatenate([c, jnp.ones(c.shape[:-1] + (1,), dtype)], axis=-1)           # (S, 4)
+    w = jnp.einsum("se,ij,sk->eiksj", onehot, jnp.eye(3, dtype=dtype), c1)
+    return w.reshape(n_links * 12, -1)
 
 
 def rotation_error(r_target: jax.Array, r: jax.Array) -> jax.Array:

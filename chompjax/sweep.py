@@ -9,9 +9,10 @@ call (problems and weights batched together), sharded over all JAX devices when 
 are several. A member stops when it is inserted or when its step has no feasible key
 pose or no collision-free trajectory (it is then reported not inserted); finished
 members stay in the batch (fixed shapes, no recompile) with their results ignored.
-In a sweep the key-pose search takes the first feasible candidate (no retry with the
-next one) and the MuJoCo re-check of ``chompjax plan`` is not run: the collision flag
-is the solver's (sphere model at the waypoints).
+As in ``chompjax plan``, a trajectory in collision is discarded and the member's next
+feasible key pose is tried (up to ``MAX_RETRIES``; each round is one batched solve);
+the MuJoCo re-check of ``chompjax plan`` is not run: the collision flag is the
+solver's (sphere model at the waypoints).
 
 Cost forms are a static switch, so each chunk holds members of one form.
 """
@@ -34,14 +35,12 @@ import numpy as np
 
 from chompjax import collision_sdf as sdf
 from chompjax.functional import solve_step
-from chompjax.kinematics import grasp_frame, sphere_centres
+from chompjax.kinematics import grasp_frame
 from chompjax.scenario import Scenario
 from chompjax.task import (
     ARMS,
+    MAX_RETRIES,
     Planner,
-    initial_D,
-    key_pose_candidates,
-    key_pose_fallback,
 )
 
 PAPER_W_E = (0.0005, 0.001, 0.002)
@@ -140,9 +139,14 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
         offs = np.array([np.random.default_rng(1000 * m["run"] + (arm == "right")).normal(
             0, perturbation, 3) for m in members_p])
         offs[[m["run"] == 0 for m in members_p]] = 0.0
-        qs, ok = planner.solve_ik(arm, np.asarray(p0) + offs, planner.robot.home(arm))
-        if not ok.all():
-            raise ValueError(f"perturbed start of the {arm} arm out of reach")
+        # seeded from the unperturbed start, so every run starts in the same IK branch
+        q0, ok0 = planner.solve_ik(arm, np.asarray(p0), planner.robot.home(arm))
+        sol = planner.robot.ik(arm, planner.cyl.to_world(np.asarray(p0) + offs),
+                               planner.rot_world, q_seed=q0[0], n_seeds=32, iters=200)
+        qs, ok = np.asarray(sol.q), np.asarray(sol.success)
+        if not (ok0.all() and ok.all()):
+            bad = [member_key(m) for m, o in zip(members_p, ok) if not o]
+            raise ValueError(f"perturbed start of the {arm} arm out of reach for {bad[:3]}")
         q[arm] = np.array(qs)
     params = [dataclasses.replace(sc.planner, w_c=m["w_c"], w_s=m["w_s"], w_e=m["w_e"],
                                   cost_form=form) for m in members_p]
@@ -160,12 +164,29 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
         if not active.any():
             break
         arm, other = ARMS[(i - 1) % 2], ARMS[i % 2]
-        goals, found = _batched_key_poses(planner, arm, q, active)
-        problems = [planner.problem(arm, q[arm][b], goals[b] if found[b] else q[arm][b],
-                                    q[other][b]) for b in range(Bp)]
-        res = _batched_solve(_shard(_stack(problems)), params_b)
-        res = jax.device_get(res)
-        ok = found & np.asarray(res.collision_free) & active
+        # Algorithm 1 per member, exactly as chompjax plan does it (run 0 of a weight
+        # combination reproduces chompjax plan's key poses)
+        order = [[c[1] for c in planner.key_pose_search(
+                     arm, {"left": q["left"][b], "right": q["right"][b]})[:MAX_RETRIES]]
+                 if active[b] else [] for b in range(Bp)]
+        ok = np.zeros(Bp, bool)
+        res = None
+        # a trajectory in collision is discarded and the member's next feasible key pose
+        # is tried, as in chompjax plan; every retry round is one batched solve
+        for attempt in range(MAX_RETRIES):
+            need = np.array([active[b] and not ok[b] and attempt < len(order[b])
+                             for b in range(Bp)])
+            if not need.any():
+                break
+            goals = [order[b][attempt] if need[b] else q[arm][b] for b in range(Bp)]
+            problems = [planner.problem(arm, q[arm][b], goals[b], q[other][b])
+                        for b in range(Bp)]
+            r = jax.device_get(_batched_solve(_shard(_stack(problems)), params_b))
+            take = need & np.asarray(r.collision_free)
+            res = r if res is None else jax.tree_util.tree_map(
+                lambda new, old: np.where(take.reshape((-1,) + (1,) * (np.ndim(new) - 1)),
+                                          new, old), r, res)
+            ok |= take
         traj = np.asarray(res.trajectory)
         for b in np.flatnonzero(ok):
             q[arm][b] = traj[b, -1]
@@ -202,53 +223,6 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
                      "path_right_m": path["right"][b], "max_deformation_m": max_xd[b],
                      "time_s": elapsed})
     return rows, paths
-
-
-def _batched_key_poses(planner: Planner, arm: str, q: dict, active: np.ndarray):
-    """Algorithm 1 for every batch member at once (one IK call for all candidates)."""
-    other = "right" if arm == "left" else "left"
-    task = planner.sc.task
-    Bp = len(active)
-    cands, n_c = [], None
-    p_moves = np.array([planner.cyl.to_cyl(v) for v in
-                        np.asarray(grasp_frame(planner.robot.chain(arm),
-                                               jnp.asarray(q[arm]))[0])])
-    p_others = np.array([planner.cyl.to_cyl(v) for v in
-                         np.asarray(grasp_frame(planner.robot.chain(other),
-                                                jnp.asarray(q[other]))[0])])
-    D0s = []
-    for b in range(Bp):
-        pL, pR = (p_moves[b], p_others[b]) if arm == "left" else (p_others[b], p_moves[b])
-        D0s.append(initial_D(pL, pR, planner.d_ring, task))
-    # the same number of candidates for every member: search from the smallest D0
-    D0 = min(D0s)
-    for b in range(Bp):
-        pts, Ds, _ = key_pose_candidates(p_moves[b], p_others[b], planner.d_ring, task, D0)
-        pts = np.vstack([pts, key_pose_fallback(p_moves[b], task)])
-        valid = np.append(Ds >= D0s[b] - 1e-12, True)
-        cands.append((pts, valid))
-        n_c = len(pts)
-    pts = np.stack([c[0] for c in cands])                        # (B, K, 3)
-    valid = np.stack([c[1] for c in cands])
-    seeds = np.repeat(q[arm][:, None, :], n_c, axis=1)
-    p_world = planner.cyl.to_world(pts.reshape(-1, 3)).reshape(pts.shape)
-    sol = planner.robot.ik(arm, p_world, planner.rot_world, q_seed=seeds, n_seeds=8)
-    qs = np.asarray(sol.q)
-    ok = np.asarray(sol.success) & valid
-    c = sphere_centres(planner.robot.chain(arm), jnp.asarray(qs))
-    clear = np.asarray(sdf.sphere_distance(planner.plan_scene, c,
-                                           planner.robot.chain(arm).sphere_radii).min(-1))
-    ok &= clear >= task.clearance
-    ok &= np.linalg.norm(pts - p_others[:, None], axis=-1) >= task.min_gripper_distance
-    side = 1.0 if arm == "left" else -1.0
-    ok &= side * pts[..., 1] > 0.0
-    ahead = pts[..., 0] - p_moves[:, None, 0] >= task.dX
-    ahead[:, -1] = True
-    ok &= ahead
-    found = ok.any(axis=1) & active
-    first = np.argmax(ok, axis=1)
-    goals = qs[np.arange(Bp), first]
-    return goals, found
 
 
 def read_done(csv_path: str) -> set:

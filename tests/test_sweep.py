@@ -40,9 +40,9 @@ def test_grid_members_and_validation():
 
 @pytest.fixture(scope="module")
 def reduced_sweep(tmp_path_factory):
-    """w_e in {0, 0.002}, eq. 17, 1 run, CI-sized, the whole assembly."""
+    """w_e in {0, 0.001}, eq. 17, 1 run, CI-sized, the whole assembly."""
     sc = with_planner(load_scenario("pr2-paper"), n=100, max_iters=150)
-    grid = sweep.SweepGrid(w_e=(0.0, 0.002), w_s=(1e-5,), w_c=(1.0,), runs=1,
+    grid = sweep.SweepGrid(w_e=(0.0, 0.001), w_s=(1e-5,), w_c=(1.0,), runs=1,
                            cost_forms=("proposed",))
     out = str(tmp_path_factory.mktemp("sweep"))
     summ = sweep.run_sweep(sc, grid, out, show_progress=False)
@@ -56,11 +56,13 @@ def test_reduced_sweep_rows_and_findings(reduced_sweep):
         assert np.isfinite(r["energy_cost"]) and np.isfinite(r["collision_cost"])
         assert r["path_left_m"] > 0 and r["path_right_m"] > 0
     prop = {r["w_e"]: r for r in rows if r["cost_form"] == "proposed"}
-    assert prop[0.0]["inserted"] and prop[0.002]["inserted"]
-    # the paper's finding: the energy term lowers the energy cost
-    assert prop[0.002]["energy_cost"] <= prop[0.0]["energy_cost"]
+    assert prop[0.0]["inserted"] and prop[0.001]["inserted"]
+    # the paper's finding: the energy term lowers the energy cost and the stretch
+    assert prop[0.001]["energy_cost"] < prop[0.0]["energy_cost"]
+    assert prop[0.001]["max_deformation_m"] < prop[0.0]["max_deformation_m"]
     md = sweep.tables_markdown(rows, None)
-    assert "Table 3: w_e = 0.002" in md and "Findings checked" in md
+    assert "Table 2: w_e = 0.001" in md and "Findings checked" in md
+    assert "| w_e > 0 lowers the energy cost vs w_e = 0 | yes |" in md
     assert summ["peak_rss_mib"] > 0
 
 

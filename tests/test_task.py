@@ -114,7 +114,7 @@ def test_grasp_orientation_points_down_the_axis(pr2):
     assert np.linalg.det(r) == pytest.approx(1.0)
 
 
-def _bad(tmp_path, edit, capsys, name="bad.toml"):
+def _bad(tmp_path, capsys, edit, name="bad.toml"):
     """``chompjax plan`` on an edited pr2-paper file: exit code 2, no output folder."""
     from chompjax.cli import main
 

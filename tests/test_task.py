@@ -164,3 +164,19 @@ def test_unknown_scenario_and_missing_file(tmp_path):
 def test_report_json_is_valid(pr2_plan_dir):
     rep = json.load(open(os.path.join(pr2_plan_dir, "report.json")))
     assert rep["scenario"] == "pr2-paper" and isinstance(rep["steps"], list)
+
+
+def test_baxter_scenarios_share_the_nitrile_plan():
+    # section 7: one plan, computed for the stiffest ring (nitrile), executed with all
+    # three objects; the three built-ins are the same planning problem, so the
+    # baxter-nitrile insertion above covers them (chompjax validate --ring replays it)
+    import dataclasses
+
+    scs = [load_scenario(f"baxter-{k}") for k in ("nitrile", "silicone", "rubber-band")]
+    strip = [dataclasses.replace(s, name="", source="") for s in scs]
+    assert all(s.ring.name == "nitrile" for s in scs)
+    for s in strip[1:]:
+        assert s.cylinder == strip[0].cylinder and s.task == strip[0].task
+        assert s.start_left == strip[0].start_left and s.start_right == strip[0].start_right
+        assert float(s.ring.d_ring) == float(strip[0].ring.d_ring)
+        assert float(s.ring.youngs_modulus) == float(strip[0].ring.youngs_modulus)

@@ -281,9 +281,13 @@ class Planner:
         pL = p_move if arm == "left" else p_other
         pR = p_other if arm == "left" else p_move
         D0 = initial_D(pL, pR, self.d_ring, task)
-        pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task, D0)
+        # always the full grid from the smallest D (fixed shapes: one compiled IK), with
+        # the D below this step's initial D masked out
+        pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task,
+                                           task.D_init * self.d_ring)
         pts = np.vstack([pts, key_pose_fallback(p_move, task)])
         qs, ok = self.solve_ik(arm, pts, q[arm])
+        ok = ok & np.append(Ds >= D0 - 1e-12, True)
         ok = ok & (self.arm_clearance(arm, qs) >= task.clearance)
         ok &= np.linalg.norm(pts - p_other, axis=1) >= task.min_gripper_distance
         # each gripper keeps to its own side of the cylinder (crossing over would pass

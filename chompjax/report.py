@@ -55,8 +55,6 @@ def trajectory_arrays(plan) -> dict:
     """The arrays of ``trajectory.npz`` for an :class:`~chompjax.task.AssemblyPlan`."""
     import jax.numpy as jnp
 
-    from chompjax.functional import _deformation_from_points  # noqa: F401 (same model)
-
     t, q, names, step = plan.joint_trajectory()
     dt = float(plan.scenario.planner.dt)
     qd = np.gradient(q, dt, axis=0) if len(q) > 1 else np.zeros_like(q)

@@ -37,7 +37,6 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -48,7 +47,7 @@ import numpy as np
 
 from chompjax import collision_sdf as sdf
 from chompjax import ring_energy as re
-from chompjax.functional import StepProblem, StepResult, solve_step
+from chompjax.functional import StepProblem, solve_step
 from chompjax.kinematics import Robot, load_robot, sphere_centres
 from chompjax.scenario import Scenario, TaskParams
 
@@ -366,7 +365,3 @@ class Planner:
 def plan_assembly(sc: Scenario, progress=None, verify=None) -> AssemblyPlan:
     """Plan a whole assembly for a scenario (see :class:`Planner`)."""
     return Planner(sc).plan(progress=progress, verify=verify)
-
-
-def step_result_dict(res: StepResult) -> dict:
-    return {k: np.asarray(v) for k, v in dataclasses.asdict(res).items()}

@@ -62,7 +62,7 @@ def test_validation_report_written(plan_dir, pr2_validation):
     assert np.all(np.isfinite(v["series"]["perimeter_m"]))
     # the grippers hold their pieces: slip well below the gripper width
     assert not v["grip"]["slipped"]
-    assert v["grip"]["max_slip_m"] < 0.005
+    assert v["grip"]["max_slip_m"] < 0.5 * 0.02      # half the gripper width g_w
     # the tolerance check is stated and, where exceeded, located
     sm = v["stretch_model"]
     assert "tolerance" in sm

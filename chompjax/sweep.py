@@ -335,6 +335,21 @@ def findings(rows: list) -> list:
                     f"mean energy cost {e1:.4g} (w_e > 0) vs {e0:.4g} (w_e = 0)"))
         out.append(("w_e > 0 shortens the gripper paths vs w_e = 0", bool(p1 < p0),
                     f"mean path (both grippers) {p1:.4f} m vs {p0:.4f} m"))
+    pos = sorted({r["w_e"] for r in withe})
+    if len(pos) > 1:
+        means = [np.mean([r["energy_cost"] for r in withe if r["w_e"] == we]) for we in pos]
+        out.append(("the smallest energy costs come with the largest w_e (0.002)",
+                    bool(np.argmin(means) == len(pos) - 1),
+                    "mean energy cost per w_e: " + ", ".join(
+                        f"{we:g}: {m:.3g}" for we, m in zip(pos, means))))
+        combos = {}
+        for r in withe:
+            combos.setdefault((r["w_e"], r["w_s"], r["w_c"]), []).append(r["energy_cost"])
+        best = min(combos, key=lambda k: np.mean(combos[k]))
+        out.append(("smallest energy at w_e = 0.002, w_s = 1e-5, w_c = 2.0",
+                    bool(np.allclose(best, (0.002, 1e-5, 2.0))),
+                    f"smallest mean energy cost at w_e = {best[0]:g}, w_s = {best[1]:g}, "
+                    f"w_c = {best[2]:g}"))
     orig = [r for r in done if r["cost_form"] == "original"]
     if prop and orig:
         pp = np.mean([r["path_left_m"] + r["path_right_m"] for r in prop])

@@ -351,15 +351,20 @@ def findings(rows: list) -> list:
                     f"smallest mean energy cost at w_e = {best[0]:g}, w_s = {best[1]:g}, "
                     f"w_c = {best[2]:g}"))
     orig = [r for r in done if r["cost_form"] == "original"]
-    if prop and orig:
-        pp = np.mean([r["path_left_m"] + r["path_right_m"] for r in prop])
-        po = np.mean([r["path_left_m"] + r["path_right_m"] for r in orig])
+    # eq. 17 vs eq. 16 on the same weights and runs
+    key = lambda r: (r["w_e"], r["w_s"], r["w_c"], r["run"])
+    common = {key(r) for r in orig} & {key(r) for r in prop}
+    if common:
+        path = lambda r: r["path_left_m"] + r["path_right_m"]
+        pp = np.mean([path(r) for r in prop if key(r) in common])
+        po = np.mean([path(r) for r in orig if key(r) in common])
         fp = np.mean([r["collision_free"] and r["inserted"] for r in rows
                       if r["cost_form"] == "proposed"])
         fo = np.mean([r["collision_free"] and r["inserted"] for r in rows
                       if r["cost_form"] == "original"])
         out.append(("eq. 17 gives shorter gripper paths than eq. 16", bool(pp < po),
-                    f"mean path {pp:.4f} m (eq. 17) vs {po:.4f} m (eq. 16); inserted and "
+                    f"mean path over {len(common)} matched members {pp:.4f} m (eq. 17) vs "
+                    f"{po:.4f} m (eq. 16); inserted and "
                     f"collision-free: {fp:.0%} (eq. 17) vs {fo:.0%} (eq. 16)"))
     if withe:
         cc = np.array([r["collision_cost"] for r in withe])

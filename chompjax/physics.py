@@ -464,20 +464,12 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
     """
     import jax.numpy as jnp
 
-    from chompjax.report import atomic_write, load_plan
-    from chompjax.scenario import load_scenario
+    from chompjax.report import atomic_write, load_plan_scenario
 
     folder = os.fspath(folder)
-    arr, rep = load_plan(folder)
-    need = ("gl_in", "gl_out", "gr_in", "gr_out", "cylinder_frame", "cylinder_radius",
-            "cylinder_height", "step", "x_d")
-    missing = [k for k in need if k not in arr]
-    if missing:
-        raise ValueError(f"{folder!r}: trajectory.npz lacks {missing}")
-    sc_path = os.path.join(folder, "scenario.toml")
-    if not os.path.isfile(sc_path):
-        raise FileNotFoundError(f"{folder!r} is not a complete plan: scenario.toml is missing")
-    sc = load_scenario(sc_path)
+    arr, rep, sc = load_plan_scenario(folder, (
+        "gl_in", "gl_out", "gr_in", "gr_out", "cylinder_frame", "cylinder_radius",
+        "cylinder_height", "step", "x_d"))
     plan_ring = sc.ring
     rg = resolve_ring(ring, plan_ring)
     replay = ring is not None and rg.name != plan_ring.name

@@ -296,3 +296,23 @@ def load_plan(folder: str) -> tuple[dict, dict]:
         raise ValueError(f"{folder!r} is not a chompjax plan: trajectory.npz lacks {missing}"
                          if missing else f"{folder!r}: report.json has no 'steps'")
     return arr, rep
+
+
+def load_plan_scenario(folder: str, need: tuple = ()) -> tuple[dict, dict, object]:
+    """A plan folder with its scenario: (trajectory arrays, report, Scenario).
+
+    Raises:
+      FileNotFoundError: the folder, a plan file or ``scenario.toml`` is missing.
+      ValueError: not a chompjax plan, or trajectory.npz lacks one of ``need``.
+    """
+    from chompjax.scenario import load_scenario
+
+    arr, rep = load_plan(folder)
+    missing = [k for k in need if k not in arr]
+    if missing:
+        raise ValueError(f"{folder!r} is not a chompjax plan: trajectory.npz lacks {missing}")
+    sc_path = os.path.join(folder, "scenario.toml")
+    if not os.path.isfile(sc_path):
+        raise FileNotFoundError(f"{folder!r} is not a complete chompjax plan: scenario.toml "
+                                "is missing")
+    return arr, rep, load_scenario(sc_path)

@@ -31,7 +31,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from chompjax.report import atomic_write, load_plan
+from chompjax.report import atomic_write, load_plan_scenario
 
 RING_RADIUS_DRAW = 0.003  # [m] drawn tube radius of the ring
 CYLINDER_COLOR = 0x00A0A0  # teal: no robot part or background has it
@@ -195,19 +195,10 @@ class PlaybackData:
         from chompjax import ring_energy as re
         from chompjax import robots as rb
         from chompjax.kinematics import load_robot
-        from chompjax.scenario import load_scenario
 
-        arr, rep = load_plan(folder)
-        need = ("x_d", "gl_out", "gr_in", "cylinder_frame", "cylinder_top_centre",
-                "cylinder_radius", "cylinder_height", "step")
-        missing = [k for k in need if k not in arr]
-        if missing:
-            raise ValueError(f"{folder!r} is not a chompjax plan: trajectory.npz lacks {missing}")
-        sc_path = os.path.join(folder, "scenario.toml")
-        if not os.path.isfile(sc_path):
-            raise FileNotFoundError(f"{folder!r} is not a complete chompjax plan: scenario.toml "
-                                    "is missing (it holds the ring drawn by the viewer)")
-        sc = load_scenario(sc_path)
+        arr, rep, sc = load_plan_scenario(folder, (
+            "x_d", "gl_out", "gr_in", "cylinder_frame", "cylinder_top_centre",
+            "cylinder_radius", "cylinder_height", "step"))
         self.folder, self.arrays, self.report, self.scenario = folder, arr, rep, sc
         robot_name = rep.get("robot", sc.robot)
         kw = {}

@@ -46,7 +46,7 @@ from peers.torch_chomp import TorchChomp  # noqa: E402
 import chompjax  # noqa: E402,F401 - enables float64
 from chompjax import functional as fn  # noqa: E402
 from chompjax import reference as ref  # noqa: E402
-from chompjax.kinematics import link_frames, load_robot  # noqa: E402
+from chompjax.kinematics import link_transforms, load_robot  # noqa: E402
 
 TARGET_NUMPY, TARGET_TORCH, TARGET_FRAC = 30.0, 5.0, 0.05
 
@@ -56,8 +56,7 @@ TARGET_NUMPY, TARGET_TORCH, TARGET_FRAC = 30.0, 5.0, 0.05
 # --------------------------------------------------------------------------------------
 def _objective_no_energy(problem, params, xi):
     q = fn.full_trajectory(xi, problem.q_start, problem.q_goal)
-    rots, poss = link_frames(problem.chain, q)
-    f_obs, d = fn._obstacle_from_frames(problem, params, rots, poss)
+    f_obs, d = fn._obstacle_from_transforms(problem, params, link_transforms(problem.chain, q))
     f_smooth = fn.smoothness_cost(xi, problem.q_start, problem.q_goal, params.dt,
                                   params.smoothness)
     return params.w_c * f_obs + params.w_s * f_smooth, jnp.min(d)
@@ -137,7 +136,7 @@ def breakdown(problem, params, xi):
     """Median times of the pieces of the chompjax iteration, each jitted alone."""
     n = xi.shape[0]
     bands = fn.metric_bands(n, params.smoothness, xi.dtype)
-    fk = jax.jit(lambda x: link_frames(
+    fk = jax.jit(lambda x: link_transforms(
         problem.chain, fn.full_trajectory(x, problem.q_start, problem.q_goal)))
     val = jax.jit(lambda x: _objective_full(problem, params, x))
     vg = jax.jit(jax.value_and_grad(lambda x: _objective_full(problem, params, x),

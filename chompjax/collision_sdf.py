@@ -39,12 +39,15 @@ __all__ = [
     "collision_cost_proposed",
     "make_scene",
     "safe_norm",
+    "safe_sqrt",
     "scene_sdf",
+    "scene_sdf_xyz",
     "sdf_box",
     "sdf_cylinder",
     "sdf_halfspace",
     "sdf_sphere",
     "sphere_distance",
+    "sphere_distance_xyz",
 ]
 
 COST_FORMS = ("original", "proposed")
@@ -97,16 +100,71 @@ def _safe_normalize(v: jax.Array) -> jax.Array:
     return v / jnp.where(n > 0, n, jnp.ones_like(n))[..., None]
 
 
-def _sdf_from_q(q: jax.Array) -> jax.Array:
-    """Exact SDF from the folded offset ``q`` (``length(max(q,0)) + min(max_i q_i, 0)``)."""
-    outside = safe_norm(jnp.maximum(q, 0.0))
-    inside = jnp.minimum(jnp.max(q, axis=-1), 0.0)
-    return outside + inside
+def _xyz(x: jax.Array) -> tuple:
+    """The components (x, y, z) of points ``(..., 3)``, each ``(...)``."""
+    return x[..., 0], x[..., 1], x[..., 2]
+
+
+def _dot(a: tuple, b: tuple) -> jax.Array:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def safe_sqrt(sq: jax.Array) -> jax.Array:
+    """sqrt with a zero (not infinite) derivative at 0: the double-where trick."""
+    pos = sq > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, jnp.ones_like(sq))), jnp.zeros_like(sq))
+
+
+def _sdf_from_q(q: tuple) -> jax.Array:
+    """Exact SDF from the folded offset components ``q``:
+    ``length(max(q, 0)) + min(max_i q_i, 0)``."""
+    pos = [jnp.maximum(c, 0.0) for c in q]
+    outside = safe_sqrt(sum(c * c for c in pos))
+    inside = q[0]
+    for c in q[1:]:
+        inside = jnp.maximum(inside, c)
+    return outside + jnp.minimum(inside, 0.0)
 
 
 # ---------------------------------------------------------------------------
 # Primitive signed distance functions
+#
+# Each is written once on component tuples ``x = (x, y, z)`` (the ``*_xyz`` functions:
+# "structure of arrays", so thousands of points vectorise along their own axes instead
+# of along a length-3 axis) and exposed on ``(..., 3)`` points by a thin wrapper.
 # ---------------------------------------------------------------------------
+
+
+def cylinder_xyz(x: tuple, centre: tuple, axis: tuple, radius: Any, height: Any) -> jax.Array:
+    """:func:`sdf_cylinder` on components; ``axis`` must be a unit vector."""
+    rel = tuple(xi - ci for xi, ci in zip(x, centre))
+    h = _dot(rel, axis)
+    radial = tuple(ri - h * ai for ri, ai in zip(rel, axis))
+    r = safe_sqrt(_dot(radial, radial))
+    qr = r - radius
+    qh = jnp.abs(h) - 0.5 * height
+    # _sdf_from_q written out for the two components
+    a, b = jnp.maximum(qr, 0.0), jnp.maximum(qh, 0.0)
+    return safe_sqrt(a * a + b * b) + jnp.minimum(jnp.maximum(qr, qh), 0.0)
+
+
+def box_xyz(x: tuple, centre: tuple, rotation: jax.Array, half_extents: tuple) -> jax.Array:
+    """:func:`sdf_box` on components (``rotation[..., i, j]``: axis j's component i)."""
+    rel = tuple(xi - ci for xi, ci in zip(x, centre))
+    local = tuple(_dot(rel, (rotation[..., 0, j], rotation[..., 1, j], rotation[..., 2, j]))
+                  for j in range(3))
+    return _sdf_from_q(tuple(jnp.abs(li) - hj for li, hj in zip(local, half_extents)))
+
+
+def sphere_xyz(x: tuple, centre: tuple, radius: Any) -> jax.Array:
+    """:func:`sdf_sphere` on components."""
+    rel = tuple(xi - ci for xi, ci in zip(x, centre))
+    return safe_sqrt(_dot(rel, rel)) - radius
+
+
+def halfspace_xyz(x: tuple, point: tuple, normal: tuple) -> jax.Array:
+    """:func:`sdf_halfspace` on components; ``normal`` must be a unit vector."""
+    return _dot(tuple(xi - pi for xi, pi in zip(x, point)), normal)
 
 
 def sdf_cylinder(
@@ -129,18 +187,8 @@ def sdf_cylinder(
     """
     x = _as_points(x)
     a = _safe_normalize(_like(axis, x))
-    rel = x - _like(centre, x)
-    h = jnp.sum(rel * a, axis=-1)
-    radial = rel - h[..., None] * a
-    r = safe_norm(radial)
-    qr = r - _like(radius, x)
-    qh = jnp.abs(h) - 0.5 * _like(height, x)
-    # _sdf_from_q written out for the two components (no stacked axis to reduce)
-    a, b = jnp.maximum(qr, 0.0), jnp.maximum(qh, 0.0)
-    sq = a * a + b * b
-    pos = sq > 0
-    outside = jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
-    return outside + jnp.minimum(jnp.maximum(qr, qh), 0.0)
+    return cylinder_xyz(_xyz(x), _xyz(_like(centre, x)), _xyz(a), _like(radius, x),
+                        _like(height, x))
 
 
 def sdf_box(
@@ -159,10 +207,8 @@ def sdf_box(
       Signed distance, shape ``x.shape[:-1]`` (broadcast with the parameters).
     """
     x = _as_points(x)
-    rel = x - _like(centre, x)
-    local = jnp.matmul(rel[..., None, :], _like(rotation, x))[..., 0, :]
-    q = jnp.abs(local) - _like(half_extents, x)
-    return _sdf_from_q(q)
+    return box_xyz(_xyz(x), _xyz(_like(centre, x)), _like(rotation, x),
+                   _xyz(_like(half_extents, x)))
 
 
 def sdf_sphere(x: jax.Array, centre: jax.Array, radius: Any) -> jax.Array:
@@ -177,7 +223,7 @@ def sdf_sphere(x: jax.Array, centre: jax.Array, radius: Any) -> jax.Array:
       Signed distance, shape ``x.shape[:-1]`` (broadcast with the parameters).
     """
     x = _as_points(x)
-    return safe_norm(x - _like(centre, x)) - _like(radius, x)
+    return sphere_xyz(_xyz(x), _xyz(_like(centre, x)), _like(radius, x))
 
 
 def sdf_halfspace(x: jax.Array, point: jax.Array, normal: jax.Array) -> jax.Array:
@@ -195,7 +241,7 @@ def sdf_halfspace(x: jax.Array, point: jax.Array, normal: jax.Array) -> jax.Arra
     """
     x = _as_points(x)
     n = _safe_normalize(_like(normal, x))
-    return jnp.sum((x - _like(point, x)) * n, axis=-1)
+    return halfspace_xyz(_xyz(x), _xyz(_like(point, x)), _xyz(n))
 
 
 # ---------------------------------------------------------------------------
@@ -297,6 +343,7 @@ def _coerce(spec: Any, cls: type, name: str) -> Any:
     )
 
 
+# ---------------------------------------------------------------------------
 # ---------------------------------------------------------------------------
 # Scene
 # ---------------------------------------------------------------------------
@@ -421,22 +468,31 @@ def scene_sdf(scene: Scene, x: jax.Array) -> jax.Array:
       Signed distance, shape ``x.shape[:-1]``; ``+inf`` for an empty scene.
     """
     x = _as_points(x)
+    return scene_sdf_xyz(scene, _xyz(x))
+
+
+def scene_sdf_xyz(scene: Scene, x: tuple) -> jax.Array:
+    """:func:`scene_sdf` on point components ``(x, y, z)``, each of shape ``(...)``."""
+    dt = x[0].dtype
+    c = lambda v: _xyz(v.astype(dt))
     # one primitive at a time (counts are static and small) combined with a running
     # minimum: no primitive axis to broadcast and reduce, which keeps the reverse pass of
     # thousands of points cheap
     d = None
     for i in range(scene.cylinder_radii.shape[0]):
-        d = _min(d, sdf_cylinder(x, scene.cylinder_centres[i], scene.cylinder_axes[i],
-                                 scene.cylinder_radii[i], scene.cylinder_heights[i]))
+        d = _min(d, cylinder_xyz(x, c(scene.cylinder_centres[i]), c(scene.cylinder_axes[i]),
+                                 scene.cylinder_radii[i].astype(dt),
+                                 scene.cylinder_heights[i].astype(dt)))
     for i in range(scene.box_centres.shape[0]):
-        d = _min(d, sdf_box(x, scene.box_centres[i], scene.box_rotations[i],
-                            scene.box_half_extents[i]))
+        d = _min(d, box_xyz(x, c(scene.box_centres[i]), scene.box_rotations[i].astype(dt),
+                            c(scene.box_half_extents[i])))
     for i in range(scene.sphere_radii.shape[0]):
-        d = _min(d, sdf_sphere(x, scene.sphere_centres[i], scene.sphere_radii[i]))
+        d = _min(d, sphere_xyz(x, c(scene.sphere_centres[i]), scene.sphere_radii[i].astype(dt)))
     for i in range(scene.halfspace_points.shape[0]):
-        d = _min(d, sdf_halfspace(x, scene.halfspace_points[i], scene.halfspace_normals[i]))
+        d = _min(d, halfspace_xyz(x, c(scene.halfspace_points[i]),
+                                  c(scene.halfspace_normals[i])))
     if d is None:
-        return jnp.full(x.shape[:-1], jnp.inf, dtype=x.dtype)
+        return jnp.full(jnp.shape(x[0]), jnp.inf, dtype=dt)
     return d
 
 
@@ -456,6 +512,12 @@ def sphere_distance(scene: Scene, centres: jax.Array, radii: Any) -> jax.Array:
       Signed clearance, shape ``centres.shape[:-1]`` (negative when penetrating).
     """
     d = scene_sdf(scene, centres)
+    return d - _like(radii, d)
+
+
+def sphere_distance_xyz(scene: Scene, centres: tuple, radii: Any) -> jax.Array:
+    """:func:`sphere_distance` on centre components ``(x, y, z)``."""
+    d = scene_sdf_xyz(scene, centres)
     return d - _like(radii, d)
 
 

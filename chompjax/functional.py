@@ -38,7 +38,7 @@ import optax
 
 from chompjax import collision_sdf as sdf
 from chompjax import ring_energy as re
-from chompjax.kinematics import ArmChain, link_frames, sphere_centres, sphere_centres_from_frames
+from chompjax.kinematics import ArmChain, link_transforms, sphere_centres, sphere_centres_xyz
 
 SMOOTHNESS = ("velocity", "acceleration")
 OPTIMIZERS = ("chomp", "momentum", "adam")
@@ -219,19 +219,19 @@ def body_clearance(problem: StepProblem, q: jax.Array) -> jax.Array:
     return sdf.sphere_distance(problem.scene, c, problem.chain.sphere_radii.astype(q.dtype))
 
 
-def _grasp_points_from_frames(problem: StepProblem, rots, poss):
-    g = problem.chain.grasp_link
-    p, r = poss[..., g, :], rots[..., g, :, :]
+def _grasp_points_from_transforms(problem: StepProblem, transforms):
+    t = transforms[problem.chain.grasp_link]
+    p, r = t[..., 3], t[..., :3]
     half = 0.5 * problem.ring.g_w * problem.strand_sign
-    s = jnp.einsum("...ij,j->...i", r, problem.strand_axis.astype(p.dtype))
-    to_cyl = lambda x: jnp.einsum("ji,...j->...i", problem.cyl_rot, x - problem.cyl_origin)
+    s = r @ problem.strand_axis.astype(p.dtype)
+    to_cyl = lambda x: (x - problem.cyl_origin) @ problem.cyl_rot
     return to_cyl(p - half * s), to_cyl(p + half * s)
 
 
 def grasp_points(problem: StepProblem, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Inside and outside grasp points of the moving gripper in the cylinder frame
     (..., 3) [m] (Fig. 2): the ends of the held piece of width g_w."""
-    return _grasp_points_from_frames(problem, *link_frames(problem.chain, q))
+    return _grasp_points_from_transforms(problem, link_transforms(problem.chain, q))
 
 
 def _deformation_from_points(problem: StepProblem, g_in, g_out):
@@ -254,17 +254,19 @@ def ring_potential(problem: StepProblem, q: jax.Array) -> jax.Array:
     return re.ring_energy(deformation(problem, q), problem.ring)
 
 
-def _obstacle_from_frames(problem, params, rots, poss):
-    """F_obs and the clearances from the link frames of the full trajectory."""
-    x = sphere_centres_from_frames(problem.chain, rots, poss)   # (n+2, S, 3)
-    d = sdf.sphere_distance(problem.scene, x, problem.chain.sphere_radii.astype(x.dtype))
-    speed = sdf.safe_norm(centred_velocity(x, params.dt), axis=-1)
+def _obstacle_from_transforms(problem, params, transforms):
+    """F_obs and the clearances (n+2, S) from the link transforms of the full trajectory,
+    on sphere-centre components (see :func:`sphere_centres_xyz`)."""
+    x = sphere_centres_xyz(problem.chain, transforms)                  # 3 x (n+2, S)
+    d = sdf.sphere_distance_xyz(problem.scene, x, problem.chain.sphere_radii.astype(x[0].dtype))
+    v = [centred_velocity(c, params.dt) for c in x]
+    speed = sdf.safe_sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     f = jnp.sum(sdf.collision_cost(d[1:-1], params.cost_params) * speed) * params.dt
     return f, d
 
 
-def _energy_from_frames(problem, params, q, rots, poss):
-    g_in, g_out = _grasp_points_from_frames(problem, rots[1:-1], poss[1:-1])
+def _energy_from_transforms(problem, params, q, transforms):
+    g_in, g_out = _grasp_points_from_transforms(problem, [t[1:-1] for t in transforms])
     xd = _deformation_from_points(problem, g_in, g_out)
     u = re.ring_energy(xd, problem.ring)
     speed = sdf.safe_norm(centred_velocity(q, params.dt), axis=-1)
@@ -274,13 +276,13 @@ def _energy_from_frames(problem, params, q, rots, poss):
 def obstacle_cost(problem: StepProblem, params: ChompParams, xi: jax.Array) -> jax.Array:
     """F_obs (eq. 15): sum over waypoints and spheres of c(d) ||dx/dt|| dt [m^2]."""
     q = full_trajectory(xi, problem.q_start, problem.q_goal)
-    return _obstacle_from_frames(problem, params, *link_frames(problem.chain, q))[0]
+    return _obstacle_from_transforms(problem, params, link_transforms(problem.chain, q))[0]
 
 
 def energy_cost(problem: StepProblem, params: ChompParams, xi: jax.Array) -> jax.Array:
     """F_energy (eq. 5): sum over waypoints of U(q_t) ||dq/dt|| dt [J rad]."""
     q = full_trajectory(xi, problem.q_start, problem.q_goal)
-    return _energy_from_frames(problem, params, q, *link_frames(problem.chain, q))[0]
+    return _energy_from_transforms(problem, params, q, link_transforms(problem.chain, q))[0]
 
 
 class Costs(NamedTuple):
@@ -299,9 +301,9 @@ def objective(problem: StepProblem, params: ChompParams, xi: jax.Array) -> Costs
     """U = w_c F_obs + w_s F_smooth + w_e F_energy (eq. 4) and its unweighted terms;
     forward kinematics runs once for all terms."""
     q = full_trajectory(xi, problem.q_start, problem.q_goal)
-    rots, poss = link_frames(problem.chain, q)
-    f_obs, d = _obstacle_from_frames(problem, params, rots, poss)
-    f_energy, xd = _energy_from_frames(problem, params, q, rots, poss)
+    transforms = link_transforms(problem.chain, q)
+    f_obs, d = _obstacle_from_transforms(problem, params, transforms)
+    f_energy, xd = _energy_from_transforms(problem, params, q, transforms)
     f_smooth = smoothness_cost(xi, problem.q_start, problem.q_goal, params.dt, params.smoothness)
     u = params.w_c * f_obs + params.w_s * f_smooth + params.w_e * f_energy
     return Costs(u, f_obs, f_smooth, f_energy, jnp.min(d), jnp.max(xd))

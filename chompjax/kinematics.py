@@ -100,24 +100,73 @@ class IKResult(NamedTuple):
 # --------------------------------------------------------------------------------------
 # Pure kinematics functions
 # --------------------------------------------------------------------------------------
-def _rodrigues(axis: jax.Array, angle: jax.Array) -> jax.Array:
-    """Rotation by ``angle`` (...,) about a fixed unit ``axis`` (3,): (..., 3, 3)."""
-    k = jnp.array(
-        [[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]],
-        dtype=angle.dtype,
-    )
-    s = jnp.sin(angle)[..., None, None]
-    c = jnp.cos(angle)[..., None, None]
-    eye = jnp.eye(3, dtype=angle.dtype)
-    return eye + s * k + (1.0 - c) * (k @ k)
+def _link_constants(chain: ArmChain, dt) -> list[tuple[int, jax.Array]]:
+    """Per chain element, the 4 x 4k blocks ``C`` of its local transform
+    ``L(a) = C_0 + sin(a) C_1 + (1 - cos(a)) C_2`` (hinge, Rodrigues about the axis through
+    the anchor), ``C_0 + a C_1`` (slide) or ``C_0`` (fixed), as one (4, 4k) matrix so that
+    ``T @ C`` is a single plain GEMM for the whole batch. Traced (chain leaves may be)."""
+    bottom = jnp.asarray([[0.0, 0.0, 0.0, 1.0]], dt)
+    zero_row = jnp.zeros((1, 4), dt)
+
+    def homog(r, p, last):
+        return jnp.concatenate([jnp.concatenate([r, p[:, None]], axis=1), last], axis=0)
+
+    out = []
+    for e, t in enumerate(chain.jtype):
+        rot0, pos0 = chain.rot0[e].astype(dt), chain.pos0[e].astype(dt)
+        a, anchor = chain.axis[e].astype(dt), chain.jpos[e].astype(dt)
+        c0 = homog(rot0, pos0, bottom)
+        if t == HINGE:
+            z = jnp.zeros((), dt)
+            k = jnp.stack([jnp.stack([z, -a[2], a[1]]), jnp.stack([a[2], z, -a[0]]),
+                           jnp.stack([-a[1], a[0], z])])
+            rk = rot0 @ k
+            rkk = rk @ k
+            # rotation about the axis through the anchor: p -> anchor + R_j (p - anchor)
+            c = jnp.concatenate([c0, homog(rk, -rk @ anchor, zero_row),
+                                 homog(rkk, -rkk @ anchor, zero_row)], axis=1)
+        elif t == SLIDE:
+            c = jnp.concatenate([c0, homog(jnp.zeros((3, 3), dt), rot0 @ a, zero_row)], axis=1)
+        else:
+            c = c0
+        out.append((t, c))
+    return out
+
+
+def link_transforms(chain: ArmChain, q: jax.Array) -> list[jax.Array]:
+    """World transforms ``[R | p]`` (..., 3, 4) of every chain link, as a list of E arrays.
+
+    The chain is unrolled (its length is static): each link is one GEMM of the batch of
+    parent transforms with the link's constant blocks (:func:`_link_constants`) followed
+    by one fused elementwise combination with sin/cos of its joint angle, so the work is
+    a handful of large kernels whatever the batch shape (no scan, no 3 x 3 batched
+    products).
+    """
+    dt = q.dtype
+    batch = q.shape[:-1]
+    qf = q.reshape((-1, q.shape[-1]))
+    base = jnp.concatenate([chain.base_rot.astype(dt), chain.base_pos.astype(dt)[:, None]], 1)
+    t = jnp.broadcast_to(base, (qf.shape[0], 3, 4))
+    out = []
+    for e, (jt, c) in enumerate(_link_constants(chain, dt)):
+        g = t @ c                                                   # (N, 3, 4k)
+        if jt == HINGE:
+            a = qf[:, chain.qidx[e], None, None]
+            t = g[..., :4] + jnp.sin(a) * g[..., 4:8] + (1.0 - jnp.cos(a)) * g[..., 8:]
+        elif jt == SLIDE:
+            t = g[..., :4] + qf[:, chain.qidx[e], None, None] * g[..., 4:]
+        else:
+            t = g
+        out.append(t)
+    return [x.reshape(batch + (3, 4)) for x in out]
 
 
 def link_frames(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """World frames of every link of the arm chain.
+    """World frames of every link of the arm chain (forward kinematics).
 
-    The chain is walked with ``lax.scan`` over its links (one compiled link body,
-    whatever the chain length), each link applying its fixed transform and then its
-    joint motion (hinge: rotation about the axis through the anchor; slide: translation).
+    Each link applies its fixed transform from the parent and then its joint motion
+    (hinge: rotation about the axis through the anchor; slide: translation); see
+    :func:`link_transforms`.
 
     Args:
       chain: the arm.
@@ -126,65 +175,53 @@ def link_frames(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     Returns:
       rotations (..., E, 3, 3) and positions (..., E, 3) [m] of the E chain links.
     """
-    dt = q.dtype
-    batch = q.shape[:-1]
-    jt = np.asarray(chain.jtype)
-    qi = np.maximum(np.asarray(chain.qidx), 0)
-    angle = jnp.moveaxis(q[..., qi], -1, 0)                     # (E, ...)
-    hinge = jnp.asarray(jt == HINGE, dt)
-    slide = jnp.asarray(jt == SLIDE, dt)
-    xs = (chain.rot0.astype(dt), chain.pos0.astype(dt), chain.axis.astype(dt),
-          chain.jpos.astype(dt), hinge, slide, angle)
-
-    def link(carry, x):
-        rot, pos = carry
-        rot0, pos0, axis, anchor, is_hinge, is_slide, a = x
-        pos = pos + jnp.einsum("...ij,j->...i", rot, pos0)
-        rot = jnp.einsum("...ij,jk->...ik", rot, rot0)
-        rj = _rodrigues(axis, a * is_hinge)
-        offset = anchor - jnp.einsum("...ij,j->...i", rj, anchor) + axis * (a * is_slide)[..., None]
-        pos = pos + jnp.einsum("...ij,...j->...i", rot, offset)
-        rot = jnp.einsum("...ij,...jk->...ik", rot, rj)
-        return (rot, pos), (rot, pos)
-
-    rot = jnp.broadcast_to(chain.base_rot.astype(dt), batch + (3, 3))
-    pos = jnp.broadcast_to(chain.base_pos.astype(dt), batch + (3,))
-    _, (rots, poss) = jax.lax.scan(link, (rot, pos), xs)
-    return jnp.moveaxis(rots, 0, -3), jnp.moveaxis(poss, 0, -2)
+    f = jnp.stack(link_transforms(chain, q), axis=-3)                # (..., E, 3, 4)
+    return f[..., :3], f[..., 3]
 
 
 def grasp_frame(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Position (..., 3) [m] and rotation (..., 3, 3) of the grasp frame."""
-    rots, poss = link_frames(chain, q)
-    return poss[..., chain.grasp_link, :], rots[..., chain.grasp_link, :, :]
+    t = link_transforms(chain, q)[chain.grasp_link]
+    return t[..., 3], t[..., :3]
 
 
 def sphere_centres(chain: ArmChain, q: jax.Array) -> jax.Array:
     """World centres (..., S, 3) [m] of the arm's collision spheres."""
-    return sphere_centres_from_frames(chain, *link_frames(chain, q))
+    return jnp.stack(sphere_centres_xyz(chain, link_transforms(chain, q)), axis=-1)
 
 
 def sphere_centres_from_frames(chain: ArmChain, rots: jax.Array, poss: jax.Array) -> jax.Array:
     """Sphere centres (..., S, 3) [m] from link frames computed by :func:`link_frames`."""
-    # x_s = R_{link(s)} c_s + p_{link(s)} as ONE dense matmul of the flattened link
-    # frames [R | p] (..., E * 12) with a constant (E * 12, S * 3) matrix: no gather, so
-    # the reverse pass has no scatter (slow on CPU), and the product is a GEMM
-    dt = poss.dtype
-    e_n = rots.shape[-3]
-    frames = jnp.concatenate([rots, poss[..., None]], axis=-1)        # (..., E, 3, 4)
-    w = _sphere_matrix(chain, e_n, dt)
-    x = frames.reshape(frames.shape[:-3] + (e_n * 12,)) @ w
-    return x.reshape(x.shape[:-1] + (-1, 3))
+    f = jnp.concatenate([rots, poss[..., None]], axis=-1)
+    ts = [f[..., e, :, :] for e in range(f.shape[-3])]
+    return jnp.stack(sphere_centres_xyz(chain, ts), axis=-1)
 
 
-def _sphere_matrix(chain: ArmChain, n_links: int, dtype) -> jax.Array:
-    """W with ``[R_e | p_e]`` flattened (E * 12) @ W = sphere centres (S * 3):
-    ``W[e, i, k, s, i'] = [link(s) = e] [i = i'] (c_s, 1)_k``."""
-    onehot = jnp.asarray(np.eye(n_links)[np.asarray(chain.sphere_link, int)], dtype)  # (S, E)
+def sphere_centres_xyz(chain: ArmChain, transforms: list[jax.Array]) -> tuple:
+    """Sphere centres ``x_s = R_link(s) c_s + p_link(s)`` as three component arrays
+    (x, y, z), each (..., S) [m], from the link transforms of :func:`link_transforms`.
+
+    Component arrays ("structure of arrays") keep the sphere axis innermost, so the
+    signed distances and costs downstream vectorise over spheres instead of working on
+    length-3 vectors. Computed as one GEMM of the stacked transforms of the links that
+    carry spheres, ``(..., 3, 4 E') @ W (4 E', S)``: no gather, hence no scatter in the
+    reverse pass.
+    """
+    links = sorted(set(int(e) for e in chain.sphere_link))
+    dt = transforms[0].dtype
+    f = jnp.concatenate([transforms[e] for e in links], axis=-1)      # (..., 3, 4 E')
+    x = f @ _sphere_matrix(chain, links, dt)                          # (..., 3, S)
+    return x[..., 0, :], x[..., 1, :], x[..., 2, :]
+
+
+def _sphere_matrix(chain: ArmChain, links: list[int], dtype) -> jax.Array:
+    """W (4 E', S) with ``W[4 j + k, s] = [link(s) = links[j]] (c_s, 1)_k``."""
+    pos = {e: j for j, e in enumerate(links)}
+    onehot = np.eye(len(links))[[pos[int(e)] for e in chain.sphere_link]]       # (S, E')
     c = chain.sphere_centres.astype(dtype)
-    c1 = jnp.concatenate([c, jnp.ones(c.shape[:-1] + (1,), dtype)], axis=-1)           # (S, 4)
-    w = jnp.einsum("se,ij,sk->eiksj", onehot, jnp.eye(3, dtype=dtype), c1)
-    return w.reshape(n_links * 12, -1)
+    c1 = jnp.concatenate([c, jnp.ones(c.shape[:-1] + (1,), dtype)], axis=-1)     # (S, 4)
+    w = jnp.asarray(onehot, dtype)[:, :, None] * c1[:, None, :]                  # (S, E', 4)
+    return w.reshape(c.shape[0], -1).T
 
 
 def rotation_error(r_target: jax.Array, r: jax.Array) -> jax.Array:

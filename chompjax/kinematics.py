@@ -243,14 +243,69 @@ def rotation_angle(r_target: jax.Array, r: jax.Array) -> jax.Array:
     return jnp.arccos(c)
 
 
-def _ik_residual(chain, q, target_pos, target_rot, rot_weight, full_pose):
-    p, r = grasp_frame(chain, q)
-    res = target_pos - p
-    if full_pose:
-        # 9-d residual of the rotation matrices: its only minimum is R = R_t (the
-        # 3-d vee residual also vanishes at a half turn)
-        res = jnp.concatenate([res, rot_weight * (target_rot - r).reshape(-1)])
-    return res
+def rotation_log(r: jax.Array) -> jax.Array:
+    """Rotation vector (..., 3) [rad] of rotation matrices (..., 3, 3): ``theta * axis``.
+
+    NaN-free: ``theta / sin(theta)`` is taken as 1 at the identity; at exactly a half
+    turn (where ``R - R^T`` vanishes and the axis is not determined by it) the result is
+    0 with finite derivatives.
+    """
+    return _rotation_log_angle(r)[0]
+
+
+def _rotation_log_angle(r):
+    w = 0.5 * jnp.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0],
+                         r[..., 1, 0] - r[..., 0, 1]], axis=-1)
+    s = jnp.sqrt(jnp.maximum(jnp.sum(w * w, axis=-1), 1e-300))
+    c = 0.5 * (jnp.trace(r, axis1=-2, axis2=-1) - 1.0)
+    theta = jnp.arctan2(s, c)
+    return w * jnp.where(s > 1e-12, theta / s, 1.0)[..., None], theta
+
+
+def _cholesky_solve(m: list, b: list) -> list:
+    """Solve ``M x = b`` for a batch of small SPD systems held as lists of arrays
+    (``m[i][j]`` and ``b[i]`` of shape (N,)): an unrolled Cholesky, elementwise over the
+    batch (LAPACK on thousands of 6 x 6 matrices is ~5x slower on a CPU)."""
+    k = len(b)
+    low = [[None] * k for _ in range(k)]
+    for j in range(k):
+        d = jnp.sqrt(m[j][j] - sum(low[j][i] * low[j][i] for i in range(j)))
+        inv = 1.0 / d
+        low[j][j] = d
+        for i in range(j + 1, k):
+            low[i][j] = (m[i][j] - sum(low[i][t] * low[j][t] for t in range(j))) * inv
+        # one column at a time: keeps XLA from fusing (and re-evaluating) the whole
+        # recursion into every later element
+        col = jax.lax.optimization_barrier([low[i][j] for i in range(j, k)])
+        for i in range(j, k):
+            low[i][j] = col[i - j]
+    y = [None] * k
+    for i in range(k):
+        y[i] = (b[i] - sum(low[i][t] * y[t] for t in range(i))) / low[i][i]
+    x = [None] * k
+    for i in reversed(range(k)):
+        x[i] = (y[i] - sum(low[t][i] * x[t] for t in range(i + 1, k))) / low[i][i]
+    return x
+
+
+def grasp_jacobian(chain: ArmChain, transforms: list[jax.Array]) -> jax.Array:
+    """Geometric Jacobian (..., 6, n) of the grasp frame from the link transforms of
+    :func:`link_transforms`: rows 0-2 linear velocity [m/rad], rows 3-5 angular velocity
+    (world frame). Hinge e: ``(a_e x (p - o_e), a_e)`` with the world axis a_e through
+    the world anchor o_e; slide: ``(a_e, 0)``."""
+    p = transforms[chain.grasp_link][..., 3]
+    cols = [None] * chain.n_joints
+    for e, jt in enumerate(chain.jtype):
+        if jt == FIXED:
+            continue
+        t = transforms[e]
+        a = t[..., :3] @ chain.axis[e].astype(t.dtype)
+        if jt == HINGE:
+            o = t[..., :3] @ chain.jpos[e].astype(t.dtype) + t[..., 3]
+            cols[chain.qidx[e]] = jnp.concatenate([jnp.cross(a, p - o), a], axis=-1)
+        else:
+            cols[chain.qidx[e]] = jnp.concatenate([a, jnp.zeros_like(a)], axis=-1)
+    return jnp.stack(cols, axis=-1)
 
 
 @functools.partial(jax.jit, static_argnames=("full_pose", "iters", "n_seeds"))
@@ -264,18 +319,28 @@ def solve_ik(
     full_pose: bool,
     iters: int = 80,
     n_seeds: int = 8,
-    damping: float = 1e-3,
-    rot_weight: float = 0.3,
+    damping: float = 1e-4,
+    rot_weight: float = 0.5,
     pos_tol: float = 1e-3,
     rot_tol: float = np.deg2rad(1.0),
+    max_step: float = 0.5,
 ) -> IKResult:
     """Batched damped-least-squares (Levenberg-Marquardt) IK within joint limits.
 
     For each target, ``n_seeds`` starts (``q_seed`` and ``n_seeds - 1`` uniform random
-    in-limit configurations) are iterated (at most ``iters`` times, stopping once every
-    target has a start within tolerance) with
-    ``dq = J^T (J J^T + lambda^2 I)^-1 e``, ``lambda^2 = damping * (1 + |e|^2)``,
-    clipped to the joint limits; the start with the smallest residual is returned.
+    in-limit configurations) are iterated together, at most ``iters`` times, stopping
+    once every target has a start within tolerance (a start within tolerance stays put)
+    or only stalled starts left (no 1 % residual decrease in 8 iterations).
+    Each iteration: one forward kinematics pass gives the residual ``e`` (position error
+    [m] and ``rot_weight`` x the rotation vector of ``R_t R^T`` [rad]) and the analytic
+    geometric Jacobian J (:func:`grasp_jacobian`); the step is
+    ``dq = J^T (J J^T + lambda^2 I)^-1 e`` with ``lambda^2 = damping (1 + |e|^2)``
+    (an unrolled Cholesky over the batch), scaled to at most ``max_step`` rad per joint.
+    Joint limits by an active set: joints the step would push through a limit are held
+    at it and the step is re-solved with the others, then clipped (plain clipping stalls
+    Gauss-Newton at the limits: 94 % instead of 98 % of random Baxter targets solved in 8
+    iterations). Continuous joints are wrapped to [-pi, pi] at the end. The start with
+    the smallest residual is returned.
 
     Args:
       chain: the arm.
@@ -299,55 +364,78 @@ def solve_ik(
     u = jax.random.uniform(key, batch + (n_seeds - 1, n), dtype=dt)
     seeds = jnp.concatenate([q_seed[..., None, :], lo_s + u * (hi_s - lo_s)], axis=-2)
 
-    flat_tp = target_pos.reshape((-1, 3))
-    flat_tr = target_rot.reshape((-1, 3, 3))
-    flat_seeds = seeds.reshape((-1, n_seeds, n))
+    # targets x seeds flattened into one batch axis of N problems
+    n_t = int(np.prod(batch, dtype=int))
+    tp = jnp.repeat(target_pos.reshape((-1, 3)), n_seeds, axis=0)
+    tr = jnp.repeat(target_rot.reshape((-1, 3, 3)), n_seeds, axis=0)
+    q0 = seeds.reshape((-1, n))
+    k = 6 if full_pose else 3
 
-    def errors(tp, tr, q):
-        p, r = grasp_frame(chain, q)
-        pe = jnp.linalg.norm(tp - p)
-        re = rotation_angle(tr, r) if full_pose else jnp.zeros((), dt)
-        return pe, re
+    def evaluate(q):
+        ts = link_transforms(chain, q)
+        g = ts[chain.grasp_link]
+        e_p = tp - g[..., 3]
+        if full_pose:
+            # the angle from atan2 (not |rotation vector|, which is 0 at a half turn)
+            rv, ang = _rotation_log_angle(jnp.einsum("...ij,...kj->...ik", tr, g[..., :3]))
+            e = jnp.concatenate([e_p, rot_weight * rv], axis=-1)
+        else:
+            e, ang = e_p, jnp.zeros(q.shape[:-1], dt)
+        pe = jnp.sqrt(jnp.sum(e_p * e_p, axis=-1))
+        return ts, e, pe, ang
 
-    def step(tp, tr, q):
-        res = functools.partial(
-            _ik_residual, chain, target_pos=tp, target_rot=tr,
-            rot_weight=rot_weight, full_pose=full_pose,
-        )
-        e = res(q)
-        jac = -jax.jacfwd(res)(q)
-        lam2 = damping * (1.0 + e @ e)
-        m = jac @ jac.T + lam2 * jnp.eye(jac.shape[0], dtype=dt)
-        dq = jac.T @ jnp.linalg.solve(m, e)
-        # trust region: at most 0.5 rad per joint per iteration
-        dq = dq * jnp.minimum(1.0, 0.5 / (jnp.max(jnp.abs(dq)) + 1e-12))
+    def dls(rows, e):
+        lam2 = damping * (1.0 + jnp.sum(e * e, axis=-1))
+        m = [[jnp.sum(rows[i] * rows[j], axis=-1) + (lam2 if i == j else 0.0)
+              for j in range(k)] for i in range(k)]
+        y = _cholesky_solve(m, [e[:, i] for i in range(k)])
+        dq = sum(yi[:, None] * ri for yi, ri in zip(y, rows))
+        # trust region: at most max_step rad per joint per iteration
+        return dq * jnp.minimum(1.0, max_step / (jnp.max(jnp.abs(dq), axis=-1) + 1e-12))[:, None]
+
+    def step(q, ts, e):
+        jac = grasp_jacobian(chain, ts)[:, :k]                         # (N, k, n)
+        if full_pose:
+            jac = jac * jnp.asarray([1.0] * 3 + [rot_weight] * 3, dt)[:, None]
+        rows = [jac[:, i] for i in range(k)]                            # k x (N, n)
+        dq = dls(rows, e)
+        # joints the step would push through a limit are held there and the step is
+        # re-solved with the others (an active set): plain clipping stalls Gauss-Newton
+        free = ((q + dq >= lo) & (q + dq <= hi)).astype(dt)
+        dq = dls([r * free for r in rows], e)
         return jnp.clip(q + dq, lo, hi)
 
-    over_seeds = lambda f: jax.vmap(f, in_axes=(None, None, 0))
-    step_all = jax.vmap(over_seeds(step))
-    err_all = jax.vmap(over_seeds(errors))
+    # stop once every target has a start within tolerance or all of its starts have
+    # stalled (no 1 % improvement of the residual for ``patience`` iterations: a local
+    # minimum or a joint limit), so a few unreachable targets do not hold up the batch
+    patience = 8
 
-    def converged(q):
-        pe, re = err_all(flat_tp, flat_tr, q)
-        ok = (pe <= pos_tol) & (re <= rot_tol)
-        return ok, pe, re
-
-    # iterate all targets x seeds together; a seed that has converged stays put, and
-    # the loop ends as soon as every target has a converged seed (or after ``iters``)
     def cond(state):
-        it, q, ok = state
-        return (it < iters) & ~jnp.all(jnp.any(ok, axis=1))
+        it, _, ok, _, stall = state
+        done = ok | (stall >= patience)
+        return (it < iters) & ~jnp.all(jnp.any(ok.reshape((n_t, n_seeds)), axis=1)
+                                       | jnp.all(done.reshape((n_t, n_seeds)), axis=1))
 
     def body(state):
-        it, q, ok = state
-        q_new = step_all(flat_tp, flat_tr, q)
-        q = jnp.where(ok[..., None], q, q_new)
-        ok, _, _ = converged(q)
-        return it + 1, q, ok
+        it, q, _, best, stall = state
+        ts, e, pe, ang = evaluate(q)
+        ok = (pe <= pos_tol) & (ang <= rot_tol) & jnp.all((q >= lo) & (q <= hi), axis=-1)
+        score = pe / pos_tol + ang / rot_tol
+        stall = jnp.where(score < 0.99 * best, 0, stall + 1)
+        q = jnp.where(ok[:, None], q, step(q, ts, e))
+        return it + 1, q, ok, jnp.minimum(best, score), stall
 
-    ok0, _, _ = converged(flat_seeds)
-    _, qs, _ = jax.lax.while_loop(cond, body, (jnp.asarray(0), flat_seeds, ok0))
-    _, pe, re = converged(qs)
+    m0 = q0.shape[:1]
+    state0 = (jnp.asarray(0), q0, jnp.zeros(m0, bool), jnp.full(m0, jnp.inf, dt),
+              jnp.zeros(m0, jnp.int32))
+    _, qs, _, _, _ = jax.lax.while_loop(cond, body, state0)
+    # continuous joints back to [-pi, pi]; a start that converged outside the limits is
+    # clipped into them here, and its (then larger) residual decides whether it is used
+    qs = jnp.where(jnp.isfinite(lo) | jnp.isfinite(hi), jnp.clip(qs, lo, hi),
+                   jnp.arctan2(jnp.sin(qs), jnp.cos(qs)))
+    _, _, pe, re = evaluate(qs)
+    qs = qs.reshape((n_t, n_seeds, n))
+    pe, re = pe.reshape((n_t, n_seeds)), re.reshape((n_t, n_seeds))
     score = pe / pos_tol + re / rot_tol
     best = jnp.argmin(score, axis=-1)
     take = lambda a: jnp.take_along_axis(a, best[:, None], axis=1)[:, 0]

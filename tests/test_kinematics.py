@@ -239,3 +239,79 @@ def test_mirrored_arms_share_one_compiled_function(robots):
     pr2 = robots["pr2"]
     left = jax.tree_util.tree_structure(pr2.chain("left"))
     assert left == jax.tree_util.tree_structure(pr2.chain("right"))
+
+
+@pytest.mark.parametrize("name,arm", [("pr2", "left"), ("baxter", "right"), ("panda", "arm")])
+def test_grasp_jacobian_matches_autodiff(robots, name, arm):
+    """The analytic geometric Jacobian used by IK equals jacfwd of FK: linear rows are
+    d p / d q, angular rows are vee(dR/dq R^T)."""
+    from chompjax.kinematics import grasp_frame, grasp_jacobian, link_transforms
+
+    robot = robots[name]
+    chain = robot.chain(arm)
+    q = jnp.asarray(_random_q(robot, arm, 5, seed=3))
+    jac = np.asarray(grasp_jacobian(chain, link_transforms(chain, q)))
+    for i in range(q.shape[0]):
+        dp = np.asarray(jax.jacfwd(lambda x: grasp_frame(chain, x)[0])(q[i]))      # (3, n)
+        dr = np.asarray(jax.jacfwd(lambda x: grasp_frame(chain, x)[1])(q[i]))      # (3, 3, n)
+        r = np.asarray(grasp_frame(chain, q[i])[1])
+        w = np.einsum("ijk,lj->ilk", dr, r)                                         # dR R^T
+        omega = np.stack([w[2, 1], w[0, 2], w[1, 0]])
+        np.testing.assert_allclose(jac[i, :3], dp, atol=1e-12)
+        np.testing.assert_allclose(jac[i, 3:], omega, atol=1e-12)
+
+
+def test_rotation_log_roundtrip_and_nan_free():
+    from chompjax.kinematics import rotation_log
+
+    rng = np.random.default_rng(0)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = rng.uniform(0.0, np.pi * 0.999, 200)
+    k = np.zeros((200, 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+    k = k - np.swapaxes(k, 1, 2)
+    r = (np.eye(3) + np.sin(angles)[:, None, None] * k
+         + (1 - np.cos(angles))[:, None, None] * k @ k)
+    np.testing.assert_allclose(np.asarray(rotation_log(jnp.asarray(r))),
+                               axes * angles[:, None], atol=1e-9)
+    # identity and an exact half turn: finite values and derivatives
+    half = np.diag([1.0, -1.0, -1.0])
+    for m in (np.eye(3), half):
+        v = rotation_log(jnp.asarray(m))
+        g = jax.jacfwd(rotation_log)(jnp.asarray(m))
+        assert np.all(np.isfinite(np.asarray(v))) and np.all(np.isfinite(np.asarray(g)))
+
+
+def test_batched_cholesky_solve_matches_numpy():
+    from chompjax.kinematics import _cholesky_solve
+
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(50, 6, 9))
+    m = a @ np.swapaxes(a, 1, 2) + 1e-3 * np.eye(6)
+    b = rng.normal(size=(50, 6))
+    x = _cholesky_solve([[jnp.asarray(m[:, i, j]) for j in range(6)] for i in range(6)],
+                        [jnp.asarray(b[:, i]) for i in range(6)])
+    np.testing.assert_allclose(np.stack([np.asarray(v) for v in x], 1),
+                               np.linalg.solve(m, b[..., None])[..., 0], rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("name,arm", [("pr2", "left"), ("baxter", "left")])
+def test_ik_targets_near_joint_limits(robots, name, arm):
+    """Targets from configurations at (or just inside) the joint limits are solved within
+    the limits: the active-set step holds joints at a limit instead of stalling."""
+    robot = robots[name]
+    chain = robot.chain(arm)
+    lo, hi = robot.joint_limits(arm)
+    q = _random_q(robot, arm, 100, seed=5)
+    rng = np.random.default_rng(5)
+    pick = rng.integers(0, 2, q.shape).astype(bool) & (rng.uniform(size=q.shape) < 0.3)
+    at = np.where(rng.uniform(size=q.shape) < 0.5, lo, hi)
+    q = np.where(pick & np.isfinite(at), at, q)
+    from chompjax.kinematics import grasp_frame
+
+    p, r = grasp_frame(chain, jnp.asarray(q))
+    sol = robot.ik(arm, np.asarray(p), np.asarray(r), q_seed=robot.home(arm))
+    qs = np.asarray(sol.q)
+    assert np.mean(np.asarray(sol.success)) >= 0.95  # measured: PR2 100 %, Baxter 96 %
+    assert np.all((qs >= lo - 1e-12) & (qs <= hi + 1e-12))

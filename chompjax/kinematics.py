@@ -89,12 +89,14 @@ class IKResult(NamedTuple):
       success: bool (...,): within the position and orientation tolerances.
       pos_error: position residual (...,) [m].
       rot_error: orientation residual (...,) [rad] (0 in position-only mode).
+      iterations: iterations the batch ran (scalar; all targets iterate together).
     """
 
     q: jax.Array
     success: jax.Array
     pos_error: jax.Array
     rot_error: jax.Array
+    iterations: jax.Array = None
 
 
 # --------------------------------------------------------------------------------------
@@ -308,7 +310,7 @@ def grasp_jacobian(chain: ArmChain, transforms: list[jax.Array]) -> jax.Array:
     return jnp.stack(cols, axis=-1)
 
 
-@functools.partial(jax.jit, static_argnames=("full_pose", "iters", "n_seeds"))
+@functools.partial(jax.jit, static_argnames=("full_pose", "iters", "n_seeds", "patience"))
 def solve_ik(
     chain: ArmChain,
     target_pos: jax.Array,
@@ -324,6 +326,7 @@ def solve_ik(
     pos_tol: float = 1e-3,
     rot_tol: float = np.deg2rad(1.0),
     max_step: float = 0.5,
+    patience: int = 8,
 ) -> IKResult:
     """Batched damped-least-squares (Levenberg-Marquardt) IK within joint limits.
 
@@ -408,7 +411,6 @@ def solve_ik(
     # stop once every target has a start within tolerance or all of its starts have
     # stalled (no 1 % improvement of the residual for ``patience`` iterations: a local
     # minimum or a joint limit), so a few unreachable targets do not hold up the batch
-    patience = 8
 
     def cond(state):
         it, _, ok, _, stall = state
@@ -428,7 +430,7 @@ def solve_ik(
     m0 = q0.shape[:1]
     state0 = (jnp.asarray(0), q0, jnp.zeros(m0, bool), jnp.full(m0, jnp.inf, dt),
               jnp.zeros(m0, jnp.int32))
-    _, qs, _, _, _ = jax.lax.while_loop(cond, body, state0)
+    n_iter, qs, _, _, _ = jax.lax.while_loop(cond, body, state0)
     # continuous joints back to [-pi, pi]; a start that converged outside the limits is
     # clipped into them here, and its (then larger) residual decides whether it is used
     qs = jnp.where(jnp.isfinite(lo) | jnp.isfinite(hi), jnp.clip(qs, lo, hi),
@@ -447,6 +449,7 @@ def solve_ik(
         success=ok.reshape(batch),
         pos_error=pe.reshape(batch),
         rot_error=re.reshape(batch),
+        iterations=n_iter,
     )
 
 

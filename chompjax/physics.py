@@ -19,8 +19,11 @@ the top, x the assembly direction; gravity is the world's -z expressed in that f
   samples), released at the end (``eq_active = 0``), then the ring settles.
 
 The ring starts with its held pieces on the start grasp segments and the two free strands
-hanging (circular arcs, bulging along gravity) if the ring is slack there, or straight
-(stretched) if the grippers start farther apart than the rest length.
+as circular arcs bulging away from the ring's centre across gravity (a ring held flat at
+two points: s_out ahead of the grippers, s_in behind them; gravity then lets them sag) if
+the ring is slack there, or straight (stretched) if the grippers start farther apart than
+the rest length; free vertices that would start inside the cylinder are moved onto its
+top face (or radially out of its side).
 
 Quasi-static scaling: vertex masses are multiplied by ``MASS_SCALE`` = 10 and gravity divided
 by 10 (same weight, 10x inertia), which lets the stiff loop run at dt ~ 1e-4 s (see
@@ -275,9 +278,13 @@ def _hold_targets(rm: RingModel, gl_in, gl_out, gr_in, gr_out):
     return np.concatenate([gl_in + u * (gl_out - gl_in), gr_out + u * (gr_in - gr_out)])
 
 
-def initial_shape(rm: RingModel, gl_in, gl_out, gr_in, gr_out, gravity) -> np.ndarray:
-    """Vertex positions (N, 3): held pieces on the grasp segments, the free strands hanging
-    (arcs bulging along gravity) if the ring is slack, else straight."""
+def initial_shape(rm: RingModel, gl_in, gl_out, gr_in, gr_out, gravity,
+                  cylinder: tuple | None = None) -> np.ndarray:
+    """Vertex positions (N, 3): held pieces on the grasp segments, the free strands as arcs
+    if the ring is slack (else straight) bulging away from the ring's centre in the plane
+    across gravity (the shape of a ring held flat at two points: s_out ahead, s_in behind);
+    gravity then lets them sag. With ``cylinder`` = (R, h, tube radius), free vertices
+    that would start inside the cylinder are moved out of it."""
     held = _hold_targets(rm, gl_in, gl_out, gr_in, gr_out)
     n = len(rm.hold_left)
     left, right = held[:n], held[n:]
@@ -288,19 +295,44 @@ def initial_shape(rm: RingModel, gl_in, gl_out, gr_in, gr_out, gravity) -> np.nd
     excess = rm.rest_perimeter - piece - chord_a - chord_b
     gdir = np.asarray(gravity, float)
     gdir = gdir / (np.linalg.norm(gdir) or 1.0)
+    centre = held.mean(axis=0)
 
     def bulge(a, b):
         e = b - a
         e = e / (np.linalg.norm(e) or 1.0)
-        v = gdir - e * (gdir @ e)
-        if np.linalg.norm(v) < 1e-6:
-            v = np.cross(e, [0.0, 0.0, 1.0])
-        return v / np.linalg.norm(v)
+        v = np.cross(gdir, e)                      # across the chord, across gravity
+        if np.linalg.norm(v) < 1e-6:               # chord along gravity: hang sideways
+            v = np.cross(e, [1.0, 0.0, 0.0])
+            if np.linalg.norm(v) < 1e-6:
+                v = np.cross(e, [0.0, 1.0, 0.0])
+        v = v / np.linalg.norm(v)
+        return v if v @ (0.5 * (a + b) - centre) >= 0 else -v
 
     extra = max(excess, 0.0) / 2
     sa = _strand(left[-1], right[0], chord_a + extra, bulge(left[-1], right[0]), k)
     sb = _strand(right[-1], left[0], chord_b + extra, bulge(right[-1], left[0]), k)
-    return np.concatenate([left, sa, right, sb])
+    out = np.concatenate([left, sa, right, sb])
+    if cylinder is not None:
+        out = _outside_cylinder(out, *cylinder)
+    return out
+
+
+def _outside_cylinder(p: np.ndarray, R: float, h: float, r_tube: float) -> np.ndarray:
+    """Free vertices inside the cylinder (grown by the tube radius) moved out of it: those
+    over its footprint onto its top face (a slack strand held over the top lies on it),
+    those only overlapping its side radially out. Without this a strand hanging over the
+    top face starts inside the cylinder and the contact solver throws it out (a spurious
+    stretch at t = 0)."""
+    p = p.copy()
+    r = np.hypot(p[:, 0], p[:, 1])
+    Rg = R + r_tube
+    inside = (r < Rg) & (p[:, 2] < r_tube) & (p[:, 2] > -h - r_tube)
+    lift = inside & (r < R)
+    push = inside & ~lift
+    p[lift, 2] = r_tube
+    s = np.where(r > 1e-12, Rg / np.maximum(r, 1e-12), 1.0)
+    p[push, :2] *= s[push, None]
+    return p
 
 
 def set_ring_shape(rm: RingModel, pos: np.ndarray) -> None:
@@ -338,7 +370,7 @@ def _interp(t, tq, arr):
 
 
 def simulate(rm: RingModel, arr: dict, *, speed: float = 1.0, settle_s: float = 1.0,
-             gravity=(0.0, 0.0, -9.81)) -> dict:
+             gravity=(0.0, 0.0, -9.81), cylinder: tuple | None = None) -> dict:
     """Drive the grippers along the plan (played ``speed`` x faster), release, settle.
 
     Returns per-plan-sample records and the final state."""
@@ -347,7 +379,7 @@ def simulate(rm: RingModel, arr: dict, *, speed: float = 1.0, settle_s: float = 
     m, d = rm.model, rm.data
     t = np.asarray(arr["t"], float) - float(arr["t"][0])
     pts = [np.asarray(arr[k], float) for k in ("gl_in", "gl_out", "gr_in", "gr_out")]
-    set_ring_shape(rm, initial_shape(rm, *(p[0] for p in pts), gravity))
+    set_ring_shape(rm, initial_shape(rm, *(p[0] for p in pts), gravity, cylinder))
     d.mocap_pos[:] = _hold_targets(rm, *(p[0] for p in pts))
     mujoco.mj_forward(m, d)
     held = np.concatenate([rm.hold_left, rm.hold_right])
@@ -494,7 +526,8 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
             speed = T_plan / budget
 
     rm = build_model(rg, R, h, gravity, n_elements=n_elements)
-    sim = simulate(rm, arr, speed=speed, settle_s=settle_s, gravity=gravity)
+    sim = simulate(rm, arr, speed=speed, settle_s=settle_s, gravity=gravity,
+                   cylinder=(R, h, 0.5 * float(rg.thickness)))
     if _debug is not None:
         _debug.update(sim=sim, rm=rm)
 

@@ -53,6 +53,10 @@ class TaskParams:
 
     Attributes:
       dX: least advance in x of a gripper over its previous key pose.
+      dX_max: largest advance in x of a gripper over its previous key pose once the ring
+        is caught [m] (not in the paper; default: no limit). Short advances keep the
+        grippers walking along the sides of the cylinder instead of jumping round it,
+        which a fat gripper (PR2) cannot do collision-free below the top face.
       dz: descent per step; z_min: lowest key-pose height (relative to the top face).
       d_alpha: alpha increment; dD: D increment as a fraction of d_ring.
       D_init, D_max: first and largest D as fractions of d_ring (0.2, 1.2).
@@ -63,10 +67,15 @@ class TaskParams:
       guard_height: the planning obstacle is the cylinder extended this far above its
         top face, so grippers go round the sides, never over the top [m] (0: off; with
         PR2's fitted spheres, 0.03 m left CHOMP without collision-free paths round it).
+      catch_depth: the ring counts as caught behind the cylinder once both grasp points
+        are this far below the top face; until then key poses keep s_in behind the
+        cylinder and s_out over its top (see chompjax.task) [m] (0: off, Algorithm 1 as
+        printed; physically the strand is then dragged across the top face).
       max_steps: the assembly gives up after this many steps.
     """
 
     dX: float = 0.02
+    dX_max: float = math.inf
     dz: float = 0.007
     z_min: float = -0.02
     d_alpha: float = math.pi / 12
@@ -78,6 +87,7 @@ class TaskParams:
     min_gripper_distance: float = 0.06
     clearance: float = 0.005
     guard_height: float = 0.0
+    catch_depth: float = 0.01
     max_steps: int = 12
 
 
@@ -233,9 +243,18 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
                 task_kw[f.name] = v
             else:
                 task_kw[f.name] = _num(task_tbl, f.name, "task",
-                                       positive=f.name not in ("z_min", "guard_height"),
-                                       minimum=0.0 if f.name == "guard_height" else None)
+                                       positive=f.name not in ("z_min", "guard_height",
+                                                               "catch_depth"),
+                                       minimum=0.0 if f.name in ("guard_height",
+                                                                 "catch_depth") else None)
     task = TaskParams(**task_kw)
+    if task.catch_depth > 0 and task.catch_depth > -task.z_min + 1e-12:
+        raise ValueError(f"scenario field task.catch_depth ({task.catch_depth}) must not exceed "
+                         f"-task.z_min ({-task.z_min}): the key poses stop descending at "
+                         "z_min, so the ring would never count as caught")
+    if task.dX_max < task.dX:
+        raise ValueError(f"scenario field task.dX_max ({task.dX_max}) must be >= task.dX "
+                         f"({task.dX})")
     if task.D_max <= task.D_init:
         raise ValueError(f"scenario field task.D_max ({task.D_max}) must exceed task.D_init "
                          f"({task.D_init})")

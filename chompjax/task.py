@@ -23,9 +23,23 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
 * The search order is Algorithm 1's: alpha from 0 to pi/2 in steps of d_alpha, then D
   grows by dD d_ring up to D_max d_ring; all candidates of a step are checked in one
   batched IK call and the first feasible one in that order is taken.
+* Catching the strand (not in the paper; measured necessary by the physics check,
+  ``chompjax validate``): the ring model (eqs. 11-14) takes s_in as wrapped round the
+  back of the cylinder once the grippers are beside it, but that only happens if s_in
+  is lowered below the top BEHIND the cylinder while s_out lies over the top face;
+  a strand dragged forward across the top face is pulled off the front. So until the
+  ring is *caught* (both grasp points at least ``task.catch_depth`` below the top
+  face), a key pose must keep the inside chord ``gL_in``-``gR_in`` behind the
+  cylinder (clear of its footprint disk by the ring thickness, on the x < 0 side), may
+  only go below the top face if the outside chord ``gL_out``-``gR_out`` crosses the
+  footprint disk (s_out draped over the top face), and needs no advance dX (the
+  catch phase descends by dz per step; line 12's dX applies once caught, and at most
+  ``task.dX_max`` of advance, so that the grippers walk along the cylinder's sides).
+  ``catch_depth = 0`` turns this off (Algorithm 1 as printed).
 * Ending condition (sec. 4.2): the line between the two outside grasp points
   ``gL_out``-``gR_out`` does not cross the cylinder, and both grasp points are below
-  the top face and ahead of the axis (x > 0).
+  the top face and ahead of the axis (x > 0); with the catch phase on, the ring must
+  also be caught.
 * Obstacle for planning: the cylinder extended above its top face by
   ``task.guard_height``, so no gripper passes over the top (that would lift the ring
   off the cylinder); the re-checks of each step use the real cylinder.
@@ -85,6 +99,45 @@ def ring_inserted(gL_out, gR_out, pL, pR, radius: float, height: float) -> bool:
     return bool(pL[2] < 0.0 and pR[2] < 0.0 and pL[0] > 0.0 and pR[0] > 0.0)
 
 
+def chord_axis_distance(a, b) -> tuple[float, float]:
+    """Distance in the xy plane from the cylinder axis to the segment a-b (cylinder
+    frame), and the x of the segment's point closest to the axis."""
+    a = np.asarray(a, float)[..., :2]
+    b = np.asarray(b, float)[..., :2]
+    e = b - a
+    ee = np.sum(e * e, axis=-1)
+    u = np.clip(np.where(ee > 1e-18, -np.sum(a * e, axis=-1) / np.where(ee > 1e-18, ee, 1.0),
+                         0.0), 0.0, 1.0)
+    c = a + u[..., None] * e
+    return np.linalg.norm(c, axis=-1), c[..., 0]
+
+
+def strand_behind(a_in, b_in, radius: float, margin: float):
+    """Whether the inside chord a_in-b_in lies behind the cylinder: clear of its footprint
+    disk by ``margin`` and on the x < 0 side (broadcasts over leading axes)."""
+    d, x = chord_axis_distance(a_in, b_in)
+    return (d >= radius + margin) & (x < 0.0)
+
+
+def strand_over_top(a_out, b_out, radius: float, margin: float):
+    """Whether the outside chord a_out-b_out crosses the cylinder's footprint disk by at
+    least ``margin`` (the strand s_out then lies over the top face, broadcasts)."""
+    d, _ = chord_axis_distance(a_out, b_out)
+    return d <= radius - margin
+
+
+def ring_caught(pL, pR, task: TaskParams) -> bool:
+    """Catch state (see the module docstring): both grasp points at least
+    ``task.catch_depth`` below the top face (always True with the catch phase off).
+
+    The key-pose rules of the catch phase only let a gripper below the top face while
+    s_in is behind the cylinder and s_out over its top, so this state, read off the
+    current grasp points, means the strand s_in has been lowered behind the cylinder."""
+    if task.catch_depth <= 0.0:
+        return True
+    return bool(pL[2] <= -task.catch_depth + 1e-9 and pR[2] <= -task.catch_depth + 1e-9)
+
+
 def initial_D(pL, pR, d_ring: float, task: TaskParams) -> float:
     """First D of a step's search [m] (sec. 4.1; see the module docstring)."""
     above = pL[2] > 0.0 and pR[2] > 0.0
@@ -134,6 +187,7 @@ class StepRecord:
     verified_sdf: bool = True
     verified_mujoco: bool = True
     inserted_after: bool = False
+    caught_after: bool = False
 
 
 @dataclass
@@ -229,10 +283,29 @@ class Planner:
         return np.asarray(sdf.sphere_distance(self.plan_scene, c,
                                               self.robot.chain(arm).sphere_radii).min(axis=-1))
 
-    def solve_ik(self, arm: str, p_cyl, seed) -> tuple[np.ndarray, np.ndarray]:
+    def solve_ik(self, arm: str, p_cyl, seed, local: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """IK of the held orientation at grasp points ``p_cyl`` (K, 3), cylinder frame.
+
+        ``local``: first iterate from ``seed`` alone (the arm's current branch), and take
+        the multi-start solution only where that fails; continuous joints are unwrapped to
+        within pi of the seed. A random-start solution in another branch (a wrist or
+        forearm turned by up to 2 pi) makes the straight joint-space initial trajectory of
+        CHOMP swing the gripper far over the cylinder, lifting the ring off it."""
         p_world = self.cyl.to_world(np.atleast_2d(p_cyl))
         sol = self.robot.ik(arm, p_world, self.rot_world, q_seed=seed, n_seeds=8)
-        return np.asarray(sol.q), np.asarray(sol.success)
+        q, ok = np.array(sol.q), np.array(sol.success)
+        if not local:
+            return q, ok
+        sol1 = self.robot.ik(arm, p_world, self.rot_world, q_seed=seed, n_seeds=1)
+        q1, ok1 = np.asarray(sol1.q), np.asarray(sol1.success)
+        q[ok1] = q1[ok1]
+        ok |= ok1
+        lo, hi = self.robot.joint_limits(arm)
+        cont = ~(np.isfinite(lo) & np.isfinite(hi))
+        s = np.broadcast_to(np.asarray(seed, float), q.shape)
+        q[:, cont] -= 2 * np.pi * np.round((q[:, cont] - s[:, cont]) / (2 * np.pi))
+        return q, ok
 
     def start_configuration(self) -> dict:
         q = {}
@@ -285,7 +358,7 @@ class Planner:
         pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task,
                                            task.D_init * self.d_ring)
         pts = np.vstack([pts, key_pose_fallback(p_move, task)])
-        qs, ok = self.solve_ik(arm, pts, q[arm])
+        qs, ok = self.solve_ik(arm, pts, q[arm], local=True)
         ok = ok & np.append(Ds >= D0 - 1e-12, True)
         ok = ok & (self.arm_clearance(arm, qs) >= task.clearance)
         ok &= np.linalg.norm(pts - p_other, axis=1) >= task.min_gripper_distance
@@ -293,9 +366,13 @@ class Planner:
         # the arm, or the ring, through the cylinder)
         side = 1.0 if arm == "left" else -1.0
         ok &= side * pts[:, 1] > 0.0
-        ahead = pts[:, 0] - p_move[0] >= task.dX
-        ahead[-1] = True                    # the fall-back has no dX condition
-        ok &= ahead
+        if ring_caught(pL, pR, task):
+            adv = pts[:, 0] - p_move[0]
+            ahead = (adv >= task.dX) & (adv <= task.dX_max)
+            ahead[-1] = True                # the fall-back has no dX condition
+            ok &= ahead
+        else:
+            ok &= self.catch_ok(pts, other, q[other])
         out = []
         for k in np.flatnonzero(ok):
             fb = k == len(pts) - 1
@@ -303,12 +380,29 @@ class Planner:
                         float(als[k]) if not fb else float("nan"), bool(fb)))
         return out
 
+    def catch_ok(self, pts, other: str, q_other) -> np.ndarray:
+        """Catch-phase rules for candidate grasp points ``pts`` (K, 3) of the moving
+        gripper (module docstring): s_in behind the cylinder, and s_out over its top face
+        wherever the candidate is below the top."""
+        o_in, o_out = self.grasp_points_cyl(other, q_other)
+        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])   # strand along +x
+        margin = float(self.ring.thickness)
+        R = float(self.cyl.radius)
+        behind = strand_behind(pts - half, o_in, R, margin)
+        over = strand_over_top(pts + half, o_out, R, margin)
+        return behind & ((pts[:, 2] >= 0.0) | over)
+
+    def caught(self, q: dict) -> bool:
+        """Whether the ring is caught behind the cylinder (:func:`ring_caught`)."""
+        return ring_caught(self.grasp_cyl("left", q["left"]),
+                           self.grasp_cyl("right", q["right"]), self.sc.task)
+
     def inserted(self, q: dict) -> bool:
         _, gl_out = self.grasp_points_cyl("left", q["left"])
         _, gr_out = self.grasp_points_cyl("right", q["right"])
-        return ring_inserted(gl_out, gr_out, self.grasp_cyl("left", q["left"]),
-                             self.grasp_cyl("right", q["right"]),
-                             self.cyl.radius, self.cyl.height)
+        return self.caught(q) and ring_inserted(
+            gl_out, gr_out, self.grasp_cyl("left", q["left"]),
+            self.grasp_cyl("right", q["right"]), self.cyl.radius, self.cyl.height)
 
     def plan(self, progress: Callable[[str], None] | None = None,
              verify: Callable | None = None) -> AssemblyPlan:
@@ -349,12 +443,14 @@ class Planner:
             rec = StepRecord(i, arm, P, D, al, fb, res, traj, time.perf_counter() - t0,
                              attempt, ok_sdf, ok_mj)
             rec.inserted_after = self.inserted(q)
+            rec.caught_after = self.caught(q)
             plan.steps.append(rec)
             say(f"step {i}: {arm:5s} -> key pose {np.round(P, 3).tolist()} "
                 f"D={D:.3f} alpha={np.degrees(al):.0f}deg iters={int(res['iterations'])} "
                 f"x_d={float(res['max_deformation']) * 1e3:.1f}mm "
                 f"clearance={float(res['min_clearance']) * 1e3:.1f}mm "
-                f"({rec.time_s:.1f}s){'  inserted' if rec.inserted_after else ''}")
+                f"({rec.time_s:.1f}s){'  caught' if rec.caught_after else ''}"
+                f"{'  inserted' if rec.inserted_after else ''}")
             if rec.inserted_after:
                 plan.inserted = True
                 break

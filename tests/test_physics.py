@@ -70,12 +70,21 @@ def test_validation_report_written(plan_dir, pr2_validation):
     print(physics.summary(v))
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "measured (issue 7): with the flex ring (no true bending stiffness) the short pr2 plan's "
-    "ring rides on the cylinder's top face and is pulled off the front; see the report"))
 def test_pr2_plan_inserted_in_physics(pr2_validation):
-    print(physics.summary(pr2_validation))
-    assert pr2_validation["inserted_physics"]
+    """The planner catches s_in behind the cylinder before advancing (chompjax.task), so
+    the ring ends up round the cylinder: it winds once round the axis, below the top and
+    above the bottom, in contact, and it stays there while settling."""
+    v = pr2_validation
+    print(physics.summary(v))
+    c = v["criteria"]
+    assert v["planner_inserted"]
+    assert v["inserted_physics"]
+    assert abs(c["winding_number"]) == 1 and c["all_below_top"] and c["all_above_bottom"]
+    assert not c["flew_off"]
+    assert v["contact"]["in_contact_final"]
+    # released onto a cylinder larger than the ring: still stretched round it at the end
+    assert c["final_strain"] > 0.0
+    assert c["final_max_vertex_speed_m_s"] < 0.05
 
 
 @pytest.mark.parametrize("ring", ["silicone", "rubber-band"])

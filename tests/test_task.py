@@ -8,13 +8,18 @@ import pytest
 from conftest import plan_scenario
 
 from chompjax import report
+from chompjax import ring_energy as re
 from chompjax.scenario import TaskParams, load_scenario
 from chompjax.task import (
+    chord_axis_distance,
     grasp_rotation_cyl,
     initial_D,
     key_pose_candidates,
+    ring_caught,
     ring_inserted,
     segment_hits_cylinder,
+    strand_behind,
+    strand_over_top,
 )
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -23,16 +28,62 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def test_pr2_paper_is_inserted(pr2_plan):
     steps = pr2_plan.steps
     assert pr2_plan.inserted
-    assert 4 <= len(steps) <= 8                       # the paper: 6 steps
+    # the paper: 6 steps; the catch phase (4 descent steps behind the cylinder) adds some
+    assert 4 <= len(steps) <= 10
     assert [s.arm for s in steps] == ["left", "right"] * (len(steps) // 2) + \
         ["left"] * (len(steps) % 2)
     for s in steps:
         assert bool(s.result["collision_free"]) and s.verified_sdf and s.verified_mujoco
         assert float(s.result["min_clearance"]) > 0.0
     xd = [float(s.result["max_deformation"]) for s in steps]
-    assert xd[0] <= 0.0 and xd[1] <= 0.0              # undeformed in the first steps (Fig. 15)
+    L0 = float(re.rest_length(pr2_plan.scenario.ring))
+    # undeformed in the first step (Fig. 15); the second spreads the grippers beside the
+    # cylinder for the catch: at most 2 % stretch
+    assert xd[0] <= 0.0 and xd[1] <= 0.02 * L0
     assert xd[-1] > xd[0]                             # and stretched at the end
     assert steps[-1].inserted_after and not any(s.inserted_after for s in steps[:-1])
+
+
+def test_pr2_plan_catches_the_ring_before_advancing(pr2_plan):
+    """The catch phase: until both grippers are catch_depth below the top face, every key
+    pose keeps s_in behind the cylinder and, below the top, s_out over it, and no gripper
+    advances past the back of the cylinder; once caught it stays caught."""
+    task, R = pr2_plan.scenario.task, pr2_plan.scenario.cylinder.radius
+    t = float(pr2_plan.scenario.ring.thickness) - 0.001    # IK reaches a pose to 1 mm
+    half = np.array([0.5 * float(pr2_plan.scenario.ring.g_w), 0.0, 0.0])
+    pos = {"left": np.asarray(pr2_plan.scenario.start_left, float),
+           "right": np.asarray(pr2_plan.scenario.start_right, float)}
+    caught = [s.caught_after for s in pr2_plan.steps]
+    assert caught[-1] and not caught[0]
+    first = caught.index(True)
+    assert all(caught[first:])                        # never un-caught
+    for s in pr2_plan.steps[:first + 1]:              # the catch phase and its last step
+        pos[s.arm] = np.asarray(s.key_pose)
+        pL, pR = pos["left"], pos["right"]
+        assert strand_behind(pL - half, pR - half, R, t)
+        if min(pL[2], pR[2]) < 0:
+            assert strand_over_top(pL + half, pR + half, R, t)
+        assert max(pL[0], pR[0]) < 0.0
+    assert ring_caught(pos["left"], pos["right"], task)
+
+
+def test_catch_geometry():
+    R, t = 0.05, 0.003
+    # chords parallel to y: behind the back edge, across the top face, in front
+    assert strand_behind([-0.06, 0.08, 0], [-0.06, -0.08, 0], R, t)
+    assert not strand_behind([-0.04, 0.08, 0], [-0.04, -0.08, 0], R, t)   # over the top
+    assert not strand_behind([0.06, 0.08, 0], [0.06, -0.08, 0], R, t)     # in front
+    assert strand_over_top([-0.04, 0.08, 0], [-0.04, -0.08, 0], R, t)
+    assert not strand_over_top([-0.06, 0.08, 0], [-0.06, -0.08, 0], R, t)
+    # a chord beside the cylinder that does not reach across it is not over the top
+    assert not strand_over_top([0.0, 0.08, 0], [0.0, 0.2, 0], R, t)
+    d, x = chord_axis_distance(np.array([[-0.06, 0.08, 0]]), np.array([[-0.06, -0.08, 0]]))
+    np.testing.assert_allclose(d, [0.06])
+    np.testing.assert_allclose(x, [-0.06])
+    task = TaskParams(catch_depth=0.01)
+    assert ring_caught([0, 0, -0.011], [0, 0, -0.02], task)
+    assert not ring_caught([0, 0, -0.011], [0, 0, -0.005], task)
+    assert ring_caught([0, 0, 0.05], [0, 0, 0.05], TaskParams(catch_depth=0.0))   # off
 
 
 def test_plan_outputs(pr2_plan_dir, pr2_plan):
@@ -61,7 +112,7 @@ def test_plan_outputs(pr2_plan_dir, pr2_plan):
 def test_horizontal_cylinder_is_planned_as_well():
     # same robot and shapes as pr2-paper: the compiled step planner is reused
     plan = plan_scenario(os.path.join(REPO, "examples", "pr2-horizontal.toml"))
-    assert plan.inserted and len(plan.steps) <= 8
+    assert plan.inserted and len(plan.steps) <= 10
     assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
 
 
@@ -132,8 +183,13 @@ def test_bad_inputs_give_clear_errors_and_no_files(tmp_path, capsys):
     err = _bad(tmp_path, capsys, lambda s: s.replace('preset = "pr2-paper"',
                                              'preset = "pr2-paper"\nd_ring = 0.2'))
     assert "already larger than the cylinder" in err
-    err = _bad(tmp_path, capsys, lambda s: s.replace("D_max = 1.8", "D_max = 0.5"))
+    err = _bad(tmp_path, capsys, lambda s: s.replace("D_max = 2.2", "D_max = 0.5"))
     assert "D_max" in err
+    err = _bad(tmp_path, capsys, lambda s: s.replace("z_min = -0.02",
+                                             "z_min = -0.02\ncatch_depth = 0.03"))
+    assert "catch_depth" in err
+    err = _bad(tmp_path, capsys, lambda s: s.replace("dX_max = 0.06", "dX_max = 0.01"))
+    assert "dX_max" in err
     err = _bad(tmp_path, capsys, lambda s: s.replace("top_centre = [0.60, 0.0, 0.75]",
                                              "top_centre = [2.5, 0.0, 0.75]"))
     assert "out of reach" in err

@@ -1,4 +1,4 @@
-"""Benchmark the batched weight sweep: one ``_batched_solve`` call vs a loop of solves.
+"""Benchmark the batched weight sweep: one ``sweep.batched_solve`` call vs a loop of solves.
 
 The step: the pr2-paper scenario's first step (left arm, start configuration to the
 first feasible key pose of Algorithm 1), a real :class:`~chompjax.functional.StepProblem`
@@ -8,10 +8,15 @@ w_e scaled by 1.25, 1.5, ... (so every member is distinct). ``rel_tol = 0`` and
 ``min_iters = max_iters``: every member runs exactly ``max_iters`` iterations, so batched
 and loop do the same work.
 
-* batched: ``chompjax.sweep._batched_solve`` (``jax.jit(jax.vmap(solve_step))``) on the
-  stacked problems and parameters (``sweep._stack``), one call per batch;
-* loop: a Python loop of ``solve_step(problem, params_i)`` (jitted once; weights are
-  traced leaves, so no recompile between members) with the same inputs.
+* batched: ``chompjax.sweep.batched_solve`` (``jax.jit(jax.vmap(solve_step))``, the member
+  fields of the problem batched, the arm, scene and ring shared) on the stacked problems
+  (``sweep.stack_problems``) and parameters, one call per batch;
+* loop: a Python loop of ``solve_step(problem_i, params_i)`` (jitted once; weights and
+  starts are traced leaves, so no recompile between members) with the same inputs.
+
+Members differ in their weights and, like a sweep's runs, in their start: member i starts
+from the step's start configuration plus a fixed seeded normal offset (0.002 rad, the
+sweep's default perturbation; member 0 unperturbed).
 
 Each n runs in its own subprocess; the peak RSS of each configuration is the process's
 ``VmHWM`` after resetting it (``/proc/self/clear_refs`` = 5) before the configuration
@@ -83,6 +88,16 @@ def _setup(n, iters):
     return sc.planner, problem
 
 
+def member_problems(problem, count, perturbation=0.002):
+    """The step's problem for each member: start + a seeded normal offset (member 0 none)."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    offs = rng.normal(0.0, perturbation, (count, problem.q_start.shape[0]))
+    offs[0] = 0.0
+    return [dataclasses.replace(problem, q_start=problem.q_start + o) for o in offs]
+
+
 def members(base, count):
     from chompjax.sweep import PAPER_W_C, PAPER_W_E, PAPER_W_S
 
@@ -100,28 +115,30 @@ def worker(n, iters, batches):
     import numpy as np
 
     from chompjax.functional import solve_step
-    from chompjax.sweep import _batched_solve, _stack
+    from chompjax.sweep import _stack, batched_solver, stack_problems
 
     _rss_reset()
     base, problem = _setup(n, iters)
     out = {"n": n, "iters": iters, "setup_rss_mb": _rss_peak_mb(), "rows": []}
     plist = members(base, max(batches))
+    problems = member_problems(problem, max(batches))
 
     # loop: compile once
     _rss_reset()
     t0 = time.perf_counter()
-    jax.block_until_ready(solve_step(problem, plist[0]))
+    jax.block_until_ready(solve_step(problems[0], plist[0]))
     out["loop_first_s"] = time.perf_counter() - t0
-    t1 = time_call(lambda: jax.block_until_ready(solve_step(problem, plist[0])), warmup=1,
+    t1 = time_call(lambda: jax.block_until_ready(solve_step(problems[0], plist[0])), warmup=1,
                    min_time=1.0, max_repeats=10)
     out["loop_compile_s"] = out["loop_first_s"] - t1.median
     out["loop_rss_mb"] = _rss_peak_mb()
     for b in batches:
         row = {"B": b}
         ps = plist[:b]
+        prs = problems[:b]
 
-        def loop(ps=ps):
-            return [jax.block_until_ready(solve_step(problem, p)) for p in ps]
+        def loop(ps=ps, prs=prs):
+            return [jax.block_until_ready(solve_step(pr, p)) for pr, p in zip(prs, ps)]
 
         _rss_reset()
         reps = 5 if b == 1 else (2 if b <= 30 else 1)
@@ -130,11 +147,11 @@ def worker(n, iters, batches):
         row["loop_s"] = t.median
         row["loop_rss_mb"] = _rss_peak_mb()
 
-        probs = _stack([problem] * b)
+        probs = stack_problems(prs)
         params_b = _stack(ps)
         _rss_reset()
         t0 = time.perf_counter()
-        comp = _batched_solve.lower(probs, params_b).compile()
+        comp = batched_solver(probs.moving_is_left).lower(probs, params_b).compile()
         row["compile_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         res_b = jax.block_until_ready(comp(probs, params_b))
@@ -162,13 +179,13 @@ def cache_worker(cache_dir, n, iters, b):
     jax.config.update("jax_compilation_cache_dir", cache_dir)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    from chompjax.sweep import _batched_solve, _stack
+    from chompjax.sweep import _stack, batched_solver, stack_problems
 
     base, problem = _setup(n, iters)
-    probs = _stack([problem] * b)
+    probs = stack_problems(member_problems(problem, b))
     params_b = _stack(members(base, b))
     t0 = time.perf_counter()
-    comp = _batched_solve.lower(probs, params_b).compile()
+    comp = batched_solver(probs.moving_is_left).lower(probs, params_b).compile()
     t_compile = time.perf_counter() - t0
     t0 = time.perf_counter()
     jax.block_until_ready(comp(probs, params_b))
@@ -266,7 +283,7 @@ def main(argv=None):
         f"max_iters = min_iters = {args.iters}, rel_tol = 0 (every member runs exactly "
         f"{args.iters} iterations), members = the paper's w_e x w_s x w_c grid (27; "
         "beyond 27 repeated with w_e x 1.25, 1.5). 'Loop' = Python loop of jitted "
-        "`solve_step` calls, 'batched' = one `sweep._batched_solve` call "
+        "`solve_step` calls, 'batched' = one `sweep.batched_solve` call "
         "(jit(vmap(solve_step))). Per-member times are medians of whole loops / batched "
         "calls divided by B (loop: 5 repeats at B=1, 2 at B<=30, 1 above; batched: 2 / 1 "
         "repeat(s) after a first run). Peak RSS = VmHWM of the worker process (one per n) "
@@ -281,7 +298,7 @@ def main(argv=None):
         "call; RSS after set-up (imports, Planner, IK, key poses).",
         markdown_table(["n", "solve_step compile [s]", "RSS after set-up [MB]"], one_time),
         f"**Persistent compilation cache** (`jax_compilation_cache_dir`, "
-        f"`jax_persistent_cache_min_compile_time_secs=0`): `_batched_solve.lower(...)"
+        f"`jax_persistent_cache_min_compile_time_secs=0`): `batched_solver(...).lower(...)"
         f".compile()` of n={args.cache_n}, B={args.cache_batch} in two fresh subprocesses "
         "sharing one new cache folder.",
         markdown_table(["Process", "lower + compile [s]", "first run [s]"], cache_rows),

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import io
 import itertools
 import os
@@ -34,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from chompjax import collision_sdf as sdf
-from chompjax.functional import solve_step
+from chompjax.functional import ChompParams, StepProblem, solve_step
 from chompjax.kinematics import grasp_frame
 from chompjax.scenario import Scenario
 from chompjax.task import (
@@ -92,19 +93,75 @@ def _stack(trees: list):
     return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *trees)
 
 
-def _shard(tree):
-    """Shard the leading (batch) axis over all devices when there are several."""
+#: StepProblem fields that differ between the members of a sweep step (batched); the
+#: arm chain, scene, ring and cylinder are the same for every member and stay unbatched,
+#: so the vmapped solve keeps them as shared constants (one GEMM per link for the whole
+#: batch instead of a batched matmul of B copies)
+MEMBER_FIELDS = ("q_start", "q_goal", "other_in", "other_out")
+
+
+def stack_problems(problems: list) -> StepProblem:
+    """One StepProblem for a batch of members: the member fields stacked on a leading
+    axis, the shared fields taken from the first (checked equal in all)."""
+    first = problems[0]
+    for name in (f.name for f in dataclasses.fields(StepProblem)):
+        if name in MEMBER_FIELDS:
+            continue
+        ref = jax.tree_util.tree_leaves(getattr(first, name))
+        for k, p in enumerate(problems[1:], 1):
+            other = jax.tree_util.tree_leaves(getattr(p, name))
+            if (getattr(p, name) is not getattr(first, name)
+                    and not all(np.array_equal(np.asarray(a), np.asarray(b))
+                                for a, b in zip(ref, other, strict=True))):
+                raise ValueError(f"problem {k} differs from problem 0 in the shared field "
+                                 f"{name!r}; only {MEMBER_FIELDS} may differ in a batch")
+    stacked = {n: jnp.stack([jnp.asarray(getattr(p, n)) for p in problems]) for n in MEMBER_FIELDS}
+    return dataclasses.replace(first, **stacked)
+
+
+def _problem_axes(problem: StepProblem) -> StepProblem:
+    axes = {f.name: (0 if f.name in MEMBER_FIELDS else None)
+            for f in dataclasses.fields(StepProblem) if f.name != "moving_is_left"}
+    return StepProblem(moving_is_left=problem.moving_is_left, **axes)
+
+
+@functools.lru_cache(maxsize=4)
+def batched_solver(moving_is_left: bool):
+    """The jitted ``vmap(solve_step)`` with the member fields batched (see
+    :func:`batched_solve`); has ``.lower`` for ahead-of-time compilation."""
+    axes = _problem_axes(StepProblem(*([None] * 13), moving_is_left=moving_is_left))
+    return jax.jit(jax.vmap(solve_step, in_axes=(axes, 0)))
+
+
+def batched_solve(problem: StepProblem, params: ChompParams):
+    """Solve one step for a batch of members in one jitted, vmapped call: ``problem``
+    from :func:`stack_problems`, every leaf of ``params`` with the batch axis first."""
+    return batched_solver(problem.moving_is_left)(problem, params)
+
+
+def _shard(tree, batched=None):
+    """Shard the leading (batch) axis over all devices when there are several; leaves
+    whose ``batched`` flag (a matching pytree of bools) is False are replicated."""
     devs = jax.devices()
     if len(devs) == 1:
         return tree
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
     mesh = Mesh(np.array(devs), ("batch",))
-    spec = NamedSharding(mesh, PartitionSpec("batch"))
-    return jax.tree_util.tree_map(lambda x: jax.device_put(x, spec), tree)
+    split = NamedSharding(mesh, PartitionSpec("batch"))
+    rep = NamedSharding(mesh, PartitionSpec())
+    if batched is None:
+        return jax.tree_util.tree_map(lambda x: jax.device_put(x, split), tree)
+    return jax.tree_util.tree_map(lambda x, b: jax.device_put(x, split if b else rep),
+                                  tree, batched)
 
 
-_batched_solve = jax.jit(jax.vmap(solve_step))
+def _shard_problem(problem: StepProblem) -> StepProblem:
+    flags = dataclasses.replace(
+        problem, **{f.name: jax.tree_util.tree_map(lambda _: f.name in MEMBER_FIELDS,
+                                                   getattr(problem, f.name))
+                    for f in dataclasses.fields(StepProblem) if f.name != "moving_is_left"})
+    return _shard(problem, flags)
 
 
 def _progress(i: int, total: int, label: str, t0: float):
@@ -181,7 +238,8 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
             goals = [order[b][attempt] if need[b] else q[arm][b] for b in range(Bp)]
             problems = [planner.problem(arm, q[arm][b], goals[b], q[other][b])
                         for b in range(Bp)]
-            r = jax.device_get(_batched_solve(_shard(_stack(problems)), params_b))
+            r = jax.device_get(batched_solve(_shard_problem(stack_problems(problems)),
+                                             params_b))
             take = need & np.asarray(r.collision_free)
             res = r if res is None else jax.tree_util.tree_map(
                 lambda new, old: np.where(take.reshape((-1,) + (1,) * (np.ndim(new) - 1)),

@@ -80,13 +80,19 @@ def test_batched_step_equals_single_solves():
     import jax
 
     params = [dataclasses.replace(sc.planner, w_e=w) for w in (0.0, 1e-3, 3e-3)]
-    batch = sweep._batched_solve(sweep._stack([prob] * 3), sweep._stack(params))
+    # members differ in their weights and (as in a sweep's runs) in their start
+    probs = [dataclasses.replace(prob, q_start=prob.q_start + d) for d in (0.0, 0.01, -0.01)]
+    batch = sweep.batched_solve(sweep.stack_problems(probs), sweep._stack(params))
     for b, p in enumerate(params):
-        single = solve_step(prob, p)
+        single = solve_step(probs[b], p)
         np.testing.assert_allclose(np.asarray(batch.trajectory[b]),
                                    np.asarray(single.trajectory), atol=1e-9)
         assert int(batch.iterations[b]) == int(single.iterations)
     assert jax.device_count() >= 1
+    # only the member fields may differ: another scene in one member is refused
+    other = dataclasses.replace(prob, cyl_radius=prob.cyl_radius + 0.01)
+    with pytest.raises(ValueError, match="cyl_radius"):
+        sweep.stack_problems([prob, other])
 
 
 def test_four_devices_give_the_same_rows(tmp_path):

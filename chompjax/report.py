@@ -108,6 +108,7 @@ def report_dict(plan, versions: dict | None = None) -> dict:
             "attempts": int(st.attempts),
             "time_s": float(st.time_s),
             "inserted_after": bool(st.inserted_after),
+            "caught_after": bool(getattr(st, "caught_after", False)),
         })
     sc = plan.scenario
     return {
@@ -155,8 +156,8 @@ def report_markdown(rep: dict) -> str:
              f"{rep['execution_time_s']:.1f} s", "",
              "| step | arm | key pose (cyl. frame) [m] | D [m] | alpha [deg] | iters | "
              "collision cost | energy cost | max x_d [mm] | min clearance [mm] | "
-             "collision-free (SDF 10x / MuJoCo) | time [s] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "collision-free (SDF 10x / MuJoCo) | caught | time [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in rep["steps"]:
         kp = ", ".join(f"{v:+.3f}" for v in s["key_pose"])
         D = "fallback" if s["D"] is None else f"{s['D']:.3f}"
@@ -166,8 +167,11 @@ def report_markdown(rep: dict) -> str:
             f"{s['collision_cost']:.3g} | {s['energy_cost']:.3g} | "
             f"{s['max_deformation_m'] * 1e3:.1f} | {s['min_clearance_m'] * 1e3:.1f} | "
             f"{s['collision_free']} ({s['verified_sdf_10x']} / {s['verified_mujoco']}) | "
-            f"{s['time_s']:.1f} |")
-    lines += ["", "Files: trajectory.npz / trajectory.csv (both arms, positions and "
+            f"{s.get('caught_after', '-')} | {s['time_s']:.1f} |")
+    lines += ["", "caught: the ring counts as caught behind the cylinder after this step "
+              "(both grasp points task.catch_depth below the top face, reached with s_in "
+              "kept behind the cylinder; chompjax.task).", "",
+              "Files: trajectory.npz / trajectory.csv (both arms, positions and "
               "velocities at dt), report.json, paths_top_front.png, deformation.png."]
     return "\n".join(lines) + "\n"
 

@@ -258,11 +258,19 @@ def _obstacle_from_transforms(problem, params, transforms):
     """F_obs and the clearances (n+2, S) from the link transforms of the full trajectory,
     on sphere-centre components (see :func:`sphere_centres_xyz`)."""
     x = sphere_centres_xyz(problem.chain, transforms)                  # 3 x (n+2, S)
-    d = sdf.sphere_distance_xyz(problem.scene, x, problem.chain.sphere_radii.astype(x[0].dtype))
-    v = [centred_velocity(c, params.dt) for c in x]
+    return obstacle_integral(x, problem.chain.sphere_radii.astype(x[0].dtype), problem.scene,
+                             params.cost_params, params.dt)
+
+
+def obstacle_integral(x, radii, scene, cost_params, dt):
+    """F_obs (eq. 15) of sphere centres ``x = (x, y, z)``, each (n+2, S) [m], over the
+    trajectory (start and goal included): ``sum_t sum_s c(d_ts) |xdot_ts| dt`` [m^2]
+    with ``d = sdf(x) - r`` (eq. 16 or 17 for c) and centred-difference velocities;
+    also returns the clearances d (n+2, S) [m]."""
+    d = sdf.sphere_distance_xyz(scene, x, radii)
+    v = [centred_velocity(c, dt) for c in x]
     speed = sdf.safe_sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    f = jnp.sum(sdf.collision_cost(d[1:-1], params.cost_params) * speed) * params.dt
-    return f, d
+    return jnp.sum(sdf.collision_cost(d[1:-1], cost_params) * speed) * dt, d
 
 
 def _energy_from_transforms(problem, params, q, transforms):

@@ -205,24 +205,51 @@ def sphere_centres_xyz(chain: ArmChain, transforms: list[jax.Array]) -> tuple:
 
     Component arrays ("structure of arrays") keep the sphere axis innermost, so the
     signed distances and costs downstream vectorise over spheres instead of working on
-    length-3 vectors. Computed as one GEMM of the stacked transforms of the links that
-    carry spheres, ``(..., 3, 4 E') @ W (4 E', S)``: no gather, hence no scatter in the
-    reverse pass.
+    length-3 vectors. Each group of spheres (:func:`_sphere_groups`: a link with many
+    spheres, or a run of links with few) is one GEMM of its links' stacked transforms
+    ``(..., 3, 4 L) @ W (4 L, S_g)``: no gather, hence no scatter in the reverse pass,
+    and no multiplications by the zeros of a single sphere-by-link matrix.
     """
-    links = sorted(set(int(e) for e in chain.sphere_link))
     dt = transforms[0].dtype
-    f = jnp.concatenate([transforms[e] for e in links], axis=-1)      # (..., 3, 4 E')
-    x = f @ _sphere_matrix(chain, links, dt)                          # (..., 3, S)
+    parts = []
+    for links, lo, hi in _sphere_groups(chain):
+        f = jnp.concatenate([transforms[e] for e in links], axis=-1)     # (..., 3, 4 L)
+        parts.append(f @ _sphere_matrix(chain, links, lo, hi, dt))       # (..., 3, S_g)
+    x = parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=-1)
     return x[..., 0, :], x[..., 1, :], x[..., 2, :]
 
 
-def _sphere_matrix(chain: ArmChain, links: list[int], dtype) -> jax.Array:
-    """W (4 E', S) with ``W[4 j + k, s] = [link(s) = links[j]] (c_s, 1)_k``."""
+def _sphere_groups(chain: ArmChain, big: int = 16) -> list[tuple[list[int], int, int]]:
+    """Contiguous sphere ranges ``[lo, hi)`` with the links they sit on: a link with at
+    least ``big`` spheres forms its own group, consecutive links with fewer share one.
+    Spheres are stored sorted by link (checked), so the groups keep the sphere order."""
+    sl = [int(e) for e in chain.sphere_link]
+    if any(b < a for a, b in zip(sl, sl[1:])):
+        raise ValueError("collision spheres must be sorted by link")
+    runs = []                                               # (link, lo, hi)
+    for i, e in enumerate(sl):
+        if runs and runs[-1][0] == e:
+            runs[-1][2] = i + 1
+        else:
+            runs.append([e, i, i + 1])
+    groups = []
+    for e, lo, hi in runs:
+        small = hi - lo < big
+        if groups and small and groups[-1][3]:
+            groups[-1][0].append(e)
+            groups[-1][2] = hi
+        else:
+            groups.append([[e], lo, hi, small])
+    return [(g[0], g[1], g[2]) for g in groups]
+
+
+def _sphere_matrix(chain: ArmChain, links: list[int], lo: int, hi: int, dtype) -> jax.Array:
+    """W (4 L, S_g) for spheres lo..hi-1: ``W[4 j + k, s] = [link(s) = links[j]] (c_s, 1)_k``."""
     pos = {e: j for j, e in enumerate(links)}
-    onehot = np.eye(len(links))[[pos[int(e)] for e in chain.sphere_link]]       # (S, E')
-    c = chain.sphere_centres.astype(dtype)
-    c1 = jnp.concatenate([c, jnp.ones(c.shape[:-1] + (1,), dtype)], axis=-1)     # (S, 4)
-    w = jnp.asarray(onehot, dtype)[:, :, None] * c1[:, None, :]                  # (S, E', 4)
+    onehot = np.eye(len(links))[[pos[int(e)] for e in chain.sphere_link[lo:hi]]]  # (S_g, L)
+    c = chain.sphere_centres[lo:hi].astype(dtype)
+    c1 = jnp.concatenate([c, jnp.ones(c.shape[:-1] + (1,), dtype)], axis=-1)       # (S_g, 4)
+    w = jnp.asarray(onehot, dtype)[:, :, None] * c1[:, None, :]                    # (S_g, L, 4)
     return w.reshape(c.shape[0], -1).T
 
 
@@ -777,6 +804,11 @@ def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple:
         s_radii.append(r)
         s_link += [on_path[anc]] * len(r)
     base_t = _pose(data, base)
+    # spheres sorted by the link they move with (stable): contiguous per-link groups
+    order = np.argsort(np.asarray(s_link, int), kind="stable")
+    s_link = [s_link[i] for i in order]
+    allc = np.concatenate(s_centres)[order] if s_centres else np.zeros((0, 3))
+    allr = np.concatenate(s_radii)[order] if s_radii else np.zeros((0,))
     chain = ArmChain(
         base_rot=jnp.asarray(base_t[:3, :3]),
         base_pos=jnp.asarray(base_t[:3, 3]),
@@ -786,8 +818,8 @@ def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple:
         jpos=jnp.asarray(np.array(jpos)),
         lower=jnp.asarray(np.array(lower)),
         upper=jnp.asarray(np.array(upper)),
-        sphere_centres=jnp.asarray(np.concatenate(s_centres) if s_centres else np.zeros((0, 3))),
-        sphere_radii=jnp.asarray(np.concatenate(s_radii) if s_radii else np.zeros((0,))),
+        sphere_centres=jnp.asarray(allc),
+        sphere_radii=jnp.asarray(allr),
         jtype=tuple(jtype),
         qidx=tuple(qidx),
         sphere_link=tuple(s_link),

@@ -360,7 +360,9 @@ def solve_ik(
     For each target, ``n_seeds`` starts (``q_seed`` and ``n_seeds - 1`` uniform random
     in-limit configurations) are iterated together, at most ``iters`` times, stopping
     once every target has a start within tolerance (a start within tolerance stays put)
-    or only stalled starts left (no 1 % residual decrease in 8 iterations).
+    or only stalled starts left (no 1 % residual decrease in ``patience`` iterations).
+    After 8 iterations the targets still unsolved (at most an eighth of them; all of
+    them otherwise) are gathered into a smaller batch that iterates on alone.
     Each iteration: one forward kinematics pass gives the residual ``e`` (position error
     [m] and ``rot_weight`` x the rotation vector of ``R_t R^T`` [rad]) and the analytic
     geometric Jacobian J (:func:`grasp_jacobian`); the step is
@@ -401,7 +403,7 @@ def solve_ik(
     q0 = seeds.reshape((-1, n))
     k = 6 if full_pose else 3
 
-    def evaluate(q):
+    def evaluate(q, tp, tr):
         ts = link_transforms(chain, q)
         g = ts[chain.grasp_link]
         e_p = tp - g[..., 3]
@@ -438,31 +440,61 @@ def solve_ik(
     # stop once every target has a start within tolerance or all of its starts have
     # stalled (no 1 % improvement of the residual for ``patience`` iterations: a local
     # minimum or a joint limit), so a few unreachable targets do not hold up the batch
+    def iterate(q, tp, tr, it0, it_max):
+        m = q.shape[0] // n_seeds
 
-    def cond(state):
-        it, _, ok, _, stall = state
-        done = ok | (stall >= patience)
-        return (it < iters) & ~jnp.all(jnp.any(ok.reshape((n_t, n_seeds)), axis=1)
-                                       | jnp.all(done.reshape((n_t, n_seeds)), axis=1))
+        def cond(state):
+            it, _, ok, _, stall = state
+            done = ok | (stall >= patience)
+            return (it < it_max) & ~jnp.all(jnp.any(ok.reshape((m, n_seeds)), axis=1)
+                                            | jnp.all(done.reshape((m, n_seeds)), axis=1))
 
-    def body(state):
-        it, q, _, best, stall = state
-        ts, e, pe, ang = evaluate(q)
-        ok = (pe <= pos_tol) & (ang <= rot_tol) & jnp.all((q >= lo) & (q <= hi), axis=-1)
-        score = pe / pos_tol + ang / rot_tol
-        stall = jnp.where(score < 0.99 * best, 0, stall + 1)
-        q = jnp.where(ok[:, None], q, step(q, ts, e))
-        return it + 1, q, ok, jnp.minimum(best, score), stall
+        def body(state):
+            it, q, _, best, stall = state
+            ts, e, pe, ang = evaluate(q, tp, tr)
+            ok = (pe <= pos_tol) & (ang <= rot_tol) & jnp.all((q >= lo) & (q <= hi), axis=-1)
+            score = pe / pos_tol + ang / rot_tol
+            stall = jnp.where(score < 0.99 * best, 0, stall + 1)
+            q = jnp.where(ok[:, None], q, step(q, ts, e))
+            return it + 1, q, ok, jnp.minimum(best, score), stall
 
-    m0 = q0.shape[:1]
-    state0 = (jnp.asarray(0), q0, jnp.zeros(m0, bool), jnp.full(m0, jnp.inf, dt),
-              jnp.zeros(m0, jnp.int32))
-    n_iter, qs, _, _, _ = jax.lax.while_loop(cond, body, state0)
+        m0 = q.shape[:1]
+        state0 = (it0, q, jnp.zeros(m0, bool), jnp.full(m0, jnp.inf, dt),
+                  jnp.zeros(m0, jnp.int32))
+        it, q, ok, _, _ = jax.lax.while_loop(cond, body, state0)
+        return it, q, ok
+
+    # phase 1: every target; phase 2: only the targets still unsolved, gathered into a
+    # batch of an eighth of the size (most targets converge in a few iterations, and the
+    # last few otherwise keep the whole batch iterating); all of them if more are left
+    phase1 = min(iters, 8)
+    cap = -(-n_t // 8)
+    n_iter, qs, ok = iterate(q0, tp, tr, jnp.asarray(0), phase1)
+    if iters > phase1 and n_t >= 16:
+        solved = jnp.any(ok.reshape((n_t, n_seeds)), axis=1)
+        idx = jnp.argsort(solved, stable=True)[:cap]                  # unsolved first
+
+        def compact(args):
+            n0, qs = args
+            q3 = qs.reshape((n_t, n_seeds, n))
+            sub = lambda a: jnp.repeat(a.reshape((n_t, n_seeds) + a.shape[1:])[:, 0][idx],
+                                       n_seeds, axis=0)
+            it, qc, _ = iterate(q3[idx].reshape((-1, n)), sub(tp), sub(tr), n0, iters)
+            return it, q3.at[idx].set(qc.reshape((cap, n_seeds, n))).reshape((-1, n))
+
+        def full(args):
+            n0, qs = args
+            it, q, _ = iterate(qs, tp, tr, n0, iters)
+            return it, q
+
+        n_iter, qs = jax.lax.cond(jnp.sum(~solved) > cap, full, compact, (n_iter, qs))
+    elif iters > phase1:
+        n_iter, qs, _ = iterate(qs, tp, tr, n_iter, iters)
     # continuous joints back to [-pi, pi]; a start that converged outside the limits is
     # clipped into them here, and its (then larger) residual decides whether it is used
     qs = jnp.where(jnp.isfinite(lo) | jnp.isfinite(hi), jnp.clip(qs, lo, hi),
                    jnp.arctan2(jnp.sin(qs), jnp.cos(qs)))
-    _, _, pe, re = evaluate(qs)
+    _, _, pe, re = evaluate(qs, tp, tr)
     qs = qs.reshape((n_t, n_seeds, n))
     pe, re = pe.reshape((n_t, n_seeds)), re.reshape((n_t, n_seeds))
     score = pe / pos_tol + re / rot_tol

@@ -270,28 +270,36 @@ def bench_ik(name, robot, sizes, rng, log, diag, repeats):
         rows = []
 
         reps = repeats if n < 1000 else max(1, repeats - 1)
-        cj_runs = [(IK_ITERS, "chompjax solve_ik f64 (iters=80, 8 seeds)")]
+        cj_runs = [(IK_ITERS, jnp.float64, "chompjax solve_ik f64 (iters=80, 8 seeds)"),
+                   (IK_ITERS, jnp.float32, "chompjax solve_ik f32 (iters=80, 8 seeds)")]
         if diag and n == max(sizes):
-            cj_runs.append((20, "chompjax solve_ik f64 (iters=20, 8 seeds) [diagnostic]"))
+            cj_runs.append((20, jnp.float64,
+                            "chompjax solve_ik f64 (iters=20, 8 seeds) [diagnostic]"))
         cj = {}
-        for iters, label in cj_runs:
+        for iters, cdt, label in cj_runs:
             out = {}
+            args = [jnp.asarray(a, cdt) for a in (p_t, r_t, seed_j)]
 
-            def run(iters=iters, out=out):
+            def run(iters=iters, out=out, args=args):
                 out["sol"] = jax.block_until_ready(solve_ik(
-                    chain, p_t, r_t, seed_j, key, full_pose=True, iters=iters,
-                    n_seeds=IK_SEEDS))
+                    chain, *args, key, full_pose=True, iters=iters, n_seeds=IK_SEEDS))
 
             t = time_call(run, measure_first=True, warmup=1, repeats=reps)
             sol = out["sol"]
             ok_own = float(np.mean(np.asarray(sol.success)))
             ok = float(np.mean(check_solutions(robot, np.asarray(sol.q)[:, None], p_t, r_t)))
-            cj[iters] = (t, ok)
-            rows.append([label, t, ok, f"own success flag {ok_own:.1%}, median of {reps}"])
-            compile_rows.append([name, f"solve_ik jit compile, iters={iters}, N={n}",
-                                 f"{t.compile:.2f} s", f"first call {t.first:.2f} s"])
+            if "diagnostic" not in label:
+                cj[label] = (t, ok)
+            rows.append([label, t, ok, f"own success flag {ok_own:.1%}, ran "
+                                       f"{int(sol.iterations)} iterations, median of {reps}"])
+            compile_rows.append([name, f"solve_ik jit compile, {label[18:21]}, "
+                                       f"iters={iters}, N={n}", f"{t.compile:.2f} s",
+                                 f"first call {t.first:.2f} s"])
             log(f"  {label} N={n}: {t.median:.3f} s, success {ok:.1%}, "
-                f"compile {t.compile:.1f} s")
+                f"{int(sol.iterations)} it, compile {t.compile:.1f} s")
+        # the faster chompjax dtype (as for FK); its success is the one matched below
+        cj_label = min(cj, key=lambda k: cj[k][0].median)
+        cj_best = cj[cj_label]
 
         pb = (np.asarray(p_t) - pos0) @ rot0  # targets in the arm base frame
         rb_ = np.einsum("ji,njk->nik", rot0, np.asarray(r_t))
@@ -317,17 +325,18 @@ def bench_ik(name, robot, sizes, rng, log, diag, repeats):
             rows.append([label, t, ok, note])
             log(f"  {label} N={n}: {t.median:.3f} s, success {ok:.1%} ({sol.iterations} it)")
 
-        t_cj = cj[IK_ITERS][0].median
+        t_cj = cj_best[0].median
         for label, t, ok, note in rows:
             is_cj = label.startswith("chompjax")
             table.append([name, f"IK N={n}", label, fmt_ms(t.median), fmt_us(t.median / n),
                           "-" if is_cj else fmt_x(t.median / t_cj), f"{ok:.1%}", note])
         pk_rows = [(t, ok, label) for label, t, ok, note in rows if label.startswith("pk")]
         fastest = min(pk_rows, key=lambda x: x[0].median)
-        matched = [x for x in pk_rows if x[1] >= cj[IK_ITERS][1] - 0.005]
+        matched = [x for x in pk_rows if x[1] >= cj_best[1] - 0.005]
         r_fast = fastest[0].median / t_cj
         targets.append([name, f"IK N={n} >= {IK_TARGET:g}x faster than pk (fastest pk: "
-                              f"{fastest[2]}, {fastest[1]:.1%} vs {cj[IK_ITERS][1]:.1%})",
+                              f"{fastest[2]}, {fastest[1]:.1%}; chompjax {cj_label[18:21]}, "
+                              f"{cj_best[1]:.1%})",
                         fmt_x(r_fast), "met" if r_fast >= IK_TARGET else "NOT met"])
         if matched:
             mt = min(matched, key=lambda x: x[0].median)
@@ -377,7 +386,8 @@ def main(argv=None):
     md = "\n\n".join([
         "Median wall-clock time per call; 'per item' = per configuration (FK) or per "
         f"target (IK); 'chompjax speed-up' = peer time / chompjax time (FK: the faster "
-        f"chompjax dtype; IK: solve_ik iters=80). IK success = target reached within "
+        f"chompjax dtype; IK: solve_ik iters=80, the faster chompjax dtype). IK success = "
+        f"target reached within "
         f"1 mm and 1 deg inside the joint limits, checked with chompjax f64 FK, from the "
         f"same 8 starts per target for both libraries. Arm: {ARM}.",
         markdown_table(

@@ -453,7 +453,7 @@ def solve_ik(
             it, q, _, best, stall = state
             ts, e, pe, ang = evaluate(q, tp, tr)
             ok = (pe <= pos_tol) & (ang <= rot_tol) & jnp.all((q >= lo) & (q <= hi), axis=-1)
-            score = pe / pos_tol + ang / rot_tol
+            score = (pe / pos_tol + ang / rot_tol).astype(dt)
             stall = jnp.where(score < 0.99 * best, 0, stall + 1)
             q = jnp.where(ok[:, None], q, step(q, ts, e))
             return it + 1, q, ok, jnp.minimum(best, score), stall

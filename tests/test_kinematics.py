@@ -315,3 +315,21 @@ def test_ik_targets_near_joint_limits(robots, name, arm):
     qs = np.asarray(sol.q)
     assert np.mean(np.asarray(sol.success)) >= 0.95  # measured: PR2 100 %, Baxter 96 %
     assert np.all((qs >= lo - 1e-12) & (qs <= hi + 1e-12))
+
+
+def test_ik_float32(robots):
+    """IK runs in the dtype of the targets: float32 solves to the same tolerances."""
+    from chompjax.kinematics import grasp_frame, solve_ik
+
+    robot = robots["pr2"]
+    chain = robot.chain("left")
+    q = _random_q(robot, "left", 50, seed=9)
+    p, r = grasp_frame(chain, jnp.asarray(q))
+    sol = solve_ik(chain, p.astype(jnp.float32), r.astype(jnp.float32),
+                   jnp.asarray(robot.home("left"), jnp.float32), jax.random.PRNGKey(0),
+                   full_pose=True)
+    assert sol.q.dtype == jnp.float32
+    assert np.mean(np.asarray(sol.success)) >= 0.98
+    p64, _ = grasp_frame(chain, jnp.asarray(np.asarray(sol.q), jnp.float64))
+    ok = np.asarray(sol.success)
+    assert np.max(np.linalg.norm(np.asarray(p64) - np.asarray(p), axis=-1)[ok]) <= 1.001e-3

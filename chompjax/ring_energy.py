@@ -193,11 +193,27 @@ class Ring:
         return ring_stiffness(self)
 
 
-jax.tree_util.register_dataclass(
-    Ring,
-    data_fields=["d_ring", "thickness", "youngs_modulus", "density", "elongation_at_break", "g_w"],
-    meta_fields=["name"],
-)
+_RING_LEAVES = ("d_ring", "thickness", "youngs_modulus", "density", "elongation_at_break", "g_w")
+
+
+def _ring_flatten_with_keys(r: Ring):
+    return tuple((jax.tree_util.GetAttrKey(k), getattr(r, k)) for k in _RING_LEAVES), r.name
+
+
+def _ring_unflatten(name, leaves) -> Ring:
+    # JAX rebuilds a Ring from arbitrary leaves (tree_map results such as the bool in_axes /
+    # sharding specs of a batched solve, grad cotangents, sentinels): no validation here,
+    # only the constructor checks physical parameters.
+    r = object.__new__(Ring)
+    for k, v in zip(_RING_LEAVES, leaves, strict=True):
+        object.__setattr__(r, k, v)
+    object.__setattr__(r, "name", name)
+    return r
+
+
+jax.tree_util.register_pytree_with_keys(
+    Ring, _ring_flatten_with_keys, _ring_unflatten,
+    flatten_func=lambda r: (tuple(getattr(r, k) for k in _RING_LEAVES), r.name))
 
 
 def rest_length(ring: Ring) -> jax.Array:

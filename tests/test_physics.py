@@ -105,6 +105,26 @@ def test_lifted_plan_not_inserted(plan_dir, tmp_path):
     assert not v["inserted_physics"]
 
 
+def test_released_before_the_catch_not_inserted(plan_dir, tmp_path):
+    """A bad plan: the real plan cut off after its first two steps, so the ring is released
+    still held above and behind the cylinder, before s_in was lowered behind it."""
+    bad = str(tmp_path / "early")
+    shutil.copytree(plan_dir, bad)
+    path = os.path.join(bad, "trajectory.npz")
+    with np.load(path) as z:
+        arr = {k: z[k] for k in z.files}
+    keep = arr["step"] <= 2
+    assert 0 < keep.sum() < len(keep)
+    for k, a in arr.items():
+        if np.ndim(a) and len(a) == len(keep):
+            arr[k] = a[keep]
+    np.savez(path, **arr)
+    v = physics.validate(bad, realtime_factor=SPEED, settle_s=SETTLE, write=False)
+    print(physics.summary(v))
+    assert not v["inserted_physics"]
+    assert v["criteria"]["winding_number"] == 0
+
+
 def test_winding_number():
     a = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     ring = np.stack([0.06 * np.cos(a), 0.06 * np.sin(a), -0.01 + 0 * a], 1)

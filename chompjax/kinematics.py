@@ -192,13 +192,6 @@ def sphere_centres(chain: ArmChain, q: jax.Array) -> jax.Array:
     return jnp.stack(sphere_centres_xyz(chain, link_transforms(chain, q)), axis=-1)
 
 
-def sphere_centres_from_frames(chain: ArmChain, rots: jax.Array, poss: jax.Array) -> jax.Array:
-    """Sphere centres (..., S, 3) [m] from link frames computed by :func:`link_frames`."""
-    f = jnp.concatenate([rots, poss[..., None]], axis=-1)
-    ts = [f[..., e, :, :] for e in range(f.shape[-3])]
-    return jnp.stack(sphere_centres_xyz(chain, ts), axis=-1)
-
-
 def sphere_centres_xyz(chain: ArmChain, transforms: list[jax.Array]) -> tuple:
     """Sphere centres ``x_s = R_link(s) c_s + p_link(s)`` as three component arrays
     (x, y, z), each (..., S) [m], from the link transforms of :func:`link_transforms`.
@@ -251,18 +244,6 @@ def _sphere_matrix(chain: ArmChain, links: list[int], lo: int, hi: int, dtype) -
     c1 = jnp.concatenate([c, jnp.ones(c.shape[:-1] + (1,), dtype)], axis=-1)       # (S_g, 4)
     w = jnp.asarray(onehot, dtype)[:, :, None] * c1[:, None, :]                    # (S_g, L, 4)
     return w.reshape(c.shape[0], -1).T
-
-
-def rotation_error(r_target: jax.Array, r: jax.Array) -> jax.Array:
-    """Orientation error vector (..., 3): ``0.5 vee(E - E^T)`` of ``E = R_t R^T``.
-
-    Equals ``sin(theta) * axis``: smooth and NaN-free; used as the IK residual.
-    """
-    e = jnp.einsum("...ij,...kj->...ik", r_target, r)
-    return 0.5 * jnp.stack(
-        [e[..., 2, 1] - e[..., 1, 2], e[..., 0, 2] - e[..., 2, 0], e[..., 1, 0] - e[..., 0, 1]],
-        axis=-1,
-    )
 
 
 def rotation_angle(r_target: jax.Array, r: jax.Array) -> jax.Array:
@@ -371,8 +352,9 @@ def solve_ik(
     Joint limits by an active set: joints the step would push through a limit are held
     at it and the step is re-solved with the others, then clipped (plain clipping stalls
     Gauss-Newton at the limits: 94 % instead of 98 % of random Baxter targets solved in 8
-    iterations). Continuous joints are wrapped to [-pi, pi] at the end. The start with
-    the smallest residual is returned.
+    iterations). Continuous joints are wrapped to [-pi, pi] at the end. Returned: of the
+    starts within tolerance the one nearest to ``q_seed`` (joint-space distance), else
+    the one with the smallest residual.
 
     Args:
       chain: the arm.
@@ -497,7 +479,11 @@ def solve_ik(
     _, _, pe, re = evaluate(qs, tp, tr)
     qs = qs.reshape((n_t, n_seeds, n))
     pe, re = pe.reshape((n_t, n_seeds)), re.reshape((n_t, n_seeds))
-    score = pe / pos_tol + re / rot_tol
+    # among the starts within tolerance the solution nearest to q_seed (what a caller
+    # who passes a seed wants: the same IK branch); otherwise the smallest residual
+    ok_s = (pe <= pos_tol) & (re <= rot_tol)
+    near = jnp.sqrt(jnp.sum((qs - q_seed.reshape((n_t, 1, n))) ** 2, axis=-1))
+    score = jnp.where(ok_s, near, 1e6 + pe / pos_tol + re / rot_tol)
     best = jnp.argmin(score, axis=-1)
     take = lambda a: jnp.take_along_axis(a, best[:, None], axis=1)[:, 0]
     q = jnp.take_along_axis(qs, best[:, None, None], axis=1)[:, 0]

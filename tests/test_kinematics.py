@@ -333,3 +333,21 @@ def test_ik_float32(robots):
     p64, _ = grasp_frame(chain, jnp.asarray(np.asarray(sol.q), jnp.float64))
     ok = np.asarray(sol.success)
     assert np.max(np.linalg.norm(np.asarray(p64) - np.asarray(p), axis=-1)[ok]) <= 1.001e-3
+
+
+def test_ik_prefers_the_solution_nearest_the_seed(robots):
+    """With many random starts converging to other IK branches, the returned solution is
+    the converged one nearest to q_seed (here: the configuration the target came from)."""
+    robot = robots["pr2"]
+    chain = robot.chain("left")
+    from chompjax.kinematics import grasp_frame
+
+    q = _random_q(robot, "left", 40, seed=11)
+    p, r = grasp_frame(chain, jnp.asarray(q))
+    seed = q + np.random.default_rng(11).normal(0.0, 0.02, q.shape)
+    seed = np.clip(seed, *robot.joint_limits("left"))
+    sol = robot.ik("left", np.asarray(p), np.asarray(r), q_seed=seed, n_seeds=32)
+    ok = np.asarray(sol.success)
+    assert ok.mean() >= 0.95
+    d = np.linalg.norm(np.asarray(sol.q) - q, axis=-1)[ok]
+    assert np.mean(d < 0.1) >= 0.95

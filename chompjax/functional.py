@@ -465,7 +465,10 @@ def project_joint_limits(xi: jax.Array, lower, upper, bands: jax.Array,
         diag = jnp.take_along_axis(col, t[None], axis=0)[0]
         return xi - col * (v / diag), None
 
-    xi, _ = jax.lax.scan(one, xi, None, length=passes)
+    # most iterations violate no limit: then the passes (each an O(n) solve) are skipped
+    violated = jnp.any((xi > hi) | (xi < lo))
+    xi = jax.lax.cond(violated, lambda x: jax.lax.scan(one, x, None, length=passes)[0],
+                      lambda x: x, xi)
     return jnp.clip(xi, lo, hi)
 
 

@@ -342,7 +342,7 @@ def solve_ik(
     in-limit configurations) are iterated together, at most ``iters`` times, stopping
     once every target has a start within tolerance (a start within tolerance stays put)
     or only stalled starts left (no 1 % residual decrease in ``patience`` iterations).
-    After 8 iterations the targets still unsolved (at most an eighth of them; all of
+    After 6 iterations the targets still unsolved (at most an eighth of them; all of
     them otherwise) are gathered into a smaller batch that iterates on alone.
     Each iteration: one forward kinematics pass gives the residual ``e`` (position error
     [m] and ``rot_weight`` x the rotation vector of ``R_t R^T`` [rad]) and the analytic
@@ -449,7 +449,7 @@ def solve_ik(
     # phase 1: every target; phase 2: only the targets still unsolved, gathered into a
     # batch of an eighth of the size (most targets converge in a few iterations, and the
     # last few otherwise keep the whole batch iterating); all of them if more are left
-    phase1 = min(iters, 8)
+    phase1 = min(iters, 6)
     cap = -(-n_t // 8)
     n_iter, qs, ok = iterate(q0, tp, tr, jnp.asarray(0), phase1)
     if iters > phase1 and n_t >= 16:

@@ -172,3 +172,22 @@ def append_results(title: str, table_markdown: str, *, path: str = RESULTS_PATH,
                 os.unlink(tmp)
             raise
     return section
+
+
+def publish(title: str, sections: list[str], *, target_headers: list[str], targets: list,
+            after_targets: list[str] = (), total_s: float, load_at_start: str,
+            load_note: str = "", append: bool = True, extra_info: dict | None = None) -> str:
+    """The common end of every benchmark: the sections, the targets table (then
+    ``after_targets``), the wall time and load averages; printed, and appended to
+    ``RESULTS.md`` unless ``append`` is False. Returns the markdown."""
+    load_end = "%.2f %.2f %.2f" % os.getloadavg()
+    md = "\n\n".join([*sections, "**Targets**", markdown_table(target_headers, targets),
+                       *after_targets,
+                       f"Total benchmark wall time {total_s:.0f} s; load average at start "
+                       f"{load_at_start}, at end {load_end}{load_note}."])
+    print()
+    print(md)
+    if append:
+        append_results(title, md, extra_info=extra_info)
+        print("\nappended to benchmarks/RESULTS.md")
+    return md

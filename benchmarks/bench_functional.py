@@ -39,7 +39,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import torch  # noqa: E402
-from _common import append_results, markdown_table, time_call  # noqa: E402
+from _common import markdown_table, publish, time_call  # noqa: E402
 from conftest import make_pr2_step  # noqa: E402
 from peers.torch_chomp import TorchChomp  # noqa: E402
 
@@ -298,7 +298,7 @@ def main(argv=None):
          ", ".join(f"{r[0]}: {r[3]}" for r in scale_rows), "met" if linear else "NOT met"],
     ]
     total = time.perf_counter() - t_start
-    md = "\n\n".join([
+    publish("CHOMP iteration: chompjax vs NumPy oracle vs PyTorch (CPU)", [
         f"One CHOMP iteration (value + gradient + covariant update + joint-limit "
         f"projection), PR2 left arm, canonical test step, n = {n}, {params.cost_form} cost "
         f"(eq. 17), float64, w_c={params.w_c}, w_s={params.w_s}, w_e={params.w_e}. Median "
@@ -329,17 +329,9 @@ def main(argv=None):
         "smallest n), 1.00 = linear)",
         markdown_table(["n", "Time/iter [ms]", "Per waypoint [us]", "time/n ratio", "FLOPs",
                         "of f64 matmul rate", "compile + first call [s]"], scale_rows),
-        "**Targets**",
-        markdown_table(["Target", "Measured", "Status"], targets),
-        f"Total benchmark wall time {total:.0f} s; load average at start {load0}, at end "
-        "%.2f %.2f %.2f." % os.getloadavg(),
-    ])
-    print()
-    print(md)
-    if not args.no_append:
-        append_results("CHOMP iteration: chompjax vs NumPy oracle vs PyTorch (CPU)", md,
-                       extra_info={"torch_threads_used": torch.get_num_threads()})
-        print("\nappended to benchmarks/RESULTS.md")
+    ], target_headers=["Target", "Measured", "Status"], targets=targets, total_s=total,
+        load_at_start=load0, append=not args.no_append,
+        extra_info={"torch_threads_used": torch.get_num_threads()})
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import pytorch_kinematics as pk  # noqa: E402
 import torch  # noqa: E402
-from _common import append_results, markdown_table, time_call  # noqa: E402
+from _common import markdown_table, publish, time_call  # noqa: E402
 from mujoco import mjx  # noqa: E402
 from pytorch_kinematics.urdf_parser_py.xml_reflection import core as _pk_xml  # noqa: E402
 
@@ -383,7 +383,7 @@ def main(argv=None):
         targets += g
     total = time.perf_counter() - t_start
 
-    md = "\n\n".join([
+    publish("Kinematics: chompjax vs pytorch-kinematics vs MJX (CPU)", [
         "Median wall-clock time per call; 'per item' = per configuration (FK) or per "
         f"target (IK); 'chompjax speed-up' = peer time / chompjax time (FK: the faster "
         f"chompjax dtype; IK: solve_ik iters=80, the faster chompjax dtype). IK success = "
@@ -394,19 +394,12 @@ def main(argv=None):
             ["Robot", "Test", "Implementation", "Time/call [ms]", "Per item [us]",
              "chompjax speed-up", "IK success", "Notes"],
             [[r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]] for r in table]),
-        "**Targets**",
-        markdown_table(["Robot", "Target", "Measured", "Status"], targets),
-        "**One-time costs**",
-        markdown_table(["Robot", "What", "Time", "Notes"], compile_rows),
-        f"Total benchmark wall time {total:.0f} s; load average at start {load0}, at end "
-        "%.2f %.2f %.2f (a shared machine: other processes were running)." % os.getloadavg(),
-    ])
-    print()
-    print(md)
-    if not args.no_append:
-        append_results("Kinematics: chompjax vs pytorch-kinematics vs MJX (CPU)", md,
-                       extra_info={"torch_threads_used": torch.get_num_threads()})
-        print("\nappended to benchmarks/RESULTS.md")
+    ], target_headers=["Robot", "Target", "Measured", "Status"], targets=targets,
+        after_targets=["**One-time costs**",
+                       markdown_table(["Robot", "What", "Time", "Notes"], compile_rows)],
+        total_s=total, load_at_start=load0,
+        load_note=" (a shared machine: other processes were running)",
+        append=not args.no_append, extra_info={"torch_threads_used": torch.get_num_threads()})
 
 
 if __name__ == "__main__":

@@ -44,7 +44,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
-from _common import append_results, markdown_table, time_call  # noqa: E402
+from _common import markdown_table, publish, time_call  # noqa: E402
 
 TARGET_RATIO = 3.0
 
@@ -278,7 +278,7 @@ def main(argv=None):
                     f"{speed:.1f}x ({n_files} cache files)",
                     "met" if speed > 2.0 else "NOT met"])
     total = time.perf_counter() - t_start
-    md = "\n\n".join([
+    publish("Weight sweep: batched solve vs loop (CPU)", [
         f"pr2-paper first step (left arm, start configuration -> first key pose), "
         f"max_iters = min_iters = {args.iters}, rel_tol = 0 (every member runs exactly "
         f"{args.iters} iterations), members = the paper's w_e x w_s x w_c grid (27; "
@@ -302,16 +302,8 @@ def main(argv=None):
         f".compile()` of n={args.cache_n}, B={args.cache_batch} in two fresh subprocesses "
         "sharing one new cache folder.",
         markdown_table(["Process", "lower + compile [s]", "first run [s]"], cache_rows),
-        "**Targets**",
-        markdown_table(["Target", "Measured", "Status"], targets),
-        f"Total benchmark wall time {total:.0f} s; load average at start {load0}, at end "
-        "%.2f %.2f %.2f." % os.getloadavg(),
-    ])
-    print()
-    print(md)
-    if not args.no_append:
-        append_results("Weight sweep: batched solve vs loop (CPU)", md)
-        print("\nappended to benchmarks/RESULTS.md")
+    ], target_headers=["Target", "Measured", "Status"], targets=targets, total_s=total,
+        load_at_start=load0, append=not args.no_append)
 
 
 if __name__ == "__main__":

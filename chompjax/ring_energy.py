@@ -74,7 +74,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from chompjax.collision_sdf import safe_norm
+from chompjax.collision_sdf import safe_norm, safe_sqrt
 
 __all__ = [
     "DEFAULT_GRIPPER_WIDTH",
@@ -307,13 +307,9 @@ RINGS: dict[str, Ring] = {
 # --------------------------------------------------------------------------------------------
 
 
-_safe_norm = safe_norm  # the one NaN-safe norm of the package (collision_sdf.safe_norm)
-
-
-def _safe_sqrt(x: jax.Array) -> jax.Array:
-    """sqrt(max(x, 0)) with a finite (zero) gradient at and below 0."""
-    pos = x > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
+# the package's one NaN-safe norm and square root (chompjax.collision_sdf)
+_safe_norm = safe_norm
+_safe_sqrt = safe_sqrt
 
 
 def _float_dtype(*xs):

@@ -98,15 +98,14 @@ def _stack(trees: list):
 #: so the vmapped solve keeps them as shared constants (one GEMM per link for the whole
 #: batch instead of a batched matmul of B copies)
 MEMBER_FIELDS = ("q_start", "q_goal", "other_in", "other_out")
+_DATA_FIELDS = tuple(f.name for f in dataclasses.fields(StepProblem) if f.name != "moving_is_left")
 
 
 def stack_problems(problems: list) -> StepProblem:
     """One StepProblem for a batch of members: the member fields stacked on a leading
     axis, the shared fields taken from the first (checked equal in all)."""
     first = problems[0]
-    for name in (f.name for f in dataclasses.fields(StepProblem)):
-        if name in MEMBER_FIELDS:
-            continue
+    for name in (n for n in _DATA_FIELDS if n not in MEMBER_FIELDS):
         ref = jax.tree_util.tree_leaves(getattr(first, name))
         for k, p in enumerate(problems[1:], 1):
             other = jax.tree_util.tree_leaves(getattr(p, name))
@@ -119,17 +118,12 @@ def stack_problems(problems: list) -> StepProblem:
     return dataclasses.replace(first, **stacked)
 
 
-def _problem_axes(problem: StepProblem) -> StepProblem:
-    axes = {f.name: (0 if f.name in MEMBER_FIELDS else None)
-            for f in dataclasses.fields(StepProblem) if f.name != "moving_is_left"}
-    return StepProblem(moving_is_left=problem.moving_is_left, **axes)
-
-
 @functools.lru_cache(maxsize=4)
 def batched_solver(moving_is_left: bool):
     """The jitted ``vmap(solve_step)`` with the member fields batched (see
     :func:`batched_solve`); has ``.lower`` for ahead-of-time compilation."""
-    axes = _problem_axes(StepProblem(*([None] * 13), moving_is_left=moving_is_left))
+    axes = StepProblem(moving_is_left=moving_is_left,
+                       **{n: (0 if n in MEMBER_FIELDS else None) for n in _DATA_FIELDS})
     return jax.jit(jax.vmap(solve_step, in_axes=(axes, 0)))
 
 
@@ -157,10 +151,9 @@ def _shard(tree, batched=None):
 
 
 def _shard_problem(problem: StepProblem) -> StepProblem:
-    flags = dataclasses.replace(
-        problem, **{f.name: jax.tree_util.tree_map(lambda _: f.name in MEMBER_FIELDS,
-                                                   getattr(problem, f.name))
-                    for f in dataclasses.fields(StepProblem) if f.name != "moving_is_left"})
+    flags = dataclasses.replace(problem, **{
+        n: jax.tree_util.tree_map(lambda _, b=n in MEMBER_FIELDS: b, getattr(problem, n))
+        for n in _DATA_FIELDS})
     return _shard(problem, flags)
 
 

@@ -123,7 +123,7 @@ def _is_number_like(v) -> bool:
     jax.tree_util.register_dataclass,
     data_fields=["chain", "scene", "q_start", "q_goal", "ring", "other_in", "other_out",
                  "cyl_rot", "cyl_origin", "cyl_radius", "cyl_height", "strand_axis",
-                 "strand_sign"],
+                 "strand_sign", "ring_state"],
     meta_fields=["moving_is_left"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -140,6 +140,7 @@ class StepProblem:
       cyl_radius, cyl_height: [m].
       strand_axis: grasp-frame axis along which the ring is held; strand_sign: +-1, the
         out point is ``p + strand_sign g_w/2 R strand_axis``.
+      ring_state: how the ring passes the cylinder (the catch), from the plan's history.
       moving_is_left: static; the moving arm is the left one.
     """
 
@@ -156,6 +157,7 @@ class StepProblem:
     cyl_height: jax.Array
     strand_axis: jax.Array
     strand_sign: jax.Array
+    ring_state: re.RingState = re.RingState(in_caught=False)
     moving_is_left: bool = True
 
 
@@ -241,7 +243,8 @@ def _deformation_from_points(problem: StepProblem, g_in, g_out):
         args = (g_in, g_out, o_in, o_out)
     else:
         args = (o_in, o_out, g_in, g_out)
-    return re.ring_deformation(*args, problem.ring, problem.cyl_radius, problem.cyl_height)
+    return re.ring_deformation(*args, problem.ring, problem.cyl_radius, problem.cyl_height,
+                               state=problem.ring_state)
 
 
 def deformation(problem: StepProblem, q: jax.Array) -> jax.Array:

@@ -68,6 +68,7 @@ zero-length and vertical segments.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -85,6 +86,7 @@ __all__ = [
     "Material",
     "Ring",
     "RingShape",
+    "RingState",
     "cross_section_area",
     "is_stretched",
     "ring_deformation",
@@ -214,6 +216,27 @@ def _ring_unflatten(name, leaves) -> Ring:
 jax.tree_util.register_pytree_with_keys(
     Ring, _ring_flatten_with_keys, _ring_unflatten,
     flatten_func=lambda r: (tuple(getattr(r, k) for k in _RING_LEAVES), r.name))
+
+
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["in_caught"], meta_fields=[])
+@dataclasses.dataclass(frozen=True)
+class RingState:
+    """How the ring passes the cylinder, carried through the assembly (sec. 4.2, 5.2).
+
+    Decided by the history of the plan (the catch), not by the current grasp points alone,
+    and given to each step's energy term as data (a pytree: vmap / jit over it).
+
+    Attributes:
+        in_caught: bool; s_in has been caught behind the cylinder: it wraps round the BACK
+            (-x side) of the cylinder however far the grippers advance.
+    """
+
+    in_caught: jax.Array = False
+
+    @staticmethod
+    def initial() -> "RingState":
+        """The state at the start of an assembly: nothing caught."""
+        return RingState(in_caught=jnp.asarray(False))
 
 
 def rest_length(ring: Ring) -> jax.Array:
@@ -655,7 +678,8 @@ def _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h) -> RingShape:
     return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, polylines=True)
 
 
-def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h) -> jax.Array:
+def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
+                     state: RingState | None = None) -> jax.Array:
     """Ring deformation ``x_d = l_in + l_out - L0`` [m] (eq. 9; negative when slack).
 
     ``l_in`` (gL_in-gR_in) is eq. 12 or 11, ``l_out`` (gL_out-gR_out) eq. 14 or 13; see the
@@ -666,7 +690,9 @@ def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h) -> jax.Arra
         ring: ring parameters.
         R: cylinder radius [m].
         h: cylinder height [m] (finite).
+        state: the ring's :class:`RingState` (None: nothing caught).
     """
+    del state  # TODO(ring model issue): the caught branch
     return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, polylines=False).x_d
 
 

@@ -46,6 +46,7 @@ from peers.torch_chomp import TorchChomp  # noqa: E402
 import chompjax  # noqa: E402,F401 - enables float64
 from chompjax import functional as fn  # noqa: E402
 from chompjax import reference as ref  # noqa: E402
+from chompjax import ring_step as rs  # noqa: E402
 from chompjax.kinematics import link_transforms, load_robot  # noqa: E402
 
 TARGET_NUMPY, TARGET_TORCH, TARGET_FRAC = 30.0, 5.0, 0.05
@@ -55,15 +56,12 @@ TARGET_NUMPY, TARGET_TORCH, TARGET_FRAC = 30.0, 5.0, 0.05
 # chompjax: one iteration (the body of solve_step's while loop)
 # --------------------------------------------------------------------------------------
 def _objective_no_energy(problem, params, xi):
-    q = fn.full_trajectory(xi, problem.q_start, problem.q_goal)
-    f_obs, d = fn._obstacle_from_transforms(problem, params, link_transforms(problem.chain, q))
-    f_smooth = fn.smoothness_cost(xi, problem.q_start, problem.q_goal, params.dt,
-                                  params.smoothness)
-    return params.w_c * f_obs + params.w_s * f_smooth, jnp.min(d)
+    c = fn.objective(rs.motion_problem(problem), params, xi)
+    return c.objective, c.min_clearance
 
 
 def _objective_full(problem, params, xi):
-    c = fn.objective(problem, params, xi)
+    c = rs.objective(problem, params, xi)
     return c.objective, c.min_clearance
 
 

@@ -114,7 +114,7 @@ def worker(n, iters, batches):
     import jax
     import numpy as np
 
-    from chompjax.functional import solve_step
+    from chompjax.ring_step import solve_step
     from chompjax.sweep import _stack, batched_solver, stack_problems
 
     _rss_reset()

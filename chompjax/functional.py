@@ -1,7 +1,11 @@
-"""CHOMP step planner: the objective functional of eq. 4 and its covariant descent (eq. 2).
+"""The optimiser core: covariant CHOMP (eq. 2) on a motion problem and a tuple of cost terms.
 
-A trajectory ``xi`` is the ``(n, m)`` array of interior waypoints of one arm between
-the fixed ``q_start`` and ``q_goal`` (``Q = [q_start; xi; q_goal]``, time step ``dt``).
+A :class:`MotionProblem` is one arm (its chain and collision spheres), a scene, the start
+and goal configurations, and fixed bodies as spheres (e.g. the other arm); a trajectory
+``xi`` is the ``(n, m)`` array of interior waypoints between the fixed ``q_start`` and
+``q_goal`` (``Q = [q_start; xi; q_goal]``, time step ``dt``). The core knows nothing of
+rings or cylinders: a task adds its own cost terms (the ring task's F_energy, eq. 5, is
+:class:`chompjax.ring_step.RingEnergyTerm`).
 
 Discretisation (written once here, used by every term):
 
@@ -10,19 +14,22 @@ Discretisation (written once here, used by every term):
   joint speed, rad^2/s): ``= 1/2 ||K xi + e||^2`` with ``K = D / sqrt(dt)``,
   ``A = K^T K = tridiag(-1, 2, -1) / dt``;
 * ``F_obs = sum_t sum_b c(d_b(q_t)) ||xdot_b(t)|| dt`` (eq. 15; the body integral is the
-  sum over the collision spheres, ``d = sdf(centre) - radius``, c from eq. 16 or 17), in m^2;
-* ``F_energy = sum_t U(q_t) ||qdot_t|| dt`` (eq. 5, U = 1/2 k x_d^2 from eqs. 7-14 with
-  the other arm's grasp points fixed), in J rad.
+  sum over the collision spheres, ``d`` the signed clearance of a sphere to the scene
+  (``sdf(centre) - radius``), to the fixed spheres and to the arm's own paired spheres
+  (sphere-sphere distance), c from eq. 16 or 17), in m^2;
+* an extra term is a pytree with a ``weight`` and ``__call__(kin) -> value`` of the
+  trajectory's :class:`Kinematics`; U adds ``weight * value`` (eq. 4).
 
-``F_obs`` and ``F_energy`` are path integrals (invariant to the time parametrisation),
-``F_smooth`` depends on dt. ``jax.grad`` of this discrete objective converges to the
-functional gradients of eq. 6 (times dt) as n grows; :mod:`chompjax.reference` holds
-the hand-derived formulas as a NumPy oracle.
+``F_obs`` is a path integral (invariant to the time parametrisation), ``F_smooth``
+depends on dt. ``jax.grad`` of this discrete objective converges to the functional
+gradients of eq. 6 (times dt) as n grows; :mod:`chompjax.reference` holds the
+hand-derived formulas as a NumPy oracle.
 
 The update ``xi <- xi - (1/eta) A^-1 grad U`` is an optax chain
 (:func:`chomp_optimizer`): precondition by the banded metric (an O(n) tridiagonal or
-pentadiagonal solve), scale by 1/eta, clip the step; joint limits are then enforced
-by the smooth A^-1-metric projection of CHOMP / MoveIt (:func:`project_joint_limits`).
+pentadiagonal solve), scale by 1/eta, and a ``max_step`` safeguard (the solve reports
+how often it bound); joint limits are then enforced by the smooth A^-1-metric
+projection of CHOMP / MoveIt (:func:`project_joint_limits`).
 """
 
 from __future__ import annotations
@@ -37,11 +44,10 @@ import numpy as np
 import optax
 
 from chompjax import collision_sdf as sdf
-from chompjax import ring_energy as re
 from chompjax.kinematics import ArmChain, link_transforms, sphere_centres, sphere_centres_xyz
 
 SMOOTHNESS = ("velocity", "acceleration")
-OPTIMIZERS = ("chomp", "momentum", "adam")
+OPTIMIZERS = ("chomp", "backtrack", "momentum", "adam")
 
 
 # --------------------------------------------------------------------------------------
@@ -57,14 +63,17 @@ class ChompParams:
     """Weights and switches of the step planner (a pytree: vmap over any leaf).
 
     Attributes:
-      w_c, w_s, w_e: weights of F_obs, F_smooth, F_energy (eq. 4).
+      w_c, w_s: weights of F_obs, F_smooth (eq. 4); w_e: weight of the ring task's
+        F_energy (eq. 4; the core ignores it, :mod:`chompjax.ring_step` uses it).
       eta: CHOMP regularisation (eq. 2); the step is (1/eta) A^-1 grad U.
       eps, d_clear: collision threshold and clearance [m] (eqs. 16, 17).
       dt: time step [s]; rel_tol: stop when |dU| < rel_tol |U| and collision-free.
-      max_step: largest joint change per iteration [rad] (trust region).
+      max_step: safeguard, largest joint change per iteration [rad]; eta should be set
+        so that it rarely binds (the solve reports ``clipped_fraction``).
       n: static number of interior waypoints; max_iters, min_iters: static.
       cost_form: "proposed" (eq. 17) or "original" (eq. 16); smoothness: "velocity"
-        or "acceleration"; optimizer: "chomp", "momentum" or "adam".
+        or "acceleration"; optimizer: "chomp" (eq. 2), "backtrack" (eq. 2 with the discard
+        rule per step, see :func:`solve`), "momentum" or "adam".
     """
 
     w_c: Any = 1.0
@@ -121,63 +130,71 @@ def _is_number_like(v) -> bool:
 
 @functools.partial(
     jax.tree_util.register_dataclass,
-    data_fields=["chain", "scene", "q_start", "q_goal", "ring", "other_in", "other_out",
-                 "cyl_rot", "cyl_origin", "cyl_radius", "cyl_height", "strand_axis",
-                 "strand_sign", "ring_state"],
-    meta_fields=["moving_is_left"],
+    data_fields=["chain", "scene", "q_start", "q_goal", "fixed_centres", "fixed_radii",
+                 "self_pairs"],
+    meta_fields=[],
 )
 @dataclasses.dataclass(frozen=True)
-class StepProblem:
-    """One assembly step: the moving arm's start and goal with everything fixed around it.
+class MotionProblem:
+    """A joint-goal motion problem of one arm: what the optimiser core solves.
 
     Attributes:
-      chain: the moving arm; scene: obstacles (world frame).
+      chain: the moving arm (its collision spheres are the body points of eq. 15).
+      scene: obstacles (world frame).
       q_start, q_goal: (m,) [rad].
-      ring: the ring model; other_in, other_out: the fixed arm's grasp points in the
-        cylinder frame (3,) [m].
-      cyl_rot, cyl_origin: cylinder frame (columns = its axes in world; origin = centre
-        of the top face) so that ``x_cyl = cyl_rot^T (x - cyl_origin)``.
-      cyl_radius, cyl_height: [m].
-      strand_axis: grasp-frame axis along which the ring is held; strand_sign: +-1, the
-        out point is ``p + strand_sign g_w/2 R strand_axis``.
-      ring_state: how the ring passes the cylinder (the catch), from the plan's history.
-      moving_is_left: static; the moving arm is the left one.
+      fixed_centres, fixed_radii: bodies that do not move during the solve, as spheres
+        (F, 3), (F,) [m] (e.g. the other arm of a dual-arm robot); F may be 0.
+      self_pairs: (P, 2) int sphere index pairs of the moving arm that may collide
+        (non-adjacent links, not in the allowed-collision list); P may be 0.
     """
 
     chain: ArmChain
     scene: sdf.Scene
     q_start: jax.Array
     q_goal: jax.Array
-    ring: re.Ring
-    other_in: jax.Array
-    other_out: jax.Array
-    cyl_rot: jax.Array
-    cyl_origin: jax.Array
-    cyl_radius: jax.Array
-    cyl_height: jax.Array
-    strand_axis: jax.Array
-    strand_sign: jax.Array
-    ring_state: re.RingState = re.RingState(in_caught=False)
-    moving_is_left: bool = True
+    fixed_centres: jax.Array = dataclasses.field(default_factory=lambda: jnp.zeros((0, 3)))
+    fixed_radii: jax.Array = dataclasses.field(default_factory=lambda: jnp.zeros((0,)))
+    self_pairs: jax.Array = dataclasses.field(
+        default_factory=lambda: jnp.zeros((0, 2), jnp.int32))
 
 
-class StepResult(NamedTuple):
-    """Result of one step solve (a pytree; batched under vmap).
+class Kinematics(NamedTuple):
+    """The kinematic quantities of a full trajectory that every cost term sees (computed
+    once per evaluation).
 
-    trajectory: (n + 2, m) including start and goal [rad]; objective: U (eq. 4);
-    obstacle_cost, smoothness_cost, energy_cost: unweighted F_obs, F_smooth, F_energy;
-    iterations; collision_free (bool); min_clearance [m]; max_deformation: max x_d [m].
+    q: (n + 2, m) [rad], start and goal included; transforms: link transforms, a list of
+    (n + 2, 3, 4) (:func:`chompjax.kinematics.link_transforms`); centres: sphere centres
+    (x, y, z), each (n + 2, S) [m]; radii: (S,) [m]; dt: time step [s].
+    """
+
+    q: jax.Array
+    transforms: list
+    centres: tuple
+    radii: jax.Array
+    dt: Any
+
+
+class MotionResult(NamedTuple):
+    """Result of a solve (a pytree; batched under vmap).
+
+    trajectory: (n + 2, m), start and goal included [rad]; objective: U (eq. 4);
+    obstacle_cost, smoothness_cost: unweighted F_obs [m^2], F_smooth [rad^2/s];
+    term_costs: tuple, the unweighted value of each extra cost term; iterations;
+    converged: the stopping rule ended the solve (not max_iters); clipped_fraction: share
+    of iterations whose step the ``max_step`` safeguard shortened; collision_free (bool);
+    min_clearance [m] (scene, fixed bodies and self pairs).
     """
 
     trajectory: jax.Array
     objective: jax.Array
     obstacle_cost: jax.Array
     smoothness_cost: jax.Array
-    energy_cost: jax.Array
+    term_costs: tuple
     iterations: jax.Array
+    converged: jax.Array
+    clipped_fraction: jax.Array
     collision_free: jax.Array
     min_clearance: jax.Array
-    max_deformation: jax.Array
 
 
 # --------------------------------------------------------------------------------------
@@ -215,109 +232,99 @@ def smoothness_cost(xi: jax.Array, q_start, q_goal, dt, kind: str = "velocity") 
     return 0.5 * jnp.sum(a * a) * dt
 
 
-def body_clearance(problem: StepProblem, q: jax.Array) -> jax.Array:
-    """Signed clearance of each collision sphere to the scene (..., S) [m]."""
+def kinematics(problem: MotionProblem, q: jax.Array, dt) -> Kinematics:
+    """Forward kinematics of a full trajectory q (n + 2, m): link transforms and sphere
+    centres, once for all cost terms."""
+    transforms = link_transforms(problem.chain, q)
+    x = sphere_centres_xyz(problem.chain, transforms)
+    return Kinematics(q, transforms, x, problem.chain.sphere_radii.astype(q.dtype), dt)
+
+
+def _fixed_distance(x: tuple, radii, centres, fixed_radii) -> jax.Array:
+    """Smallest signed distance (..., S) [m] from each moving sphere to the fixed spheres
+    (sphere-sphere: ``||c_s - c_f|| - r_s - r_f``)."""
+    dx = [x[k][..., None] - centres[:, k] for k in range(3)]         # 3 x (..., S, F)
+    gap = sdf.safe_sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]) - fixed_radii
+    return jnp.min(gap, axis=-1) - radii
+
+
+def _self_distance(x: tuple, radii, pairs) -> jax.Array:
+    """Smallest signed distance (..., S) [m] of each sphere to the spheres it is paired
+    with in ``pairs`` (P, 2); +inf for a sphere in no pair."""
+    i, j = pairs[:, 0], pairs[:, 1]
+    dx = [x[k][..., i] - x[k][..., j] for k in range(3)]               # 3 x (..., P)
+    gap = sdf.safe_sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]) - radii[i] - radii[j]
+    inf = jnp.full(gap.shape[:-1] + radii.shape, jnp.inf, gap.dtype)
+    return inf.at[..., i].min(gap).at[..., j].min(gap)
+
+
+def clearances(problem: MotionProblem, x: tuple, radii) -> jax.Array:
+    """Signed clearance d (..., S) [m] of each collision sphere (centres ``x = (x, y, z)``)
+    to everything it may hit: the scene (``sdf - r``), the fixed spheres and the arm's own
+    paired spheres (``||c_a - c_b|| - r_a - r_b``); negative when penetrating. Shapes are
+    static, so an absent kind (F = 0 or P = 0) costs nothing."""
+    d = sdf.sphere_distance_xyz(problem.scene, x, radii)
+    if problem.fixed_radii.shape[0]:
+        d = jnp.minimum(d, _fixed_distance(x, radii, problem.fixed_centres.astype(d.dtype),
+                                           problem.fixed_radii.astype(d.dtype)))
+    if problem.self_pairs.shape[0]:
+        d = jnp.minimum(d, _self_distance(x, radii, problem.self_pairs))
+    return d
+
+
+def body_clearance(problem: MotionProblem, q: jax.Array) -> jax.Array:
+    """Signed clearance of each collision sphere (..., S) [m] at configuration(s) q."""
     c = sphere_centres(problem.chain, q)
-    return sdf.sphere_distance(problem.scene, c, problem.chain.sphere_radii.astype(q.dtype))
+    x = (c[..., 0], c[..., 1], c[..., 2])
+    return clearances(problem, x, problem.chain.sphere_radii.astype(q.dtype))
 
 
-def _grasp_points_from_transforms(problem: StepProblem, transforms):
-    t = transforms[problem.chain.grasp_link]
-    p, r = t[..., 3], t[..., :3]
-    half = 0.5 * problem.ring.g_w * problem.strand_sign
-    s = r @ problem.strand_axis.astype(p.dtype)
-    to_cyl = lambda x: (x - problem.cyl_origin) @ problem.cyl_rot
-    return to_cyl(p - half * s), to_cyl(p + half * s)
-
-
-def grasp_points(problem: StepProblem, q: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Inside and outside grasp points of the moving gripper in the cylinder frame
-    (..., 3) [m] (Fig. 2): the ends of the held piece of width g_w."""
-    return _grasp_points_from_transforms(problem, link_transforms(problem.chain, q))
-
-
-def _deformation_from_points(problem: StepProblem, g_in, g_out):
-    o_in = jnp.broadcast_to(problem.other_in, g_in.shape)
-    o_out = jnp.broadcast_to(problem.other_out, g_out.shape)
-    if problem.moving_is_left:
-        args = (g_in, g_out, o_in, o_out)
-    else:
-        args = (o_in, o_out, g_in, g_out)
-    return re.ring_deformation(*args, problem.ring, problem.cyl_radius, problem.cyl_height,
-                               state=problem.ring_state)
-
-
-def deformation(problem: StepProblem, q: jax.Array) -> jax.Array:
-    """Ring deformation x_d (eq. 9) [m] at configuration(s) q (..., m)."""
-    return _deformation_from_points(problem, *grasp_points(problem, q))
-
-
-def ring_potential(problem: StepProblem, q: jax.Array) -> jax.Array:
-    """U(q) = 1/2 k max(x_d, 0)^2 [J] (eq. 7)."""
-    return re.ring_energy(deformation(problem, q), problem.ring)
-
-
-def _obstacle_from_transforms(problem, params, transforms):
-    """F_obs and the clearances (n+2, S) from the link transforms of the full trajectory,
-    on sphere-centre components (see :func:`sphere_centres_xyz`)."""
-    x = sphere_centres_xyz(problem.chain, transforms)                  # 3 x (n+2, S)
-    return obstacle_integral(x, problem.chain.sphere_radii.astype(x[0].dtype), problem.scene,
-                             params.cost_params, params.dt)
-
-
-def obstacle_integral(x, radii, scene, cost_params, dt):
-    """F_obs (eq. 15) of sphere centres ``x = (x, y, z)``, each (n+2, S) [m], over the
-    trajectory (start and goal included): ``sum_t sum_s c(d_ts) |xdot_ts| dt`` [m^2]
-    with ``d = sdf(x) - r`` (eq. 16 or 17 for c) and centred-difference velocities;
-    also returns the clearances d (n+2, S) [m]."""
-    d = sdf.sphere_distance_xyz(scene, x, radii)
+def obstacle_integral(x, d, cost_params, dt):
+    """F_obs (eq. 15) of sphere centres ``x = (x, y, z)``, each (n+2, S) [m], with
+    clearances ``d`` (n+2, S) [m]: ``sum_t sum_s c(d_ts) |xdot_ts| dt`` [m^2] over the
+    interior samples (c from eq. 16 or 17, centred-difference velocities)."""
     v = [centred_velocity(c, dt) for c in x]
     speed = sdf.safe_sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    return jnp.sum(sdf.collision_cost(d[1:-1], cost_params) * speed) * dt, d
+    return jnp.sum(sdf.collision_cost(d[1:-1], cost_params) * speed) * dt
 
 
-def _energy_from_transforms(problem, params, q, transforms):
-    g_in, g_out = _grasp_points_from_transforms(problem, [t[1:-1] for t in transforms])
-    xd = _deformation_from_points(problem, g_in, g_out)
-    u = re.ring_energy(xd, problem.ring)
-    speed = sdf.safe_norm(centred_velocity(q, params.dt), axis=-1)
-    return jnp.sum(u * speed) * params.dt, xd
-
-
-def obstacle_cost(problem: StepProblem, params: ChompParams, xi: jax.Array) -> jax.Array:
+def obstacle_cost(problem: MotionProblem, params: ChompParams, xi: jax.Array) -> jax.Array:
     """F_obs (eq. 15): sum over waypoints and spheres of c(d) ||dx/dt|| dt [m^2]."""
     q = full_trajectory(xi, problem.q_start, problem.q_goal)
-    return _obstacle_from_transforms(problem, params, link_transforms(problem.chain, q))[0]
-
-
-def energy_cost(problem: StepProblem, params: ChompParams, xi: jax.Array) -> jax.Array:
-    """F_energy (eq. 5): sum over waypoints of U(q_t) ||dq/dt|| dt [J rad]."""
-    q = full_trajectory(xi, problem.q_start, problem.q_goal)
-    return _energy_from_transforms(problem, params, q, link_transforms(problem.chain, q))[0]
+    kin = kinematics(problem, q, params.dt)
+    d = clearances(problem, kin.centres, kin.radii)
+    return obstacle_integral(kin.centres, d, params.cost_params, params.dt)
 
 
 class Costs(NamedTuple):
-    """U (eq. 4), its unweighted terms, and by-products of the same evaluation: the
-    smallest sphere clearance [m] and the largest deformation x_d [m] over the path."""
+    """U (eq. 4), its unweighted built-in terms, the unweighted extra terms (tuple) and
+    the smallest sphere clearance [m] over the path (a by-product of the same
+    evaluation)."""
 
     objective: jax.Array
     obstacle: jax.Array
     smoothness: jax.Array
-    energy: jax.Array
+    terms: tuple
     min_clearance: jax.Array
-    max_deformation: jax.Array
 
 
-def objective(problem: StepProblem, params: ChompParams, xi: jax.Array) -> Costs:
-    """U = w_c F_obs + w_s F_smooth + w_e F_energy (eq. 4) and its unweighted terms;
-    forward kinematics runs once for all terms."""
+def objective(problem: MotionProblem, params: ChompParams, xi: jax.Array,
+              terms: tuple = ()) -> Costs:
+    """U = w_c F_obs + w_s F_smooth + sum_k weight_k F_k (eq. 4, the extra terms F_k
+    plugged in, e.g. w_e F_energy of eq. 5); forward kinematics runs once for all.
+
+    A cost term is any pytree with a ``weight`` and ``__call__(kin: Kinematics) ->
+    scalar`` (its unweighted value), in the manner of optax's chained transforms."""
     q = full_trajectory(xi, problem.q_start, problem.q_goal)
-    transforms = link_transforms(problem.chain, q)
-    f_obs, d = _obstacle_from_transforms(problem, params, transforms)
-    f_energy, xd = _energy_from_transforms(problem, params, q, transforms)
+    kin = kinematics(problem, q, params.dt)
+    d = clearances(problem, kin.centres, kin.radii)
+    f_obs = obstacle_integral(kin.centres, d, params.cost_params, params.dt)
     f_smooth = smoothness_cost(xi, problem.q_start, problem.q_goal, params.dt, params.smoothness)
-    u = params.w_c * f_obs + params.w_s * f_smooth + params.w_e * f_energy
-    return Costs(u, f_obs, f_smooth, f_energy, jnp.min(d), jnp.max(xd))
+    values = tuple(t(kin) for t in terms)
+    u = params.w_c * f_obs + params.w_s * f_smooth
+    for t, v in zip(terms, values, strict=True):
+        u = u + t.weight * v
+    return Costs(u, f_obs, f_smooth, values, jnp.min(d))
 
 
 # --------------------------------------------------------------------------------------
@@ -441,7 +448,7 @@ def chomp_optimizer(params: ChompParams, bands: jax.Array) -> optax.GradientTran
     """``-(1/eta) A^-1 g`` (eq. 2), then clipped; ``momentum``/``adam`` variants chain
     the same preconditioner with another scaling."""
     pre = precondition_by_metric(bands)
-    if params.optimizer == "chomp":
+    if params.optimizer in ("chomp", "backtrack"):
         core = optax.scale(-1.0 / params.eta)
     elif params.optimizer == "momentum":
         core = optax.chain(optax.trace(decay=0.5), optax.scale(-1.0 / params.eta))
@@ -479,98 +486,101 @@ def project_joint_limits(xi: jax.Array, lower, upper, bands: jax.Array,
 # The solve
 # --------------------------------------------------------------------------------------
 class _State(NamedTuple):
-    xi: jax.Array
+    xi: jax.Array            # current iterate (n, m)
+    u: jax.Array             # U, clearance and gradient at xi
+    clear: jax.Array
+    g: jax.Array
+    step: jax.Array          # step multiplier of the backtracking variant (1 for chomp)
     opt_state: Any
     it: jax.Array
-    prev_u: jax.Array
     best_xi: jax.Array
     best_u: jax.Array
     found: jax.Array
     done: jax.Array
+    converged: jax.Array
+    clipped: jax.Array
 
 
-def min_clearance(problem: StepProblem, xi: jax.Array) -> jax.Array:
-    """Smallest sphere-to-scene clearance over the waypoints (incl. start/goal) [m]."""
+def min_clearance(problem: MotionProblem, xi: jax.Array) -> jax.Array:
+    """Smallest sphere clearance over the waypoints (incl. start/goal) [m]."""
     q = full_trajectory(xi, problem.q_start, problem.q_goal)
     return jnp.min(body_clearance(problem, q))
 
 
 @jax.jit
-def solve_step(problem: StepProblem, params: ChompParams,
-               xi_init: jax.Array | None = None) -> StepResult:
-    """Plan one assembly step with covariant CHOMP (eq. 2) on the objective of eq. 4.
+def solve(problem: MotionProblem, params: ChompParams, terms: tuple = (),
+          xi_init: jax.Array | None = None) -> MotionResult:
+    """Covariant CHOMP (eq. 2) on U = w_c F_obs + w_s F_smooth + the extra ``terms``.
 
-    Starts from the straight line (or ``xi_init``), iterates under ``lax.while_loop``
-    until ``max_iters`` or (after ``min_iters``) a relative change of U below
-    ``rel_tol`` while collision-free. Keeps the best collision-free iterate and
-    discards trajectories in collision (paper, sec. 6.1); if none was collision-free,
-    the last iterate is returned with ``collision_free = False``.
+    ``xi <- xi - (1/eta) A^-1 grad U`` from the straight line (or ``xi_init``, (n, m)),
+    under ``lax.while_loop`` until ``max_iters`` or, after ``min_iters``, a relative
+    change of U below ``rel_tol`` while collision-free (``converged``). ``max_step`` is a
+    safeguard: an update that would move a joint further is shortened, and the share of
+    such iterations is returned (``clipped_fraction``). Keeps the best collision-free
+    iterate and discards trajectories in collision (paper, sec. 6.1); if none was
+    collision-free, the last iterate is returned with ``collision_free = False``.
+
+    ``optimizer="backtrack"`` applies that discard rule to every step instead of only to
+    the result: from a collision-free iterate, a step into collision or one that raises U
+    is rejected and the next one halved (after an accepted step it doubles again, at most
+    to the eq. 2 step); it has also converged when no step of 2^-10 of the eq. 2 step
+    is admissible (a minimum of U on the boundary of the collision-free set).
     """
     n = params.n
-    dt = params.dt
     q0, q1 = problem.q_start, problem.q_goal
-    xi0 = straight_line(q0, q1, n) if xi_init is None else xi_init
+    xi0 = straight_line(q0, q1, n) if xi_init is None else xi_init.astype(q0.dtype)
     bands = metric_bands(n, params.smoothness, xi0.dtype)
     opt = chomp_optimizer(params, bands)
-    grad_scale = dt if params.smoothness == "velocity" else dt**3
-    lower = problem.chain.lower
-    upper = problem.chain.upper
+    # the metric A carries 1/dt (1/dt^3 for acceleration): fold it in so that eta is
+    # independent of the time step
+    grad_scale = params.dt if params.smoothness == "velocity" else params.dt**3
+    backtrack = params.optimizer == "backtrack"
 
     def value(xi):
-        c = objective(problem, params, xi)
+        c = objective(problem, params, xi, terms)
         return c.objective, c.min_clearance
 
     vg = jax.value_and_grad(value, has_aux=True)
 
-    def cond(s: _State):
-        return ~s.done
-
     def body(s: _State):
-        (u, clear), g = vg(s.xi)
-        # the metric A carries 1/dt (1/dt^3 for acceleration): fold it in so eta is
-        # independent of the time step
-        g = g * grad_scale
-        free = clear > 0.0
-        better = free & (u < s.best_u)
-        best_xi = jnp.where(better, s.xi, s.best_xi)
-        best_u = jnp.where(better, u, s.best_u)
-        upd, opt_state = opt.update(g, s.opt_state, s.xi)
-        xi = project_joint_limits(s.xi + upd, lower, upper, bands)
-        converged = (jnp.abs(u - s.prev_u) <= params.rel_tol * jnp.abs(u)) & free
+        upd, opt_state = opt.update(s.g * grad_scale, s.opt_state, s.xi)
+        clipped = jnp.max(jnp.abs(upd)) >= params.max_step * (1.0 - 1e-9)
+        xi = project_joint_limits(s.xi + s.step * upd, problem.chain.lower,
+                                  problem.chain.upper, bands)
+        (u, clear), g = vg(xi)
+        free_was, free = s.clear > 0.0, clear > 0.0
+        reject = backtrack & free_was & (~free | (u > s.u))
         it = s.it + 1
-        done = (it >= params.max_iters) | (converged & (it >= params.min_iters))
-        # on convergence keep the converged iterate, not the step after it
-        xi = jnp.where(converged & (it >= params.min_iters), s.xi, xi)
-        return _State(xi, opt_state, it, u, best_xi, best_u, s.found | free, done)
+        converged = ((~reject & (jnp.abs(u - s.u) <= params.rel_tol * jnp.abs(s.u)) & free)
+                     | (reject & (s.step < 2.0**-10))) & (it >= params.min_iters)
+        keep = lambda new, old: jnp.where(reject, old, new)
+        better = ~reject & free & (u < s.best_u)
+        step = jnp.where(reject, 0.5 * s.step, jnp.minimum(1.0, 2.0 * s.step))
+        return _State(keep(xi, s.xi), keep(u, s.u), keep(clear, s.clear), keep(g, s.g),
+                      step.astype(s.step.dtype), opt_state, it,
+                      jnp.where(better, xi, s.best_xi), jnp.where(better, u, s.best_u),
+                      s.found | free, converged | (it >= params.max_iters), converged,
+                      s.clipped + clipped.astype(jnp.int32))
 
+    (u0, clear0), g0 = vg(xi0)
+    free0 = clear0 > 0.0
     inf = jnp.asarray(jnp.inf, xi0.dtype)
-    s0 = _State(xi0, opt.init(xi0), jnp.asarray(0), inf, xi0, inf, jnp.asarray(False),
-                jnp.asarray(False))
-    s = jax.lax.while_loop(cond, body, s0)
-    # the final iterate may be better than the best seen
-    u_last, clear_last = value(s.xi)
-    free_last = clear_last > 0.0
-    take_last = free_last & (u_last < s.best_u)
-    found = s.found | free_last
-    xi = jnp.where(take_last | ~found, s.xi, s.best_xi)
-    costs = objective(problem, params, xi)
-    clear = costs.min_clearance
-    xd = costs.max_deformation
-    return StepResult(
+    false = jnp.asarray(False)
+    s0 = _State(xi0, u0, clear0, g0, jnp.asarray(1.0, xi0.dtype), opt.init(xi0),
+                jnp.asarray(0), xi0, jnp.where(free0, u0, inf), free0, false, false,
+                jnp.asarray(0))
+    s = jax.lax.while_loop(lambda s: ~s.done, body, s0)
+    xi = jnp.where(s.found, s.best_xi, s.xi)
+    costs = objective(problem, params, xi, terms)
+    return MotionResult(
         trajectory=full_trajectory(xi, q0, q1),
         objective=costs.objective,
         obstacle_cost=costs.obstacle,
         smoothness_cost=costs.smoothness,
-        energy_cost=costs.energy,
+        term_costs=costs.terms,
         iterations=s.it,
-        collision_free=clear > 0.0,
-        min_clearance=clear,
-        max_deformation=xd,
+        converged=s.converged,
+        clipped_fraction=s.clipped / jnp.maximum(s.it, 1),
+        collision_free=costs.min_clearance > 0.0,
+        min_clearance=costs.min_clearance,
     )
-
-
-def solve_step_batch(problem: StepProblem, params: ChompParams) -> StepResult:
-    """Solve one step for a batch of parameters: every array leaf of ``params`` (and
-    optionally of ``problem``) with a leading batch axis; one vmapped, jitted call."""
-    p_axes = jax.tree_util.tree_map(lambda x: 0 if jnp.ndim(x) > 0 else None, params)
-    return jax.vmap(solve_step, in_axes=(None, p_axes))(problem, params)

@@ -2,7 +2,7 @@
 gradients, independent of JAX autodiff, and a plain NumPy CHOMP loop.
 
 Everything here is NumPy (float64) except one black box: the ring potential value
-``U(q)`` (:func:`chompjax.functional.ring_potential`, eqs. 7-14), which is only ever
+``U(q)`` (:func:`chompjax.ring_step.ring_potential`, eqs. 7-14), which is only ever
 *evaluated*; its gradient is taken by central finite differences. So the energy oracle
 checks the structure of eq. 6 (projection, curvature term, speed factor), while U's own
 autodiff gradient is checked separately (``tests/test_ring_energy.py``, ``check_grads``).
@@ -42,7 +42,7 @@ Contents:
   ``g = dt * (w_c grad F_obs + w_s grad F_smooth + w_e grad F_energy)`` (the oracle's
   approximation of the autodiff gradient), scaled by ``dt`` (``dt^3`` for the
   acceleration prior) before preconditioning, clipped to ``max_step`` and projected onto
-  the joint limits, exactly as :func:`chompjax.functional.solve_step` does (same stopping
+  the joint limits, exactly as :func:`chompjax.ring_step.solve_step` does (same stopping
   rule and best-iterate bookkeeping). Baseline for benchmarks and a cross-check.
 """
 
@@ -51,7 +51,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from chompjax import functional as fn
+from chompjax import ring_step as rs
 from chompjax.kinematics import FIXED, HINGE, SLIDE, ArmChain
 
 __all__ = [
@@ -258,9 +258,23 @@ def _single_cylinder(scene):
 
 
 def sphere_distance(problem, x) -> tuple[np.ndarray, np.ndarray]:
-    """Clearance ``d = sdf(x) - radius`` (..., S) [m] of the sphere centres x (..., S, 3)
-    to the (single-cylinder) scene, and ``grad d = grad sdf`` (..., S, 3)."""
+    """Clearance ``d`` (..., S) [m] of the sphere centres x (..., S, 3) to the
+    (single-cylinder) scene, ``sdf(x) - radius``, and to the other arm's fixed spheres,
+    ``||x - c_f|| - radius - r_f`` (the nearer of the two), and ``grad d`` (..., S, 3)."""
+    if np.asarray(problem.self_pairs).shape[0]:
+        raise ValueError("the NumPy oracle has no self-collision pairs; got "
+                         f"{np.asarray(problem.self_pairs).shape[0]}")
     d, g = cylinder_sdf(x, *_single_cylinder(problem.scene))
+    cf = np.asarray(problem.other_centres, np.float64)
+    if cf.shape[0]:
+        rel = x[..., :, None, :] - cf                                # (..., S, F, 3)
+        dist = np.linalg.norm(rel, axis=-1)
+        gap = dist - np.asarray(problem.other_radii, np.float64)
+        k = np.argmin(gap, axis=-1)
+        gf = np.take_along_axis(gap, k[..., None], -1)[..., 0]
+        nf = np.take_along_axis(rel / dist[..., None], k[..., None, None], -2)[..., 0, :]
+        g = np.where((gf < d)[..., None], nf, g)
+        d = np.minimum(d, gf)
     return d - np.asarray(problem.chain.sphere_radii, np.float64), g
 
 
@@ -319,12 +333,12 @@ def _eq6(vel, acc, grad, val):
     return np.where(moving[..., None], out, 0.0)
 
 
-_ring_potential_jit = jax.jit(fn.ring_potential)
+_ring_potential_jit = jax.jit(rs.ring_potential)
 _U_CHUNK = 2048
 
 
 def ring_potential(problem, q) -> np.ndarray:
-    """U(q) [J] (..., ) by the black box :func:`chompjax.functional.ring_potential`
+    """U(q) [J] (..., ) by the black box :func:`chompjax.ring_step.ring_potential`
     (value only)."""
     q = np.asarray(q, np.float64)
     flat = q.reshape(-1, q.shape[-1])
@@ -446,7 +460,7 @@ def objective(problem, params, xi) -> tuple[float, float, float, float, float, f
                                params.smoothness)
     f_energy = energy_cost(problem, params, xi)
     u = _f(params.w_c) * f_obs + _f(params.w_s) * f_smooth + _f(params.w_e) * f_energy
-    xd = np.asarray(fn.deformation(problem, np.asarray(xi, np.float64)))
+    xd = np.asarray(rs.deformation(problem, np.asarray(xi, np.float64)))
     return u, f_obs, f_smooth, f_energy, min_clearance(problem, xi), float(np.max(xd))
 
 
@@ -481,10 +495,10 @@ def project_joint_limits(xi, lower, upper, a_inv: np.ndarray, passes: int = 4) -
     return np.clip(xi, lo, hi)
 
 
-def chomp_numpy(problem, params, iters: int | None = None, xi_init=None) -> fn.StepResult:
+def chomp_numpy(problem, params, iters: int | None = None, xi_init=None) -> rs.StepResult:
     """Plain NumPy covariant CHOMP (eq. 2) with the oracle gradients: the same update,
     scaling, clip, joint-limit projection, stopping rule and best-iterate choice as
-    :func:`chompjax.functional.solve_step` (``optimizer="chomp"`` only).
+    :func:`chompjax.ring_step.solve_step` (``optimizer="chomp"`` only).
 
     Each iteration: ``g = dt (w_c grad F_obs + w_s grad F_smooth + w_e grad F_energy)``
     (the functional gradients times dt ~ the autodiff gradient of the discrete U), then
@@ -532,7 +546,7 @@ def chomp_numpy(problem, params, iters: int | None = None, xi_init=None) -> fn.S
             g = g + w_e * energy_functional_gradient(problem, params, xi)
         return g * dt
 
-    best_xi, best_u, prev_u, found, it = xi, np.inf, np.inf, False, 0
+    best_xi, best_u, prev_u, found, it, n_clip = xi, np.inf, np.inf, False, 0, 0
     while True:
         u, clear = value(xi)
         g = gradient(xi) * grad_scale
@@ -540,6 +554,7 @@ def chomp_numpy(problem, params, iters: int | None = None, xi_init=None) -> fn.S
         if free and u < best_u:
             best_xi, best_u = xi, u
         upd = -(a_inv @ g) / eta
+        clipped = np.max(np.abs(upd)) > max_step
         upd = upd * min(1.0, max_step / max(np.max(np.abs(upd)), 1e-30))
         new_xi = project_joint_limits(xi + upd, lower, upper, a_inv)
         converged = abs(u - prev_u) <= rel_tol * abs(u) and free
@@ -548,6 +563,7 @@ def chomp_numpy(problem, params, iters: int | None = None, xi_init=None) -> fn.S
         stop = converged and it >= params.min_iters
         if not stop:
             xi = new_xi
+            n_clip += int(clipped)
         prev_u = u
         if it >= iters or stop:
             break
@@ -556,13 +572,15 @@ def chomp_numpy(problem, params, iters: int | None = None, xi_init=None) -> fn.S
     if (free_last and u_last < best_u) or not (found or free_last):
         best_xi = xi
     u, f_obs, f_smooth, f_energy, clear, xd = objective(problem, params, best_xi)
-    return fn.StepResult(
+    return rs.StepResult(
         trajectory=_full(best_xi, q0, q1),
         objective=np.float64(u),
         obstacle_cost=np.float64(f_obs),
         smoothness_cost=np.float64(f_smooth),
         energy_cost=np.float64(f_energy),
         iterations=np.int64(it),
+        converged=np.bool_(stop),
+        clipped_fraction=np.float64(n_clip / max(it, 1)),
         collision_free=np.bool_(clear > 0.0),
         min_clearance=np.float64(clear),
         max_deformation=np.float64(xd),

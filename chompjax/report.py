@@ -105,6 +105,8 @@ def report_dict(plan, versions: dict | None = None) -> dict:
             "smoothness_cost": float(r["smoothness_cost"]),
             "objective": float(r["objective"]),
             "iterations": int(r["iterations"]),
+            "converged": bool(r["converged"]),
+            "clipped_fraction": float(r["clipped_fraction"]),
             "attempts": int(st.attempts),
             "time_s": float(st.time_s),
             "inserted_after": bool(st.inserted_after),

@@ -72,6 +72,8 @@ class TaskParams:
         cylinder and s_out over its top (see chompjax.task) [m] (0: off, Algorithm 1 as
         printed; physically the strand is then dragged across the top face).
       max_steps: the assembly gives up after this many steps.
+      arm_arm: the other arm's collision spheres are obstacles of each step (the arm-arm
+        term: sphere-sphere distance in eq. 15 with the cost of eq. 16 / 17).
     """
 
     dX: float = 0.02
@@ -89,6 +91,7 @@ class TaskParams:
     guard_height: float = 0.0
     catch_depth: float = 0.01
     max_steps: int = 12
+    arm_arm: bool = False
 
 
 @dataclass(frozen=True)
@@ -241,6 +244,11 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
                     raise ValueError(f"scenario field task.max_steps must be an integer >= 1, "
                                      f"got {v!r}")
                 task_kw[f.name] = v
+            elif f.name == "arm_arm":
+                if not isinstance(task_tbl[f.name], bool):
+                    raise ValueError(f"scenario field task.arm_arm must be true or false, "
+                                     f"got {task_tbl[f.name]!r}")
+                task_kw[f.name] = task_tbl[f.name]
             else:
                 task_kw[f.name] = _num(task_tbl, f.name, "task",
                                        positive=f.name not in ("z_min", "guard_height",

@@ -35,8 +35,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from chompjax import collision_sdf as sdf
-from chompjax.functional import ChompParams, StepProblem, solve_step
+from chompjax.functional import ChompParams
 from chompjax.kinematics import grasp_frame
+from chompjax.ring_step import StepProblem, solve_step
 from chompjax.scenario import Scenario
 from chompjax.task import (
     ARMS,
@@ -97,7 +98,7 @@ def _stack(trees: list):
 #: arm chain, scene, ring and cylinder are the same for every member and stay unbatched,
 #: so the vmapped solve keeps them as shared constants (one GEMM per link for the whole
 #: batch instead of a batched matmul of B copies)
-MEMBER_FIELDS = ("q_start", "q_goal", "other_in", "other_out")
+MEMBER_FIELDS = ("q_start", "q_goal", "other_in", "other_out", "other_centres", "ring_state")
 _DATA_FIELDS = tuple(f.name for f in dataclasses.fields(StepProblem) if f.name != "moving_is_left")
 
 
@@ -114,7 +115,9 @@ def stack_problems(problems: list) -> StepProblem:
                                 for a, b in zip(ref, other, strict=True))):
                 raise ValueError(f"problem {k} differs from problem 0 in the shared field "
                                  f"{name!r}; only {MEMBER_FIELDS} may differ in a batch")
-    stacked = {n: jnp.stack([jnp.asarray(getattr(p, n)) for p in problems]) for n in MEMBER_FIELDS}
+    stacked = {n: jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]),
+                                         *[getattr(p, n) for p in problems])
+               for n in MEMBER_FIELDS}
     return dataclasses.replace(first, **stacked)
 
 

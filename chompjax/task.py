@@ -61,8 +61,8 @@ import numpy as np
 
 from chompjax import collision_sdf as sdf
 from chompjax import ring_energy as re
-from chompjax.functional import StepProblem, solve_step
 from chompjax.kinematics import Robot, load_robot, sphere_centres
+from chompjax.ring_step import StepProblem, solve_step
 from chompjax.scenario import Scenario, TaskParams
 
 ARMS = ("left", "right")
@@ -323,8 +323,12 @@ class Planner:
         return q
 
     def problem(self, arm: str, q_start, q_goal, q_other) -> StepProblem:
+        """The step's problem: the moving arm from q_start to q_goal, the other arm fixed at
+        q_other (its grasp points for the ring and, with ``task.arm_arm``, its collision
+        spheres as fixed bodies)."""
         other = "right" if arm == "left" else "left"
         o_in, o_out = self.grasp_points_cyl(other, q_other)
+        chain_o = self.robot.chain(other)
         return StepProblem(
             chain=self.robot.chain(arm),
             scene=self.plan_scene,
@@ -339,6 +343,8 @@ class Planner:
             cyl_height=jnp.asarray(self.cyl.height),
             strand_axis=jnp.asarray(self.robot.strand_axis),
             strand_sign=jnp.asarray(1.0),
+            **(dict(other_centres=sphere_centres(chain_o, jnp.asarray(q_other)),
+                    other_radii=chain_o.sphere_radii) if self.sc.task.arm_arm else {}),
             moving_is_left=arm == "left",
         )
 

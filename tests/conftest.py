@@ -7,8 +7,8 @@ import pytest
 import chompjax  # noqa: F401  (enables float64)
 from chompjax import collision_sdf as sdf
 from chompjax import ring_energy as re
-from chompjax.functional import StepProblem
 from chompjax.kinematics import load_robot
+from chompjax.ring_step import StepProblem
 
 # gripper pointing down: tool x -> world -z, tool z (the held strand) -> world x
 DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])

@@ -15,12 +15,13 @@ from jax.test_util import check_grads
 
 from chompjax import functional as F
 from chompjax import reference as R
+from chompjax import ring_step as RS
 
 N = 100
 MAX_ITERS = 100
 W_E = (0.0, 1e-3, 2e-3)
 W_E_2 = (0.5e-3, 1.5e-3, 2.5e-3)
-_objective = jax.jit(F.objective)
+_objective = jax.jit(RS.objective)
 
 
 def _params(**kw):
@@ -104,16 +105,16 @@ def _grad_case(problem, n=20):
 def test_check_grads_obstacle(pr2_step, form):
     params = F.ChompParams(n=20, cost_form=form)
     xi = _grad_case(pr2_step)
-    assert float(F.obstacle_cost(pr2_step, params, xi)) > 0.0      # active: in collision
-    f = jax.jit(lambda x: F.obstacle_cost(pr2_step, params, x))
+    assert float(RS.obstacle_cost(pr2_step, params, xi)) > 0.0      # active: in collision
+    f = jax.jit(lambda x: RS.obstacle_cost(pr2_step, params, x))
     check_grads(f, (xi,), order=1, modes=("fwd", "rev"), eps=1e-6, atol=1e-6, rtol=1e-5)
 
 
 def test_check_grads_energy(pr2_step):
     params = F.ChompParams(n=20)
     xi = _grad_case(pr2_step)
-    assert float(F.energy_cost(pr2_step, params, xi)) > 0.0        # the ring is stretched
-    f = jax.jit(lambda x: F.energy_cost(pr2_step, params, x))
+    assert float(RS.energy_cost(pr2_step, params, xi)) > 0.0        # the ring is stretched
+    f = jax.jit(lambda x: RS.energy_cost(pr2_step, params, x))
     check_grads(f, (xi,), order=1, modes=("fwd", "rev"), eps=1e-6, atol=1e-6, rtol=1e-5)
 
 
@@ -129,7 +130,7 @@ def test_check_grads_smoothness(pr2_step, kind):
 # --------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def solves(pr2_step):
-    return {form: F.solve_step(pr2_step, _params(cost_form=form))
+    return {form: RS.solve_step(pr2_step, _params(cost_form=form))
             for form in ("proposed", "original")}
 
 
@@ -170,18 +171,18 @@ def test_solve_step_lowers_energy(pr2_step, solves):
 # Batching
 # --------------------------------------------------------------------------------------
 def _vmapped_solve(problem, params):
-    """The batched solve of :func:`F.solve_step_batch` (vmap over the array leaves of
+    """The batched solve of :func:`RS.solve_step_batch` (vmap over the array leaves of
     params), built with ``dataclasses.replace`` on the batched leaves only."""
     batched = {f.name: getattr(params, f.name) for f in dataclasses.fields(params)
                if not isinstance(getattr(params, f.name), (str, int))
                and jnp.ndim(getattr(params, f.name)) > 0}
-    return jax.vmap(lambda b: F.solve_step(problem, dataclasses.replace(params, **b)))(batched)
+    return jax.vmap(lambda b: RS.solve_step(problem, dataclasses.replace(params, **b)))(batched)
 
 
 @pytest.fixture(scope="module")
 def batch_runs(pr2_step):
     """Two batched solves with different w_e values, counting traces of solve_step's body
-    (a Python side effect in ``objective``, which runs only while tracing)."""
+    (a Python side effect in the core ``objective``, which runs only while tracing)."""
     calls = []
     real = F.objective
 
@@ -192,9 +193,9 @@ def batch_runs(pr2_step):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(F, "objective", counting)
         first = jax.block_until_ready(_vmapped_solve(pr2_step, _params(w_e=jnp.array(W_E))))
-        n_first, size_first = len(calls), F.solve_step._cache_size()
+        n_first, size_first = len(calls), F.solve._cache_size()
         second = jax.block_until_ready(_vmapped_solve(pr2_step, _params(w_e=jnp.array(W_E_2))))
-        n_second, size_second = len(calls), F.solve_step._cache_size()
+        n_second, size_second = len(calls), F.solve._cache_size()
     return dict(first=first, second=second, traces=(n_first, n_second),
                 cache=(size_first, size_second))
 
@@ -203,7 +204,7 @@ def test_batch_matches_single_solves(pr2_step, batch_runs):
     for key, weights in (("first", W_E), ("second", W_E_2)):
         batch = batch_runs[key]
         for i, w in enumerate(weights):
-            single = F.solve_step(pr2_step, _params(w_e=w))
+            single = RS.solve_step(pr2_step, _params(w_e=w))
             for name in single._fields:
                 a = np.asarray(getattr(batch, name))[i]
                 b = np.asarray(getattr(single, name))
@@ -222,7 +223,7 @@ def test_batch_does_not_retrace(batch_runs):
 
 
 def test_solve_step_batch(pr2_step, batch_runs):
-    res = F.solve_step_batch(pr2_step, _params(w_e=jnp.array(W_E)))
+    res = RS.solve_step_batch(pr2_step, _params(w_e=jnp.array(W_E)))
     for name in res._fields:
         np.testing.assert_allclose(np.asarray(getattr(res, name)),
                                    np.asarray(getattr(batch_runs["first"], name)),

@@ -30,6 +30,7 @@ import pytest
 from chompjax import collision_sdf as sdf
 from chompjax import functional as F
 from chompjax import reference as R
+from chompjax import ring_step as RS
 from chompjax.kinematics import link_frames, sphere_centres
 
 NS = (50, 100, 200, 400)
@@ -38,8 +39,8 @@ WINDOW = (0.1, 0.9)
 OBS_C, OBS_MAX = 2.5, 1e-3
 ENERGY_C, ENERGY_MAX = 0.25, 2e-4
 
-_grad_obs = jax.jit(jax.grad(F.obstacle_cost, argnums=2))
-_grad_energy = jax.jit(jax.grad(F.energy_cost, argnums=2))
+_grad_obs = jax.jit(jax.grad(RS.obstacle_cost, argnums=2))
+_grad_energy = jax.jit(jax.grad(RS.energy_cost, argnums=2))
 _grad_smooth = jax.jit(jax.grad(F.smoothness_cost), static_argnums=4)
 
 
@@ -166,7 +167,7 @@ def test_ring_potential_fd_gradient_matches_autodiff(pr2_step):
     xi = _perturbed(pr2_step, 50)
     keep = _energy_regular(pr2_step, xi)
     gu = R.ring_potential_gradient_fd(pr2_step, xi)
-    g_jx = jax.jit(jax.vmap(jax.grad(F.ring_potential, argnums=1), in_axes=(None, 0)))(
+    g_jx = jax.jit(jax.vmap(jax.grad(RS.ring_potential, argnums=1), in_axes=(None, 0)))(
         pr2_step, jnp.asarray(xi))
     assert keep.sum() >= 40 and np.linalg.norm(gu[keep]) > 1.0
     np.testing.assert_allclose(gu[keep], np.asarray(g_jx)[keep], rtol=1e-6, atol=1e-6)
@@ -257,7 +258,7 @@ def test_chomp_numpy_matches_solver_first_iterations(pr2_step, w_e, tol):
     not, so the agreement is looser (measured ~4 %)."""
     n = 100
     params = F.ChompParams(n=n, max_iters=2, min_iters=2, w_e=w_e)
-    res = F.solve_step(pr2_step, params)
+    res = RS.solve_step(pr2_step, params)
     ref = R.chomp_numpy(pr2_step, params)
     x0 = _straight(pr2_step, n)
     dj = np.asarray(res.trajectory)[1:-1] - x0

@@ -67,7 +67,7 @@ def test_reduced_sweep_rows_and_findings(reduced_sweep):
 
 
 def test_batched_step_equals_single_solves():
-    from chompjax.functional import solve_step
+    from chompjax.ring_step import solve_step
     from chompjax.task import Planner
 
     sc = with_planner(load_scenario("pr2-paper"), n=30, max_iters=20)

@@ -123,9 +123,7 @@ def _cmd_sweep(args) -> int:
     summ = sweep.run_sweep(sc, grid, out, chunk_size=args.chunk_size, resume=args.resume,
                            plot_paths=not args.no_plots)
     rows = sweep.read_rows(summ["csv"])
-    paper = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared",
-                         "paper", "tables_1_3.csv")
-    paper = args.paper_csv or (paper if os.path.isfile(paper) else None)
+    paper = args.paper_csv or sweep.fd.PAPER_CSV
     report.atomic_write(os.path.join(out, "tables.md"),
                         sweep.tables_markdown(rows, paper).encode())
     figs = [] if args.no_plots else sweep.plot_paths(summ["paths"], out, sc.cylinder.radius)
@@ -136,8 +134,9 @@ def _cmd_sweep(args) -> int:
     print(f"{summ['members_run']} members in {summ['seconds']:.1f} s on {summ['devices']} "
           f"device(s), peak RSS {summ['peak_rss_mib']:.0f} MiB; wrote {out}/sweep.csv, "
           f"tables.md {' '.join(figs)}")
-    for claim, ok, detail in sweep.findings(rows):
-        print(f"  [{'yes' if ok else 'NO '}] {claim}: {detail}")
+    for f in sweep.findings(rows):
+        mark = "n/a" if f.holds is None else ("yes" if f.holds else "NO ")
+        print(f"  [{mark}] {f.claim}: ours {f.ours}; paper {f.paper}")
     return 0
 
 

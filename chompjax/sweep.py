@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from chompjax import collision_sdf as sdf
+from chompjax import findings as fd
 from chompjax.functional import ChompParams
 from chompjax.kinematics import grasp_frame
 from chompjax.ring_step import StepProblem, solve_step
@@ -50,7 +51,7 @@ PAPER_W_S = (5e-6, 1e-5, 2e-5)
 PAPER_W_C = (0.5, 1.0, 2.0)
 CSV_FIELDS = ("w_e", "w_s", "w_c", "cost_form", "run", "collision_cost", "energy_cost",
               "smoothness_cost", "inserted", "steps", "collision_free", "path_left_m",
-              "path_right_m", "max_deformation_m", "time_s")
+              "path_right_m", "max_deformation_m", "iterations", "converged_steps", "time_s")
 
 
 @dataclass(frozen=True)
@@ -210,6 +211,7 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
     steps = np.zeros(Bp, int)
     sums = {k: np.zeros(Bp) for k in ("collision_cost", "energy_cost", "smoothness_cost")}
     max_xd = np.full(Bp, -np.inf)
+    iters, conv = np.zeros(Bp), np.zeros(Bp)
     path = {arm: np.zeros(Bp) for arm in ARMS}
     paths: dict = {}
     t0 = time.perf_counter()
@@ -255,6 +257,8 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
                      ("smoothness_cost", "smoothness_cost")):
             sums[k] += np.where(ok, np.asarray(getattr(res, f)), 0.0)
         max_xd = np.where(ok, np.maximum(max_xd, np.asarray(res.max_deformation)), max_xd)
+        iters += np.where(ok, np.asarray(res.iterations), 0)
+        conv += ok & np.asarray(res.converged)
         steps += ok
         free_all &= ~(active & ~ok)
         now_in = np.array([ok[b] and planner.inserted({"left": q["left"][b],
@@ -275,6 +279,8 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
                      "inserted": bool(inserted[b]), "steps": int(steps[b]),
                      "collision_free": bool(free_all[b]), "path_left_m": path["left"][b],
                      "path_right_m": path["right"][b], "max_deformation_m": max_xd[b],
+                     "iterations": float(iters[b]),
+                     "converged_steps": float(conv[b] / max(steps[b], 1)),
                      "time_s": elapsed})
     return rows, paths
 
@@ -372,64 +378,12 @@ def _mean(rows, key, **match):
 
 
 def findings(rows: list) -> list:
-    """The paper's claims (sec. 6.2), checked on our sweep: (claim, holds, detail)."""
-    out = []
-    # compare completed assemblies only: a member that stopped early has fewer steps
-    # (smaller sums, shorter paths)
-    done = [r for r in rows if r["inserted"] and r["collision_free"]]
-    prop = [r for r in done if r["cost_form"] == "proposed"]
-    base = [r for r in prop if r["w_e"] == 0.0]
-    withe = [r for r in prop if r["w_e"] > 0.0]
-    if base and withe:
-        e0, e1 = np.mean([r["energy_cost"] for r in base]), np.mean([r["energy_cost"]
-                                                                     for r in withe])
-        p0 = np.mean([r["path_left_m"] + r["path_right_m"] for r in base])
-        p1 = np.mean([r["path_left_m"] + r["path_right_m"] for r in withe])
-        out.append(("w_e > 0 lowers the energy cost vs w_e = 0", bool(e1 < e0),
-                    f"mean energy cost {e1:.4g} (w_e > 0) vs {e0:.4g} (w_e = 0)"))
-        out.append(("w_e > 0 shortens the gripper paths vs w_e = 0", bool(p1 < p0),
-                    f"mean path (both grippers) {p1:.4f} m vs {p0:.4f} m"))
-    pos = sorted({r["w_e"] for r in withe})
-    if len(pos) > 1:
-        means = [np.mean([r["energy_cost"] for r in withe if r["w_e"] == we]) for we in pos]
-        out.append(("the smallest energy costs come with the largest w_e (0.002)",
-                    bool(np.argmin(means) == len(pos) - 1),
-                    "mean energy cost per w_e: " + ", ".join(
-                        f"{we:g}: {m:.3g}" for we, m in zip(pos, means))))
-        combos = {}
-        for r in withe:
-            combos.setdefault((r["w_e"], r["w_s"], r["w_c"]), []).append(r["energy_cost"])
-        best = min(combos, key=lambda k: np.mean(combos[k]))
-        out.append(("smallest energy at w_e = 0.002, w_s = 1e-5, w_c = 2.0",
-                    bool(np.allclose(best, (0.002, 1e-5, 2.0))),
-                    f"smallest mean energy cost at w_e = {best[0]:g}, w_s = {best[1]:g}, "
-                    f"w_c = {best[2]:g}"))
-    orig = [r for r in done if r["cost_form"] == "original"]
-    # eq. 17 vs eq. 16 on the same weights and runs
-    key = lambda r: (r["w_e"], r["w_s"], r["w_c"], r["run"])
-    common = {key(r) for r in orig} & {key(r) for r in prop}
-    if common:
-        path = lambda r: r["path_left_m"] + r["path_right_m"]
-        pp = np.mean([path(r) for r in prop if key(r) in common])
-        po = np.mean([path(r) for r in orig if key(r) in common])
-        fp = np.mean([r["collision_free"] and r["inserted"] for r in rows
-                      if r["cost_form"] == "proposed"])
-        fo = np.mean([r["collision_free"] and r["inserted"] for r in rows
-                      if r["cost_form"] == "original"])
-        out.append(("eq. 17 gives shorter gripper paths than eq. 16", bool(pp < po),
-                    f"mean path over {len(common)} matched members {pp:.4f} m (eq. 17) vs "
-                    f"{po:.4f} m (eq. 16); inserted and "
-                    f"collision-free: {fp:.0%} (eq. 17) vs {fo:.0%} (eq. 16)"))
-    if withe:
-        cc = np.array([r["collision_cost"] for r in withe])
-        spread = float(np.std(cc) / (np.mean(cc) + 1e-30))
-        out.append(("w_c and w_s change the collision cost little", bool(spread < 0.5),
-                    f"coefficient of variation of the collision cost over w_c, w_s, w_e > 0 "
-                    f"and runs: {spread:.2f}"))
-    return out
+    """The paper's claims (sec. 6.2, Figs. 7-10) checked on our sweep rows: a list of
+    :class:`chompjax.findings.Finding` (see that module for the rules)."""
+    return fd.findings(rows)
 
 
-def tables_markdown(rows: list, paper_csv: str | None = None) -> str:
+def tables_markdown(rows: list, paper_csv: str | None = fd.PAPER_CSV) -> str:
     """Tables 1-3 in the paper's layout, ours (eq. 17, mean over runs) beside the paper's."""
     paper = {}
     if paper_csv and os.path.isfile(paper_csv):
@@ -458,13 +412,11 @@ def tables_markdown(rows: list, paper_csv: str | None = None) -> str:
                              f"{pc:.4g} | {pe:.4g} |")
         lines.append("")
     lines += ["## Findings checked", "",
-              "Path and cost comparisons use the members that completed the assembly "
+              "Each claim of sec. 6.2 and Figs. 7-10 as a rule fixed before measuring "
+              "(chompjax/findings.py), the paper's own number (from its Tables 1-3 or text) "
+              "beside ours. Cost comparisons use the members that completed the assembly "
               "(inserted, every step collision-free).", "",
-              "| claim (paper, sec. 6.2) | holds here | measured |",
-              "|---|---|---|"]
-    for claim, ok, detail in findings(rows):
-        lines.append(f"| {claim} | {'yes' if ok else 'NO'} | {detail} |")
-    lines.append("")
+              fd.findings_markdown(findings(rows)), ""]
     return "\n".join(lines)
 
 

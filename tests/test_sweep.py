@@ -62,7 +62,9 @@ def test_reduced_sweep_rows_and_findings(reduced_sweep):
     assert prop[0.001]["max_deformation_m"] < prop[0.0]["max_deformation_m"]
     md = sweep.tables_markdown(rows, None)
     assert "Table 2: w_e = 0.001" in md and "Findings checked" in md
-    assert "| w_e > 0 lowers the energy cost vs w_e = 0 | yes |" in md
+    verdict = {f.claim: f.holds for f in sweep.findings(rows)}
+    assert verdict["w_e > 0 lowers the energy cost vs w_e = 0 (Figs. 9, 10)"] is True
+    assert "w_e > 0 lowers the energy cost vs w_e = 0 (Figs. 9, 10) |" in md
     assert summ["peak_rss_mib"] > 0
 
 

@@ -181,14 +181,17 @@ def link_frames(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     return f[..., :3], f[..., 3]
 
 
+@jax.jit
 def grasp_frame(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Position (..., 3) [m] and rotation (..., 3, 3) of the grasp frame."""
+    """Position (..., 3) [m] and rotation (..., 3, 3) of the grasp frame (jitted: task-level
+    callers get one compiled call, not a dispatch per op of the unrolled chain)."""
     t = link_transforms(chain, q)[chain.grasp_link]
     return t[..., 3], t[..., :3]
 
 
+@jax.jit
 def sphere_centres(chain: ArmChain, q: jax.Array) -> jax.Array:
-    """World centres (..., S, 3) [m] of the arm's collision spheres."""
+    """World centres (..., S, 3) [m] of the arm's collision spheres (jitted)."""
     return jnp.stack(sphere_centres_xyz(chain, link_transforms(chain, q)), axis=-1)
 
 

@@ -167,6 +167,12 @@ def key_pose_fallback(p_move, task: TaskParams) -> np.ndarray:
     return np.array([p_move[0] + task.dx, p_move[1] + sgn * task.dy, p_move[2]])
 
 
+@jax.jit
+def _arm_clearance(chain, scene, q):
+    """Smallest sphere clearance (...,) [m] of an arm at q (..., m) to a scene."""
+    return sdf.sphere_distance(scene, sphere_centres(chain, q), chain.sphere_radii).min(axis=-1)
+
+
 # --------------------------------------------------------------------------------------
 # The planner's records
 # --------------------------------------------------------------------------------------
@@ -279,9 +285,8 @@ class Planner:
 
     def arm_clearance(self, arm: str, q) -> np.ndarray:
         """Smallest sphere clearance of the arm to the planning obstacle [m]."""
-        c = sphere_centres(self.robot.chain(arm), jnp.asarray(q))
-        return np.asarray(sdf.sphere_distance(self.plan_scene, c,
-                                              self.robot.chain(arm).sphere_radii).min(axis=-1))
+        return np.asarray(_arm_clearance(self.robot.chain(arm), self.plan_scene,
+                                         jnp.asarray(q)))
 
     def solve_ik(self, arm: str, p_cyl, seed, local: bool = False
                  ) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,143 @@
+"""End-to-end plan of a scenario (default pr2-paper): warm in-process plan with a breakdown,
+the second ``chompjax plan`` run (persistent compile cache warm) and the first run on an
+empty cache (a fresh machine).
+
+Breakdown of the warm plan (verification included): key-pose IK (``Planner.solve_ik``),
+CHOMP (``solve_step``), verification (``verify.verifier``), and the rest (task-level
+Python, kinematics and dispatch). Its output has a line ``warm plan: X s``. Targets
+(issue "Speed"): warm plan <= 1.5 s (>= 16x faster than the motion it plans), second
+``chompjax plan`` <= 8 s wall, first run <= 40 s of planning.
+
+    python benchmarks/bench_plan.py                    # appends to RESULTS.md
+    python benchmarks/bench_plan.py --no-append --no-cli
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import jax  # noqa: E402
+from _common import markdown_table, publish  # noqa: E402
+
+import chompjax  # noqa: E402,F401
+from chompjax import task, verify  # noqa: E402
+from chompjax.scenario import load_scenario  # noqa: E402
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+class _Timer:
+    """Wraps a function and adds its wall time to a bucket (nested calls count once)."""
+
+    def __init__(self):
+        self.t = {}
+        self.depth = 0
+
+    def wrap(self, name, fn):
+        def timed(*a, **k):
+            if self.depth:
+                return fn(*a, **k)
+            self.depth += 1
+            t0 = time.perf_counter()
+            try:
+                return jax.block_until_ready(fn(*a, **k))
+            finally:
+                self.t[name] = self.t.get(name, 0.0) + time.perf_counter() - t0
+                self.depth -= 1
+        return timed
+
+
+def warm_plan(name: str, repeats: int):
+    """Plan once (compile), then ``repeats`` times; per-phase times of the last."""
+    sc = load_scenario(name)
+    planner = task.Planner(sc)
+    t0 = time.perf_counter()
+    plan = planner.plan(verify=verify.verifier)
+    first = time.perf_counter() - t0
+    timer = _Timer()
+    real_ik, real_solve = task.Planner.solve_ik, task.solve_step
+    task.Planner.solve_ik = timer.wrap("key-pose IK", real_ik)
+    task.solve_step = timer.wrap("CHOMP", real_solve)
+    check = timer.wrap("verification", verify.verifier)
+    try:
+        walls = []
+        for _ in range(repeats):
+            timer.t.clear()
+            t0 = time.perf_counter()
+            plan = planner.plan(verify=check)
+            walls.append(time.perf_counter() - t0)
+    finally:
+        task.Planner.solve_ik, task.solve_step = real_ik, real_solve
+    wall = min(walls)
+    parts = dict(timer.t)
+    parts["task Python, kinematics, dispatch"] = walls[-1] - sum(parts.values())
+    motion = len(plan.steps) * (sc.planner.n + 1) * float(sc.planner.dt)
+    return dict(first=first, wall=wall, walls=walls, parts=parts, motion=motion,
+                steps=len(plan.steps), inserted=plan.inserted)
+
+
+def cli_plan(name: str, cache_dir: str) -> tuple[float, float]:
+    """Wall time of ``chompjax plan NAME`` in a subprocess, and its own planning time."""
+    env = dict(os.environ, CHOMPJAX_CACHE_DIR=cache_dir)
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        p = subprocess.run([sys.executable, "-m", "chompjax.cli", "plan", name, "--out", out,
+                            "--no-html"], capture_output=True, text=True, env=env, cwd=REPO)
+        wall = time.perf_counter() - t0
+    if p.returncode not in (0, 1):
+        raise RuntimeError(p.stderr[-2000:])
+    m = re.search(r"in \d+ steps; ([0-9.]+) s", p.stdout)
+    return wall, float(m.group(1)) if m else float("nan")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="pr2-paper")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-cli", action="store_true", help="skip the subprocess runs")
+    ap.add_argument("--no-append", action="store_true")
+    args = ap.parse_args(argv)
+    t_all = time.perf_counter()
+    load0 = "%.2f %.2f %.2f" % os.getloadavg()
+    w = warm_plan(args.scenario, args.repeats)
+    print(f"warm plan: {w['wall']:.2f} s ({w['steps']} steps, inserted {w['inserted']}; "
+          f"the motion lasts {w['motion']:.1f} s)", flush=True)
+    rows = [[k, f"{v:.3f}", f"{100 * v / sum(w['parts'].values()):.0f} %"]
+            for k, v in w["parts"].items()]
+    sections = [f"**{args.scenario}**, {w['steps']} steps, inserted {w['inserted']}; "
+                f"warm plan {w['wall']:.2f} s (runs: "
+                + ", ".join(f"{x:.2f}" for x in w["walls"])
+                + f" s; first in process {w['first']:.1f} s); the motion lasts "
+                f"{w['motion']:.1f} s\n\n" + markdown_table(["phase", "s", "share"], rows)]
+    targets = [["warm in-process plan (verification included)", "<= 1.5 s",
+                f"{w['wall']:.2f} s", "yes" if w["wall"] <= 1.5 else "NO"],
+               ["motion time / warm plan time", ">= 16x", f"{w['motion'] / w['wall']:.1f}x",
+                "yes" if w["motion"] / w["wall"] >= 16 else "NO"]]
+    if not args.no_cli:
+        with tempfile.TemporaryDirectory() as cache:
+            cold, cold_plan = cli_plan(args.scenario, cache)
+            second, second_plan = cli_plan(args.scenario, cache)
+        print(f"chompjax plan: first {cold:.1f} s wall ({cold_plan:.1f} s planning), "
+              f"second {second:.1f} s wall", flush=True)
+        targets += [["second `chompjax plan` (cache warm), wall", "<= 8 s", f"{second:.1f} s",
+                     "yes" if second <= 8 else "NO"],
+                    ["first `chompjax plan` (empty cache), planning", "<= 40 s",
+                     f"{cold_plan:.1f} s ({cold:.1f} s wall)",
+                     "yes" if cold_plan <= 40 else "NO"]]
+    publish(f"End-to-end plan: {args.scenario}", sections,
+            target_headers=["target", "goal", "measured", "met"], targets=targets,
+            total_s=time.perf_counter() - t_all, load_at_start=load0,
+            append=not args.no_append)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

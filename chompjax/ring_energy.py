@@ -56,6 +56,21 @@ Mode choice in :func:`ring_deformation` (the paper's contact tests):
   the strand below the top edge (the strand slips off the edge), and with the side wrap as a
   candidate ``x_d`` is continuous across every tangency switch.
 
+The ring's state (:class:`RingState`, from the plan's history, sec. 4.2 "caught"):
+
+* ``in_caught``: the paper computes x_d "under the assumption that the object gets caught in
+  the cylinder". Once caught, ``s_in`` wraps round the BACK (through ``-x``) however far the
+  grippers advance (ahead of the centre that is the LONG way round: tangent + arc + tangent,
+  lifted the same way); it is straight while its chord clears the disk behind it. The side
+  wrap candidate of ``s_out`` then goes round the FRONT (through ``+x``). Setting the state
+  while s_in's chord clears the disk behind the cylinder (as the catch phase of
+  :mod:`chompjax.task` ensures) changes no length, so x_d is continuous at the catch.
+* ``out_front`` (with ``in_caught``): ``s_out`` has slipped off the top face to the front; it
+  is the front wrap, straight once its chord clears the disk, never again draped. Set where
+  the front wrap (or the straight strand) was already the shortest candidate, it changes no
+  length either. With both set the ring encloses the cylinder: in one plane below the top
+  x_d + L0 is the perimeter of the convex hull of the grasp points and the disk.
+
 Eq. 10 (stretch test ``2(||P_L - P_R|| + g_w) > L0``) is :func:`is_stretched`; it is the special
 case, with both springs straight and equal, of ``x_d > 0``, which the energy uses instead.
 
@@ -218,25 +233,37 @@ jax.tree_util.register_pytree_with_keys(
     flatten_func=lambda r: (tuple(getattr(r, k) for k in _RING_LEAVES), r.name))
 
 
-@functools.partial(jax.tree_util.register_dataclass, data_fields=["in_caught"], meta_fields=[])
+@functools.partial(jax.tree_util.register_dataclass,
+                   data_fields=["in_caught", "out_front"], meta_fields=[])
 @dataclasses.dataclass(frozen=True)
 class RingState:
     """How the ring passes the cylinder, carried through the assembly (sec. 4.2, 5.2).
 
     Decided by the history of the plan (the catch), not by the current grasp points alone,
-    and given to each step's energy term as data (a pytree: vmap / jit over it).
+    and given to each step's energy term as data (a pytree: vmap / jit over it; the leaves
+    are bool arrays of any batch shape broadcastable against the grasp points').
 
     Attributes:
         in_caught: bool; s_in has been caught behind the cylinder: it wraps round the BACK
             (-x side) of the cylinder however far the grippers advance.
+        out_front: bool; (only with ``in_caught``) s_out has slipped off the top face to the
+            front: it passes round the FRONT (+x side) of the cylinder, straight once the
+            chord clears the disk, and no longer over the top face. With both set the ring
+            encloses the cylinder.
     """
 
     in_caught: jax.Array = False
+    out_front: jax.Array = False
 
     @staticmethod
     def initial() -> "RingState":
         """The state at the start of an assembly: nothing caught."""
-        return RingState(in_caught=jnp.asarray(False))
+        return RingState(in_caught=jnp.asarray(False), out_front=jnp.asarray(False))
+
+    @staticmethod
+    def enclosing() -> "RingState":
+        """The state of a ring round the cylinder: s_in behind it, s_out in front."""
+        return RingState(in_caught=jnp.asarray(True), out_front=jnp.asarray(True))
 
 
 def rest_length(ring: Ring) -> jax.Array:
@@ -363,9 +390,16 @@ def spring_length_straight(a: jax.Array, b: jax.Array, g_w) -> jax.Array:
     return _safe_norm(b - a) + jnp.asarray(g_w, _float_dtype(a, b))
 
 
-def _wrap(a: jax.Array, b: jax.Array, R) -> dict:
-    """Shortest xy path around the disk of radius R (tangent + arc + tangent), lifted to 3D."""
+def _wrap(a: jax.Array, b: jax.Array, R, via=0.0) -> dict:
+    """xy path around the disk of radius R (tangent + arc + tangent), lifted to 3D.
+
+    ``via`` (traceable): 0 the shorter way round; -1 round the back (through the -x
+    direction), +1 round the front (+x), however long that way is. The arc runs through the
+    ``via`` direction; the polar angle from it, ``atan2(y, via x)``, is cut at the opposite
+    direction (a point crossing that cut changes the strand's winding: a contact change).
+    """
     dtype = _float_dtype(a, b)
+    via = jnp.asarray(via, dtype)
     R = jnp.asarray(R, dtype)
     a2, b2 = a[..., :2], b[..., :2]
     unit_x = jnp.array([1.0, 0.0], dtype)
@@ -384,14 +418,20 @@ def _wrap(a: jax.Array, b: jax.Array, R) -> dict:
     alpha_a = jnp.arctan2(ta, R)  # = acos(R / d), tangent half-angle
     alpha_b = jnp.arctan2(tb, R)
     cr = _cross2(a2c, b2c)
-    dphi = jnp.arctan2(jnp.abs(cr), _dot(a2c, b2c))  # polar angle between ends, in [0, pi]
+    short = jnp.arctan2(jnp.abs(cr), _dot(a2c, b2c))  # polar angle between ends, in [0, pi]
+    v = jnp.where(via < 0, -1.0, 1.0).astype(dtype)
+    th_a = jnp.arctan2(a2c[..., 1], v * a2c[..., 0])  # angle from the via direction
+    th_b = jnp.arctan2(b2c[..., 1], v * b2c[..., 0])
+    routed = via != 0
+    dphi = jnp.where(routed, jnp.abs(th_b - th_a), short)  # in [0, 2 pi) when routed
     arc = dphi - alpha_a - alpha_b
     wrapped = arc > 0
     chord = _safe_norm(b2c - a2c)
     l_xy = jnp.where(wrapped, ta + tb + R * jnp.maximum(arc, 0.0), chord)
     dz = b[..., 2] - a[..., 2]
     length = _safe_norm(jnp.stack([l_xy, dz], axis=-1))
-    side = jnp.where(cr >= 0, 1.0, -1.0).astype(dtype)
+    side = jnp.where(routed, jnp.where(th_b >= th_a, v, -v), jnp.where(cr >= 0, 1.0, -1.0))
+    side = side.astype(dtype)
     return dict(
         length=length,
         wrapped=wrapped,
@@ -497,9 +537,9 @@ def spring_length_draped(a: jax.Array, b: jax.Array, R, g_w) -> jax.Array:
 
 
 @jax.jit
-def _wrap_fast(a, b, R) -> dict:
+def _wrap_fast(a, b, R, via=0.0) -> dict:
     # Jitted, only the outputs x_d needs: keeps eager calls and nested autodiff cheap.
-    w = _wrap(a, b, R)
+    w = _wrap(a, b, R, via)
     return dict(length=w["length"], wrapped=w["wrapped"])
 
 
@@ -580,10 +620,22 @@ def _drape_poly(d, a, b):
     return poly, jnp.stack([p1, p2], -2)
 
 
-def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, *, polylines: bool) -> RingShape:
+def _state_flags(state: RingState | None, batch_shape):
+    """(in_caught, out_front) bool arrays broadcast to the grasp points' batch shape."""
+    if state is None:
+        state = RingState.initial()
+    caught = jnp.broadcast_to(jnp.asarray(state.in_caught, bool), batch_shape)
+    front = jnp.broadcast_to(jnp.asarray(state.out_front, bool), batch_shape) & caught
+    return caught, front
+
+
+def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
+           polylines: bool) -> RingShape:
     dtype = _float_dtype(gL_in, gL_out, gR_in, gR_out)
     gL_in, gL_out, gR_in, gR_out = (jnp.asarray(p, dtype) for p in (gL_in, gL_out, gR_in, gR_out))
     shape = jnp.broadcast_shapes(gL_in.shape, gL_out.shape, gR_in.shape, gR_out.shape)
+    caught, front = _state_flags(state, shape[:-1])
+    shape = caught.shape + (3,)
     gL_in, gL_out, gR_in, gR_out = (
         jnp.broadcast_to(p, shape) for p in (gL_in, gL_out, gR_in, gR_out)
     )
@@ -599,33 +651,40 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, *, polylines: bool) -
 
     wrap, drape = (_wrap, _drape) if polylines else (_wrap_fast, _drape_fast)
 
-    # s_in: wrapped (eq. 12) or straight (eq. 11).
+    # s_in: wrapped (eq. 12) or straight (eq. 11); the shorter way round, or once caught
+    # round the back (via -x) however far the grippers advance.
     straight_in = _safe_norm(gR_in - gL_in)
-    w_in = wrap(gL_in, gR_in, R)
+    w_in = wrap(gL_in, gR_in, R, jnp.where(caught, -1.0, 0.0).astype(dtype))
     in_wrapped = spans(gL_in, gR_in) & w_in["wrapped"]
     l_in = jnp.where(in_wrapped, w_in["length"], straight_in) + g_w
 
     # s_out: straight (eq. 13) or the shortest of draped over the top (eq. 14), draped under
-    # the bottom (eq. 14 mirrored) and wrapped around the side (eq. 12).
+    # the bottom (eq. 14 mirrored) and wrapped around the side (eq. 12; the shorter way, or
+    # once s_in is caught round the front). Once s_out has slipped off to the front
+    # (state.out_front) only the front wrap remains (straight when the chord clears the disk).
     straight_out = _safe_norm(gR_out - gL_out)
     top = drape(gL_out, gR_out, R)
     mirror = jnp.array([1.0, 1.0, -1.0], dtype)
     shift = jnp.stack([jnp.zeros_like(h), jnp.zeros_like(h), -h], -1)
     bot = drape(mirror * gL_out + shift, mirror * gR_out + shift, R)
-    w_out = wrap(gL_out, gR_out, R)
+    w_out = wrap(gL_out, gR_out, R, jnp.where(caught, 1.0, 0.0).astype(dtype))
     outside = (_safe_norm(gL_out[..., :2]) >= R) & (_safe_norm(gR_out[..., :2]) >= R)
-    wrap_ok = outside & spans(gL_out, gR_out) & w_out["wrapped"]
+    out_spans = spans(gL_out, gR_out)
+    wrap_ok = (outside | front) & out_spans & w_out["wrapped"]
     inf = jnp.asarray(jnp.inf, dtype)
+    not_front = ~front
     cand = jnp.stack(
         [
             straight_out,
-            jnp.where(top["crossing"], top["length"], inf),
-            jnp.where(bot["crossing"], bot["length"], inf),
+            jnp.where(top["crossing"] & not_front, top["length"], inf),
+            jnp.where(bot["crossing"] & not_front, bot["length"], inf),
             jnp.where(wrap_ok, w_out["length"], inf),
         ],
         -1,
     )
-    crossing_out = top["crossing"]  # the xy segment crosses the disk (same test for bottom)
+    # the xy segment crosses the disk (same test for bottom); a front strand is wrapped
+    # exactly when its front wrap touches the disk
+    crossing_out = jnp.where(front, wrap_ok, top["crossing"])
     # Safe min: the straight candidate is always finite, so the min is finite.
     l_out_c = jnp.min(jnp.where(crossing_out[..., None], cand[..., 1:], cand[..., :1]), -1)
     mode = jnp.where(crossing_out, 1 + jnp.argmin(cand[..., 1:], axis=-1), 0).astype(jnp.int32)
@@ -674,8 +733,8 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, *, polylines: bool) -
 
 
 @jax.jit
-def _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h) -> RingShape:
-    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, polylines=True)
+def _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h, state) -> RingShape:
+    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=True)
 
 
 def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
@@ -692,23 +751,27 @@ def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
         h: cylinder height [m] (finite).
         state: the ring's :class:`RingState` (None: nothing caught).
     """
-    del state  # TODO(ring model issue): the caught branch
-    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, polylines=False).x_d
+    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=False).x_d
 
 
-def ring_shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h) -> RingShape:
+def ring_shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
+               state: RingState | None = None) -> RingShape:
     """Approximated ring shape: lengths, x_d (eq. 9), contact flags and polylines [m].
+
+    Follows the same branch as :func:`ring_deformation` for the same ``state``.
 
     Args:
         gL_in, gL_out, gR_in, gR_out: grasp points ``(..., 3)`` [m], cylinder-centred.
         ring: ring parameters.
         R: cylinder radius [m].
         h: cylinder height [m] (finite).
+        state: the ring's :class:`RingState` (None: nothing caught).
 
     Returns:
         A :class:`RingShape` with fixed-size arrays (polylines ``(..., N_POLY, 3)``).
     """
-    return _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h)
+    return _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h,
+                       RingState.initial() if state is None else state)
 
 
 def is_stretched(P_L, P_R, ring: Ring) -> jax.Array:
@@ -739,7 +802,8 @@ def ring_energy(x_d, ring: Ring) -> jax.Array:
     return 0.5 * ring_stiffness(ring).astype(dtype) * x * x
 
 
-def ring_energy_from_grasp(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h) -> jax.Array:
+def ring_energy_from_grasp(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
+                           state: RingState | None = None) -> jax.Array:
     """Ring energy from the four grasp points [J] (eqs. 7-14).
 
     Args:
@@ -747,5 +811,6 @@ def ring_energy_from_grasp(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h) -> ja
         ring: ring parameters.
         R: cylinder radius [m].
         h: cylinder height [m].
+        state: the ring's :class:`RingState` (None: nothing caught).
     """
-    return ring_energy(ring_deformation(gL_in, gL_out, gR_in, gR_out, ring, R, h), ring)
+    return ring_energy(ring_deformation(gL_in, gL_out, gR_in, gR_out, ring, R, h, state), ring)

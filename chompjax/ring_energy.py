@@ -102,6 +102,7 @@ __all__ = [
     "Ring",
     "RingShape",
     "RingState",
+    "advance_ring_state",
     "cross_section_area",
     "is_stretched",
     "ring_deformation",
@@ -621,12 +622,14 @@ def _drape_poly(d, a, b):
 
 
 def _state_flags(state: RingState | None, batch_shape):
-    """(in_caught, out_front) bool arrays broadcast to the grasp points' batch shape."""
+    """(in_caught, out_front) bool arrays broadcast with the grasp points' batch shape."""
     if state is None:
         state = RingState.initial()
-    caught = jnp.broadcast_to(jnp.asarray(state.in_caught, bool), batch_shape)
-    front = jnp.broadcast_to(jnp.asarray(state.out_front, bool), batch_shape) & caught
-    return caught, front
+    caught = jnp.asarray(state.in_caught, bool)
+    front = jnp.asarray(state.out_front, bool)
+    batch_shape = jnp.broadcast_shapes(batch_shape, caught.shape, front.shape)
+    caught = jnp.broadcast_to(caught, batch_shape)
+    return caught, jnp.broadcast_to(front, batch_shape) & caught
 
 
 def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
@@ -772,6 +775,32 @@ def ring_shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
     """
     return _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h,
                        RingState.initial() if state is None else state)
+
+
+def advance_ring_state(state: RingState, shape: RingShape, gL_out, gR_out,
+                       caught) -> RingState:
+    """The ring's state after a configuration (sec. 4.2; the history of the plan).
+
+    ``in_caught`` is set once ``caught`` holds (the task's catch test: s_in lowered behind
+    the cylinder) and stays set. ``out_front`` is set, once already caught, when s_out (in
+    ``shape``, evaluated with ``state``) is no longer draped: wrapped round the front
+    (``out_mode == 3``) or straight in front (``out_mode == 0``, the chord's mid-point ahead
+    of the axis, both ends below the top). Both rules switch where the length does not
+    change, so x_d stays continuous.
+
+    Args:
+        state: the state ``shape`` was evaluated with.
+        shape: :func:`ring_shape` (or its flags) at the configuration.
+        gL_out, gR_out: the outside grasp points ``(..., 3)`` [m], cylinder-centred.
+        caught: bool, the catch test at the configuration.
+    """
+    gL_out, gR_out = jnp.asarray(gL_out), jnp.asarray(gR_out)
+    was = jnp.asarray(state.in_caught, bool)
+    ahead = 0.5 * (gL_out[..., 0] + gR_out[..., 0]) > 0
+    below = jnp.maximum(gL_out[..., 2], gR_out[..., 2]) < 0
+    off_top = (shape.out_mode == 3) | ((shape.out_mode == 0) & ahead & below)
+    return RingState(in_caught=was | jnp.asarray(caught, bool),
+                     out_front=jnp.asarray(state.out_front, bool) | (was & off_top))
 
 
 def is_stretched(P_L, P_R, ring: Ring) -> jax.Array:

@@ -470,6 +470,17 @@ def _runs(mask: np.ndarray, t: np.ndarray) -> list:
     return out
 
 
+def plan_ring_state(arr: dict) -> re.RingState:
+    """The per-sample ring state (T,) a plan's x_d was computed with (trajectory.npz's
+    ``ring_in_caught`` / ``ring_out_front``; nothing caught where a plan lacks them)."""
+    import jax.numpy as jnp
+
+    n = len(np.asarray(arr["t"]))
+    caught = np.asarray(arr.get("ring_in_caught", np.zeros(n, bool)), bool)
+    front = np.asarray(arr.get("ring_out_front", np.zeros(n, bool)), bool)
+    return re.RingState(in_caught=jnp.asarray(caught), out_front=jnp.asarray(front))
+
+
 def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, write=True,
              settle_s: float = 1.0, n_elements: int | None = None, plot: bool = True,
              _debug: dict | None = None) -> dict:
@@ -533,7 +544,8 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
 
     # predicted deformation for this ring (eq. 9); planner's own x_d for its ring
     pts = [jnp.asarray(arr[k]) for k in ("gl_in", "gl_out", "gr_in", "gr_out")]
-    x_pred = np.asarray(re.ring_deformation(*pts, rg, R, h), float)
+    x_pred = np.asarray(re.ring_deformation(*pts, rg, R, h, state=plan_ring_state(arr)),
+                        float)
     hold = sim["phase"] == "hold"
     n_rec = int(hold.sum())
     per = sim["perimeter"]
@@ -564,6 +576,9 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
             "max_abs_error_taut_m": float(np.abs(err[mk][tk]).max()) if tk.any() else None,
             "mean_error_taut_m": float(err[mk][tk].mean()) if tk.any() else None,
             "samples_over_tolerance": int(bad[mk].sum()),
+            "within_tolerance": bool(not bad[mk].any()),
+            "max_excess_over_tolerance_m": (float((np.abs(err[mk]) - tol[mk])[tk].max())
+                                            if tk.any() else None),
             "max_slip_m": float(max(np.asarray(sim["slip"][:n_rec], float)[mk])),
             "max_contacts": int(np.asarray(sim["contacts"][:n_rec])[mk].max()),
         })
@@ -650,6 +665,8 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
             "stretch_sim_m": [float(v) for v in stretch[:n_rec]],
             "x_d_pred_m": [float(v) for v in xs],
             "x_d_plan_m": [float(v) for v in np.asarray(arr["x_d"], float)[:n_rec]],
+            "taut": [bool(v) for v in taut],
+            "tolerance_m": [float(v) for v in tol],
             "slip_m": [float(v) for v in slip],
             "settle_t_sim_s": [float(v) for v in sim["t_sim"][~hold]],
             "settle_perimeter_m": [float(v) for v in per[~hold]],

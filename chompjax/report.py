@@ -12,6 +12,10 @@ no half-written file.
   ``rot_left``, ``rot_right`` (T, 3, 3) their rotations;
 * ``gl_in``, ``gl_out``, ``gr_in``, ``gr_out`` (T, 3): the grasp points in the
   cylinder frame [m]; ``x_d`` (T,): the ring deformation of eq. 9 [m];
+* ``ring_in_caught``, ``ring_out_front`` (T,) bool: the ring state each sample's step was
+  planned with (:class:`~chompjax.ring_energy.RingState`); ``in_wrapped`` (T,) bool and
+  ``out_mode`` (T,) int (0 straight, 1 over the top, 2 under the bottom, 3 round the side
+  or, once caught, round the front): how each strand passes the cylinder;
 * ``cylinder_frame`` (3, 3), ``cylinder_top_centre`` (3,), ``cylinder_radius``,
   ``cylinder_height``, ``dt``.
 
@@ -72,9 +76,15 @@ def trajectory_arrays(plan) -> dict:
         pts[f"g{arm[0]}_in"] = cyl.to_cyl(p - half * s)
         pts[f"g{arm[0]}_out"] = cyl.to_cyl(p + half * s)
     out.update(pts)
-    out["x_d"] = np.asarray(re.ring_deformation(
+    caught, front = sample_ring_states(plan, step)
+    out["ring_in_caught"], out["ring_out_front"] = caught, front
+    shape = re.ring_shape(
         jnp.asarray(pts["gl_in"]), jnp.asarray(pts["gl_out"]), jnp.asarray(pts["gr_in"]),
-        jnp.asarray(pts["gr_out"]), plan.scenario.ring, cyl.radius, cyl.height))
+        jnp.asarray(pts["gr_out"]), plan.scenario.ring, cyl.radius, cyl.height,
+        state=re.RingState(in_caught=jnp.asarray(caught), out_front=jnp.asarray(front)))
+    out["x_d"] = np.asarray(shape.x_d)
+    out["in_wrapped"] = np.asarray(shape.in_wrapped)
+    out["out_mode"] = np.asarray(shape.out_mode)
     out["cylinder_frame"] = cyl.frame()
     out["cylinder_top_centre"] = np.asarray(cyl.top_centre)
     out["cylinder_radius"] = float(cyl.radius)
@@ -82,8 +92,93 @@ def trajectory_arrays(plan) -> dict:
     return out
 
 
-def report_dict(plan, versions: dict | None = None) -> dict:
-    """``report.json`` contents."""
+def sample_ring_states(plan, step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample (T,) the ring state its step was planned with: (in_caught, out_front)
+    bool arrays (sample 0, the start, and plans without a recorded state: nothing caught)."""
+    caught = np.zeros(len(step), bool)
+    front = np.zeros(len(step), bool)
+    for st in plan.steps:
+        rs = getattr(st, "ring_state", None) or {}
+        sel = np.asarray(step) == st.index
+        caught[sel] = bool(rs.get("in_caught", False))
+        front[sel] = bool(rs.get("out_front", False))
+    return caught, front
+
+
+IN_LABELS = ("straight", "round the side", "round the back")
+OUT_LABELS = ("straight", "over the top", "under the bottom", "round the side",
+              "round the front")
+
+
+def strand_labels(arr: dict) -> tuple[list, list]:
+    """Per sample, how s_in and s_out pass the cylinder (words; see :data:`IN_LABELS`,
+    :data:`OUT_LABELS`), from ``in_wrapped``/``out_mode`` and the ring state."""
+    caught = np.asarray(arr["ring_in_caught"], bool)
+    wrapped = np.asarray(arr["in_wrapped"], bool)
+    mode = np.asarray(arr["out_mode"], int)
+    s_in = [IN_LABELS[0 if not w else (2 if c else 1)] for w, c in zip(wrapped, caught)]
+    s_out = [OUT_LABELS[4 if (m == 3 and c) else m] for m, c in zip(mode, caught)]
+    return s_in, s_out
+
+
+def ring_events(arr: dict) -> list:
+    """Strand contact changes along the plan: a list of dicts ``time_s``, ``step``,
+    ``strand`` (s_in / s_out), ``from``, ``to`` and the ``x_d`` jump [m] there; the ring
+    state's changes are events too (s_in ``free`` -> ``caught``, s_out ``-`` ->
+    ``in front``)."""
+    if "in_wrapped" not in arr:
+        return []
+    t, step, x_d = np.asarray(arr["t"]), np.asarray(arr["step"]), np.asarray(arr["x_d"])
+    s_in, s_out = strand_labels(arr)
+    caught = np.asarray(arr["ring_in_caught"], bool)
+    front = np.asarray(arr["ring_out_front"], bool)
+    events = []
+    for k in range(1, len(t)):
+        changes = [("s_in", s_in[k - 1], s_in[k]), ("s_out", s_out[k - 1], s_out[k])]
+        if caught[k] != caught[k - 1]:
+            changes.append(("s_in", "free" if caught[k] else "caught",
+                            "caught" if caught[k] else "free"))
+        if front[k] != front[k - 1]:
+            changes.append(("s_out", "-" if front[k] else "in front",
+                            "in front" if front[k] else "-"))
+        for strand, a, b in changes:
+            if a != b:
+                events.append({"time_s": float(t[k]), "step": int(step[k]), "strand": strand,
+                               "from": a, "to": b,
+                               "x_d_jump_m": float(x_d[k] - x_d[k - 1])})
+    return events
+
+
+def x_d_continuity(arr: dict, events: list) -> dict:
+    """Largest |x_d| change between consecutive samples [m], overall and away from the
+    samples where a strand changes contact (the issue's 5 mm continuity check)."""
+    t, x_d = np.asarray(arr["t"]), np.asarray(arr["x_d"])
+    if len(x_d) < 2:
+        return {"max_jump_m": 0.0, "max_jump_without_event_m": 0.0}
+    jump = np.abs(np.diff(x_d))
+    # |d x_d| <= the summed motion of the four grasp points wherever the model is
+    # continuous (each strand length is 1-Lipschitz in each end point)
+    motion = sum(np.linalg.norm(np.diff(np.asarray(arr[k]), axis=0), axis=1)
+                 for k in ("gl_in", "gl_out", "gr_in", "gr_out"))
+    at_event = np.isin(t[1:], [e["time_s"] for e in events])
+    quiet = ~at_event
+    k = int(np.argmax(jump))
+    beyond = np.maximum(jump - motion, 0.0)
+    kq = int(np.argmax(np.where(quiet, jump, -1.0)))
+    return {"max_jump_m": float(jump.max()), "max_jump_time_s": float(t[k + 1]),
+            "max_jump_without_event_m": float(jump[kq]) if quiet.any() else 0.0,
+            "max_jump_without_event_time_s": float(t[kq + 1]) if quiet.any() else None,
+            "grasp_motion_there_m": float(motion[kq]) if quiet.any() else None,
+            "max_jump_beyond_grasp_motion_without_event_m":
+                float(beyond[quiet].max()) if quiet.any() else 0.0}
+
+
+def report_dict(plan, versions: dict | None = None, arr: dict | None = None) -> dict:
+    """``report.json`` contents (``arr``: :func:`trajectory_arrays` of the plan, computed
+    if not given)."""
+    if arr is None:
+        arr = trajectory_arrays(plan)
+    events = ring_events(arr)
     steps = []
     for st in plan.steps:
         r = st.result
@@ -109,6 +204,8 @@ def report_dict(plan, versions: dict | None = None) -> dict:
             "time_s": float(st.time_s),
             "inserted_after": bool(st.inserted_after),
             "caught_after": bool(getattr(st, "caught_after", False)),
+            "ring_state": dict(getattr(st, "ring_state", None)
+                               or {"in_caught": False, "out_front": False}),
         })
     sc = plan.scenario
     return {
@@ -126,6 +223,8 @@ def report_dict(plan, versions: dict | None = None) -> dict:
                  "thickness_m": float(sc.ring.thickness),
                  "youngs_modulus_pa": float(sc.ring.youngs_modulus),
                  "stiffness_n_per_m": float(re.ring_stiffness(sc.ring))},
+        "ring_events": events,
+        "x_d_continuity": x_d_continuity(arr, events),
         "versions": versions or library_versions(),
     }
 
@@ -168,6 +267,21 @@ def report_markdown(rep: dict) -> str:
             f"{s['max_deformation_m'] * 1e3:.1f} | {s['min_clearance_m'] * 1e3:.1f} | "
             f"{s['collision_free']} ({s['verified_sdf_10x']} / {s['verified_mujoco']}) | "
             f"{s.get('caught_after', '-')} | {s['time_s']:.1f} |")
+    ev = rep.get("ring_events", [])
+    if ev:
+        lines += ["", "Ring contact events (how each strand passes the cylinder; the ring "
+                  "state's changes included):", "",
+                  "| t [s] | step | strand | from | to | x_d change [mm] |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {e['time_s']:.2f} | {e['step']} | {e['strand']} | {e['from']} | "
+                  f"{e['to']} | {e['x_d_jump_m'] * 1e3:+.2f} |" for e in ev]
+    c = rep.get("x_d_continuity")
+    if c:
+        lines += ["", f"x_d continuity: largest change between samples "
+                  f"{c['max_jump_m'] * 1e3:.1f} mm; away from events "
+                  f"{c['max_jump_without_event_m'] * 1e3:.1f} mm, of which "
+                  f"{c['max_jump_beyond_grasp_motion_without_event_m'] * 1e3:.2f} mm beyond "
+                  "the grasp points' own motion."]
     lines += ["", "caught: the ring counts as caught behind the cylinder after this step "
               "(both grasp points task.catch_depth below the top face, reached with s_in "
               "kept behind the cylinder; chompjax.task).", "",
@@ -245,8 +359,11 @@ def plots(arr: dict, rep: dict) -> dict:
     for s in np.unique(arr["step"])[1:]:
         t0 = arr["t"][np.argmax(arr["step"] == s)]
         ax.axvline(t0, color="0.85", lw=0.8)
+    for e in rep.get("ring_events", []):
+        ax.axvline(e["time_s"], color="tab:orange", lw=0.6, ls=":")
     ax.set(xlabel="time [s]", ylabel="deformation [mm]",
-           title="ring deformation over the assembly (negative: slack)")
+           title="ring deformation over the assembly (negative: slack; dotted: contact "
+                 "events)")
     fig_d = _png(fig)
     plt.close(fig)
     return {"paths_top_front.png": top, "deformation.png": fig_d}
@@ -256,7 +373,7 @@ def write_plan(plan, out_dir: str, extra_files: dict | None = None) -> dict:
     """Write every output of a plan into ``out_dir`` (created if needed); returns
     the report dict. All content is built before the first file is written."""
     arr = trajectory_arrays(plan)
-    rep = report_dict(plan)
+    rep = report_dict(plan, arr=arr)
     files = {}
     buf = io.BytesIO()
     np.savez(buf, **arr)

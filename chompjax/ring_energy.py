@@ -777,29 +777,34 @@ def ring_shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
                        RingState.initial() if state is None else state)
 
 
-def advance_ring_state(state: RingState, shape: RingShape, gL_out, gR_out,
-                       caught) -> RingState:
+def advance_ring_state(state: RingState, shape: RingShape, gL_in, gL_out, gR_in, gR_out,
+                       caught=False) -> RingState:
     """The ring's state after a configuration (sec. 4.2; the history of the plan).
 
-    ``in_caught`` is set once ``caught`` holds (the task's catch test: s_in lowered behind
-    the cylinder) and stays set. ``out_front`` is set, once already caught, when s_out (in
-    ``shape``, evaluated with ``state``) is no longer draped: wrapped round the front
-    (``out_mode == 3``) or straight in front (``out_mode == 0``, the chord's mid-point ahead
-    of the axis, both ends below the top). Both rules switch where the length does not
-    change, so x_d stays continuous.
+    ``in_caught`` is set, and stays set, once ``caught`` holds (the task's catch test) or
+    the ring is hooked on the cylinder: s_out draped over the top face (``out_mode == 1``)
+    while s_in passes behind the axis (chord mid-point at ``x < 0``), not touching the
+    cylinder, with an end below the top (s_in can then only leave by being lifted over the
+    top). ``out_front`` is set, once already caught, when s_out is no longer draped: round
+    the front (``out_mode == 3``) or straight in front (``out_mode == 0``, the chord's
+    mid-point ahead of the axis, both ends below the top). Both rules switch where the
+    lengths of both branches agree, so x_d stays continuous.
 
     Args:
         state: the state ``shape`` was evaluated with.
         shape: :func:`ring_shape` (or its flags) at the configuration.
-        gL_out, gR_out: the outside grasp points ``(..., 3)`` [m], cylinder-centred.
-        caught: bool, the catch test at the configuration.
+        gL_in, gL_out, gR_in, gR_out: the grasp points ``(..., 3)`` [m], cylinder-centred.
+        caught: bool, the task's catch test at the configuration.
     """
-    gL_out, gR_out = jnp.asarray(gL_out), jnp.asarray(gR_out)
+    gL_in, gL_out, gR_in, gR_out = (jnp.asarray(p) for p in (gL_in, gL_out, gR_in, gR_out))
     was = jnp.asarray(state.in_caught, bool)
+    in_behind = (0.5 * (gL_in[..., 0] + gR_in[..., 0]) < 0) & ~shape.in_wrapped
+    in_below = jnp.minimum(gL_in[..., 2], gR_in[..., 2]) < 0
+    hooked = (shape.out_mode == 1) & in_behind & in_below
     ahead = 0.5 * (gL_out[..., 0] + gR_out[..., 0]) > 0
     below = jnp.maximum(gL_out[..., 2], gR_out[..., 2]) < 0
     off_top = (shape.out_mode == 3) | ((shape.out_mode == 0) & ahead & below)
-    return RingState(in_caught=was | jnp.asarray(caught, bool),
+    return RingState(in_caught=was | hooked | jnp.asarray(caught, bool),
                      out_front=jnp.asarray(state.out_front, bool) | (was & off_top))
 
 

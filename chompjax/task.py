@@ -36,6 +36,11 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
   catch phase descends by dz per step; line 12's dX applies once caught, and at most
   ``task.dX_max`` of advance, so that the grippers walk along the cylinder's sides).
   ``catch_depth = 0`` turns this off (Algorithm 1 as printed).
+* The ring state (:class:`chompjax.ring_energy.RingState`) is carried from step to step
+  and given to each step's energy term: caught (s_in round the back however far the
+  grippers advance) once the catch above holds with both grasp points below the top,
+  and s_out in front once it has slipped off the top face (:meth:`Planner.advance_ring_state`).
+  Each step records the state it was planned with (``StepRecord.ring_state``).
 * Ending condition (sec. 4.2): the line between the two outside grasp points
   ``gL_out``-``gR_out`` does not cross the cylinder, and both grasp points are below
   the top face and ahead of the axis (x > 0); with the catch phase on, the ring must
@@ -188,6 +193,8 @@ class StepRecord:
     verified_mujoco: bool = True
     inserted_after: bool = False
     caught_after: bool = False
+    # the ring state the step's energy term used (re.RingState leaves as bools)
+    ring_state: dict = field(default_factory=lambda: {"in_caught": False, "out_front": False})
 
 
 @dataclass
@@ -322,7 +329,8 @@ class Planner:
             q[arm] = qa[0]
         return q
 
-    def problem(self, arm: str, q_start, q_goal, q_other) -> StepProblem:
+    def problem(self, arm: str, q_start, q_goal, q_other,
+                ring_state: re.RingState | None = None) -> StepProblem:
         other = "right" if arm == "left" else "left"
         o_in, o_out = self.grasp_points_cyl(other, q_other)
         return StepProblem(
@@ -339,6 +347,7 @@ class Planner:
             cyl_height=jnp.asarray(self.cyl.height),
             strand_axis=jnp.asarray(self.robot.strand_axis),
             strand_sign=jnp.asarray(1.0),
+            ring_state=re.RingState.initial() if ring_state is None else ring_state,
             moving_is_left=arm == "left",
         )
 
@@ -397,6 +406,26 @@ class Planner:
         return ring_caught(self.grasp_cyl("left", q["left"]),
                            self.grasp_cyl("right", q["right"]), self.sc.task)
 
+    def advance_ring_state(self, state: re.RingState, q: dict) -> re.RingState:
+        """The ring state after a step ending at ``q`` (:func:`re.advance_ring_state`):
+        caught once the ring is hooked (s_out over the top, s_in below it behind) or
+        :meth:`caught` holds with both grasp points below the top face (with the catch
+        phase off, ``catch_depth = 0``: below the top and ahead of the axis, the paper's
+        sec. 4.2 guess); s_out in front once it is no longer draped."""
+        pL, pR = self.grasp_cyl("left", q["left"]), self.grasp_cyl("right", q["right"])
+        gl_in, gl_out = self.grasp_points_cyl("left", q["left"])
+        gr_in, gr_out = self.grasp_points_cyl("right", q["right"])
+        below = pL[2] < 0.0 and pR[2] < 0.0
+        if self.sc.task.catch_depth > 0.0:
+            catch = below and self.caught(q)
+        else:
+            catch = below and pL[0] > 0.0 and pR[0] > 0.0
+        shape = re.ring_shape(gl_in, gl_out, gr_in, gr_out, self.ring, self.cyl.radius,
+                              self.cyl.height, state=state)
+        new = re.advance_ring_state(state, shape, gl_in, gl_out, gr_in, gr_out, catch)
+        return re.RingState(in_caught=jnp.asarray(bool(new.in_caught)),
+                            out_front=jnp.asarray(bool(new.out_front)))
+
     def inserted(self, q: dict) -> bool:
         _, gl_out = self.grasp_points_cyl("left", q["left"])
         _, gr_out = self.grasp_points_cyl("right", q["right"])
@@ -412,6 +441,7 @@ class Planner:
         q = self.start_configuration()
         plan = AssemblyPlan(self.sc, self.robot, {k: v.copy() for k, v in q.items()})
         params = self.sc.planner
+        ring_state = re.RingState.initial()
         for i in range(1, self.sc.task.max_steps + 1):
             arm = ARMS[(i - 1) % 2]
             other = ARMS[i % 2]
@@ -422,7 +452,7 @@ class Planner:
                 break
             chosen = None
             for attempt, (P, q_goal, D, al, fb) in enumerate(cands[:MAX_RETRIES], start=1):
-                prob = self.problem(arm, q[arm], q_goal, q[other])
+                prob = self.problem(arm, q[arm], q_goal, q[other], ring_state)
                 res = jax.device_get(solve_step(prob, params))
                 res = {k: np.asarray(v) for k, v in res._asdict().items()}
                 ok_sdf, ok_mj = True, True
@@ -444,6 +474,9 @@ class Planner:
                              attempt, ok_sdf, ok_mj)
             rec.inserted_after = self.inserted(q)
             rec.caught_after = self.caught(q)
+            rec.ring_state = {"in_caught": bool(ring_state.in_caught),
+                              "out_front": bool(ring_state.out_front)}
+            ring_state = self.advance_ring_state(ring_state, q)
             plan.steps.append(rec)
             say(f"step {i}: {arm:5s} -> key pose {np.round(P, 3).tolist()} "
                 f"D={D:.3f} alpha={np.degrees(al):.0f}deg iters={int(res['iterations'])} "

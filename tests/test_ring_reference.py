@@ -204,9 +204,9 @@ def test_continuity_through_catch_and_advance():
         s = ring_shape(*pts, ring, R, h, state=state)
         xs.append(float(s.x_d))
         modes.append((bool(s.in_wrapped), int(s.out_mode)))
-        if not bool(state.in_caught) and p[2] <= -0.01:
+        if not bool(state.in_caught) and p[2] < 0:
             assert not bool(s.in_wrapped)          # s_in clear behind: the catch is free
-        state = advance_ring_state(state, s, pts[1], pts[3], p[2] <= -0.01)
+        state = advance_ring_state(state, s, *pts)
     assert bool(state.in_caught) and bool(state.out_front)
     assert modes[-1] == (True, 0)                  # s_in round the back, s_out straight
     assert (False, 1) in modes                     # s_out was draped over the top

@@ -249,8 +249,13 @@ class PlaybackData:
         # ring shape from the model, in world coordinates
         ring = sc.ring
         R, h = float(arr["cylinder_radius"]), float(arr["cylinder_height"])
+        n = len(arr["t"])
+        state = re.RingState(  # the state each sample was planned with (report.py)
+            in_caught=np.asarray(arr.get("ring_in_caught", np.zeros(n, bool)), bool)[idx],
+            out_front=np.asarray(arr.get("ring_out_front", np.zeros(n, bool)), bool)[idx])
         shape = re.ring_shape(*(np.asarray(arr[k])[idx] for k in ("gl_in", "gl_out", "gr_in",
-                                                                   "gr_out")), ring, R, h)
+                                                                   "gr_out")), ring, R, h,
+                              state=state)
         frame, top = np.asarray(arr["cylinder_frame"]), np.asarray(arr["cylinder_top_centre"])
 
         def world(p):
@@ -344,13 +349,58 @@ def _send_animation(vis, anim, play: bool) -> None:
     win.zmq_socket.recv()
 
 
-def _camera(pd: PlaybackData) -> tuple:
-    """Pivot and camera offset (world) looking at the cylinder from the front-left, above."""
+#: meshcat's default camera: vertical field of view [deg]
+CAMERA_FOV_DEG = 75.0
+#: direction (world) from the framed region to the camera: in front (+x, the side the
+#: robot is not on), a little to the left, above
+CAMERA_DIRECTION = np.array([0.85, 0.25, 0.45])
+
+
+def framed_region(pd: PlaybackData) -> tuple:
+    """Centre (3,) and radius [m] of the sphere round the cylinder's top (down to the
+    lowest ring point) and the ring at every frame (world): what the camera frames."""
     arr = pd.arrays
+    cf = np.asarray(arr["cylinder_frame"], dtype=float)
     top = np.asarray(arr["cylinder_top_centre"], dtype=float)
-    pivot = top + np.array([-0.05, 0.0, -0.04])
-    offset = np.array([0.62, 0.46, 0.36])
-    return pivot, offset
+    R = float(arr["cylinder_radius"])
+    ring = np.concatenate([pd.ring_in.reshape(-1, 3), pd.ring_out.reshape(-1, 3)])
+    depth = max(float(np.max(-(ring - top) @ cf[:, 2])), 0.02)
+    th = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+    rim = top + R * (np.cos(th)[:, None] * cf[:, 0] + np.sin(th)[:, None] * cf[:, 1])
+    pts = np.concatenate([ring, rim, rim - depth * cf[:, 2]])
+    lo, hi = pts.min(0), pts.max(0)
+    centre = 0.5 * (lo + hi)
+    return centre, float(np.max(np.linalg.norm(pts - centre, axis=1)))
+
+
+def _camera(pd: PlaybackData) -> tuple:
+    """Pivot and camera offset (world): looking from the front-left, above, at the cylinder
+    and the ring, close enough that their bounding sphere just fills the view's height."""
+    pivot, radius = framed_region(pd)
+    dist = 1.15 * radius / math.sin(math.radians(0.5 * CAMERA_FOV_DEG))
+    return pivot, dist * CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION)
+
+
+def step_display_layout(pd: PlaybackData) -> tuple:
+    """Where the seven-segment step display stands (world): origin (3,), rotation (3, 3)
+    (columns: right, towards the camera's side, up) and segment length ``unit`` [m]; in the
+    lower left of the framed view, below the grippers and beside the cylinder."""
+    pivot, off = _camera(pd)
+    _, radius = framed_region(pd)
+    fwd = -off / np.linalg.norm(off)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    normal = np.cross(right, [0.0, 0.0, 1.0])
+    rot = np.stack([right, normal, [0.0, 0.0, 1.0]], 1)
+    unit = 0.16 * radius
+    origin = pivot - right * (1.05 * radius) - np.array([0.0, 0.0, 0.75 * radius])
+    return origin, rot, unit
+
+
+def segment_centre(origin, rot, unit, digit: int, seg: str) -> np.ndarray:
+    """World centre of segment ``seg`` of display digit ``digit`` (0 tens, 1 units)."""
+    sx, sy, _ = _SEGMENTS[seg]
+    return origin + rot[:, 0] * (digit * 1.6 * unit + sx * unit) + rot[:, 2] * (sy * unit)
 
 
 def build_scene(vis, pd: PlaybackData, frame: int = 0, play: bool = True) -> None:
@@ -440,22 +490,16 @@ def build_scene(vis, pd: PlaybackData, frame: int = 0, play: bool = True) -> Non
 
     # step number: a two-digit seven-segment display above the cylinder
     pivot, off = _camera(pd)
-    fwd = -off / np.linalg.norm(off)
-    right = np.cross(fwd, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    normal = np.cross(right, [0.0, 0.0, 1.0])
-    rot = np.stack([right, normal, [0.0, 0.0, 1.0]], 1)
-    unit, thick = 0.03, 0.007
-    origin = top + right * 0.13 + np.array([0.0, 0.0, 0.02])
-    mat = g.MeshLambertMaterial(color=DISPLAY_COLOR)
+    origin, rot, unit = step_display_layout(pd)
+    thick = 0.25 * unit
+    mat = g.MeshBasicMaterial(color=DISPLAY_COLOR)  # unlit: the same colour from any side
     digits = [f"{min(int(s), 99):02d}" for s in pd.steps]
     for d in range(2):
         for seg, (sx, sy, horiz) in _SEGMENTS.items():
             path = f"step_display/d{d}/{seg}"
             size = [unit, thick, thick] if horiz else [thick, thick, unit]
             vis[path].set_object(g.Box(size), mat)
-            centre = origin + right * (d * 1.6 * unit + sx * unit) + np.array([0, 0, sy * unit])
-            vis[path].set_transform(_tf(rot, centre))
+            vis[path].set_transform(_tf(rot, segment_centre(origin, rot, unit, d, seg)))
             on = [seg in _DIGITS[int(ds[d])] and not (d == 0 and ds[0] == "0") for ds in digits]
             vis[path].set_property("visible", bool(on[frame]))
             tracks.add(path, "visible", "boolean", on, sparse=True)
@@ -569,16 +613,36 @@ _OVERLAY = """
 (function () {
   var d = __DATA__;
   var el = document.getElementById("chompjax-overlay");
+  var SEGS = "abcdefg", DIGITS = __DIGITS__;
+  function shownNumber() {  // the number the step display in the scene shows now
+    var n = 0;
+    for (var i = 0; i < 2; i++) {
+      var on = "";
+      for (var j = 0; j < 7; j++) {
+        var node = viewer.scene_tree.find(["meshcat", "step_display", "d" + i, SEGS[j]]);
+        if (node.object.visible) on += SEGS[j];
+      }
+      var v = on === "" ? 0 : DIGITS.indexOf(on);
+      if (v < 0) return "?";
+      n = 10 * n + v;
+    }
+    return n;
+  }
   function show() {
     var a = viewer.animator, k = d.frame;
     if (a.playing || a.time > 0) {
       var f = a.time * d.fps; k = 0;
       while (k + 1 < d.frames.length && d.frames[k + 1] <= f + 1e-9) k++;
     }
+    el.dataset.frame = k; el.dataset.step = d.steps[k]; el.dataset.digit = shownNumber();
     el.textContent = d.title + " | step " + d.steps[k] + " / " + d.n + " | t = " +
       d.t[k].toFixed(2) + " s | ring strain " + (100 * d.strain[k]).toFixed(1) + " %";
   }
-  show(); setInterval(show, 100);
+  // updated right after the animator moves the scene, before the same frame is drawn, so
+  // the header and the step display in the scene always show the same frame
+  var update = viewer.animator.update.bind(viewer.animator);
+  viewer.animator.update = function () { update(); show(); };
+  show();
 })();
 </script>
 """
@@ -601,7 +665,8 @@ def scene_html(folder: str, *, frame: int = 0, play: bool = True, every: int = 5
             "strain": [round(float(s), 5) for s in pd.strain],
             "frame": int(np.clip(frame if frame >= 0 else F + frame, 0, F - 1)),
             "title": f"chompjax {pd.report.get('scenario', '')} ({pd.report.get('robot', '')})"}
-    overlay = _OVERLAY.replace("__DATA__", json.dumps(info).replace("</", "<\\/"))
+    overlay = _OVERLAY.replace("__DATA__", json.dumps(info).replace("</", "<\\/")).replace(
+        "__DIGITS__", json.dumps(_DIGITS))
     html = html.replace("<title>MeshCat</title>", "<title>chompjax playback</title>", 1)
     i = html.rfind("</body>")
     return html[:i] + overlay + html[i:]

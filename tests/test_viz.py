@@ -84,6 +84,94 @@ def test_exported_page_shows_scene_and_moves(plan_dir, tmp_path):
     assert "chompjax-overlay" in text and "MeshCat.Viewer" in text
 
 
+def dump_dom(html: str, tmp: str, budget_ms: int = 2000) -> str:
+    profile = os.path.join(tmp, "chromium-profile-dom")
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+           f"--user-data-dir={profile}", "--window-size=800,600", "--dump-dom",
+           f"--virtual-time-budget={budget_ms}", "file://" + os.path.abspath(html)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
+    return r.stdout
+
+
+def overlay_data(dom: str) -> dict:
+    """The data-* attributes of the header overlay in a dumped DOM."""
+    import re
+
+    tag = re.search(r'<div id="chompjax-overlay"[^>]*>', dom)
+    assert tag, "no overlay in the page"
+    return dict(re.findall(r'data-(\w+)="([^"]*)"', tag.group(0)))
+
+
+def project(pd, points: np.ndarray, size=(800, 600)) -> np.ndarray:
+    """Pixel (column, row) of world points in the page's camera: at pivot + offset looking at
+    the pivot, z up, meshcat's vertical field of view (a pinhole model written here)."""
+    pivot, off = viz._camera(pd)
+    eye = pivot + off
+    f = -off / np.linalg.norm(off)
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    v = np.atleast_2d(points) - eye
+    x, y, z = v @ r, v @ u, v @ f
+    W, H = size
+    focal = 0.5 * H / np.tan(np.radians(0.5 * viz.CAMERA_FOV_DEG))
+    return np.stack([0.5 * W + focal * x / z, 0.5 * H - focal * y / z], -1)
+
+
+def read_display(pd, img: np.ndarray) -> int:
+    """The number the seven-segment display shows in a screenshot: each segment is on when
+    the display's colour covers the pixels round its projected centre."""
+    origin, rot, unit = viz.step_display_layout(pd)
+    want = np.array([(viz.DISPLAY_COLOR >> 16) & 255, (viz.DISPLAY_COLOR >> 8) & 255,
+                     viz.DISPLAY_COLOR & 255])
+    value = 0
+    for d in range(2):
+        on = ""
+        for seg in "abcdefg":
+            centre = viz.segment_centre(origin, rot, unit, d, seg)
+            c, rr = np.round(project(pd, centre)[0]).astype(int)
+            patch = img[max(rr - 1, 0):rr + 2, max(c - 1, 0):c + 2]
+            if np.mean(np.all(np.abs(patch - want) <= 40, axis=-1)) > 0.5:
+                on += seg
+        assert on == "" or on in viz._DIGITS, f"digit {d}: segments {on!r} are no digit"
+        value = 10 * value + (0 if on == "" else viz._DIGITS.index(on))
+    return value
+
+
+@needs_chromium
+def test_page_frames_cylinder_and_ring_and_step_display_agrees(plan_dir, tmp_path):
+    """The page opens on the cylinder and the ring (not the whole robot), and the step
+    display in the scene shows the header's step: read from the pixels at a static frame,
+    and, while playing, the scene's own segment visibility against the header."""
+    pd = viz.PlaybackData(plan_dir)
+    k = int(np.flatnonzero(pd.steps == pd.steps.max())[2])   # in the last step, after its start
+    html = str(tmp_path / "k.html")
+    viz.export_html(plan_dir, html, frame=k, play=False)
+    img = screenshot(html, str(tmp_path / "k.png"))
+    H, W = img.shape[:2]
+    # framing: the cylinder fills a good part of the view, the ring is drawn thick
+    teal = (np.abs(img[..., 1] - img[..., 2]) < 25) & (img[..., 1] > img[..., 0] + 60)
+    assert teal.mean() > 0.04, f"the cylinder covers only {100 * teal.mean():.1f} % of the view"
+    rows = np.flatnonzero(teal.any(1))
+    assert rows[-1] - rows[0] > 0.3 * H
+    ring = viz._rgb_hex(viz.strain_rgb(pd.strain[k]))
+    assert colour_pixels(img, ring) > 400, "the ring is a few pixels wide"
+    # the camera model of the test agrees with the page: the top centre is teal
+    top = np.asarray(pd.arrays["cylinder_top_centre"], float)
+    c, r = np.round(project(pd, top)[0]).astype(int)
+    assert teal[r - 2:r + 3, c - 2:c + 3].mean() > 0.5
+    # the step display shows the header's step
+    hdr = overlay_data(dump_dom(html, str(tmp_path)))
+    assert int(hdr["step"]) == int(pd.steps[k]) == read_display(pd, img)
+    assert hdr["digit"] == hdr["step"]
+    # playing: the header and the scene's display are updated in the same frame
+    html = str(tmp_path / "play.html")
+    viz.export_html(plan_dir, html, frame=0, play=True)
+    hdr = overlay_data(dump_dom(html, str(tmp_path), budget_ms=3000))
+    assert int(hdr["frame"]) > 0, "the animation did not play"
+    assert hdr["digit"] == hdr["step"], hdr
+
+
 def test_playback_data_is_real_time_and_consistent(plan_dir):
     pd = viz.PlaybackData(plan_dir, every=5)
     arr = pd.arrays

@@ -48,6 +48,8 @@ from chompjax.kinematics import ArmChain, link_transforms, sphere_centres, spher
 
 SMOOTHNESS = ("velocity", "acceleration")
 OPTIMIZERS = ("chomp", "backtrack", "momentum", "adam")
+#: range of the step multiplier of the "backtrack" optimiser around eq. 2's 1/eta
+STEP_RANGE = 1024.0
 
 
 # --------------------------------------------------------------------------------------
@@ -521,10 +523,12 @@ def solve(problem: MotionProblem, params: ChompParams, terms: tuple = (),
     collision-free, the last iterate is returned with ``collision_free = False``.
 
     ``optimizer="backtrack"`` applies that discard rule to every step instead of only to
-    the result: from a collision-free iterate, a step into collision or one that raises U
-    is rejected and the next one halved (after an accepted step it doubles again, at most
-    to the eq. 2 step); it has also converged when no step of 2^-10 of the eq. 2 step
-    is admissible (a minimum of U on the boundary of the collision-free set).
+    the result, with a step-length search along the eq. 2 direction: from a
+    collision-free iterate, a step into collision or one that raises U is rejected and
+    the step multiplier halved; after an accepted step that the safeguard did not clip it
+    doubles (the multiplier stays within [1/STEP_RANGE, STEP_RANGE] of eq. 2's
+    ``1/eta``). It has also converged when no step of 1/STEP_RANGE of the eq. 2 step is
+    admissible (a minimum of U on the boundary of the collision-free set).
     """
     n = params.n
     q0, q1 = problem.q_start, problem.q_goal
@@ -543,19 +547,24 @@ def solve(problem: MotionProblem, params: ChompParams, terms: tuple = (),
     vg = jax.value_and_grad(value, has_aux=True)
 
     def body(s: _State):
-        upd, opt_state = opt.update(s.g * grad_scale, s.opt_state, s.xi)
+        # the step multiplier scales the gradient (eq. 2 is linear in it), so the
+        # max_step safeguard sees the step actually taken
+        upd, opt_state = opt.update(s.step * s.g * grad_scale, s.opt_state, s.xi)
         clipped = jnp.max(jnp.abs(upd)) >= params.max_step * (1.0 - 1e-9)
-        xi = project_joint_limits(s.xi + s.step * upd, problem.chain.lower,
-                                  problem.chain.upper, bands)
+        xi = project_joint_limits(s.xi + upd, problem.chain.lower, problem.chain.upper, bands)
         (u, clear), g = vg(xi)
         free_was, free = s.clear > 0.0, clear > 0.0
         reject = backtrack & free_was & (~free | (u > s.u))
         it = s.it + 1
         converged = ((~reject & (jnp.abs(u - s.u) <= params.rel_tol * jnp.abs(s.u)) & free)
-                     | (reject & (s.step < 2.0**-10))) & (it >= params.min_iters)
+                     | (reject & (s.step <= 1.0 / STEP_RANGE))) & (it >= params.min_iters)
         keep = lambda new, old: jnp.where(reject, old, new)
         better = ~reject & free & (u < s.best_u)
-        step = jnp.where(reject, 0.5 * s.step, jnp.minimum(1.0, 2.0 * s.step))
+        # halve after a rejected step; double after an accepted, unclipped one taken from
+        # a collision-free iterate, up to STEP_RANGE (a step-length search along eq. 2)
+        grow = ~reject & free_was & ~clipped
+        step = jnp.clip(jnp.where(reject, 0.5 * s.step, jnp.where(grow, 2.0 * s.step, s.step)),
+                        1.0 / STEP_RANGE, STEP_RANGE)
         return _State(keep(xi, s.xi), keep(u, s.u), keep(clear, s.clear), keep(g, s.g),
                       step.astype(s.step.dtype), opt_state, it,
                       jnp.where(better, xi, s.best_xi), jnp.where(better, u, s.best_u),

@@ -36,6 +36,7 @@ import numpy as np
 
 from chompjax import collision_sdf as sdf
 from chompjax import findings as fd
+from chompjax import ring_energy as re
 from chompjax.functional import ChompParams
 from chompjax.kinematics import grasp_frame
 from chompjax.ring_step import StepProblem, solve_step
@@ -212,6 +213,9 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
     sums = {k: np.zeros(Bp) for k in ("collision_cost", "energy_cost", "smoothness_cost")}
     max_xd = np.full(Bp, -np.inf)
     iters, conv = np.zeros(Bp), np.zeros(Bp)
+    # the ring's state (the catch) per member, advanced after each step as chompjax plan
+    # does (Planner.advance_ring_state)
+    state = [re.RingState.initial() for _ in range(Bp)]
     path = {arm: np.zeros(Bp) for arm in ARMS}
     paths: dict = {}
     t0 = time.perf_counter()
@@ -234,7 +238,7 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
             if not need.any():
                 break
             goals = [order[b][attempt] if need[b] else q[arm][b] for b in range(Bp)]
-            problems = [planner.problem(arm, q[arm][b], goals[b], q[other][b])
+            problems = [planner.problem(arm, q[arm][b], goals[b], q[other][b], state[b])
                         for b in range(Bp)]
             r = jax.device_get(batched_solve(_shard_problem(stack_problems(problems)),
                                              params_b))
@@ -246,6 +250,7 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
         traj = np.asarray(res.trajectory)
         for b in np.flatnonzero(ok):
             q[arm][b] = traj[b, -1]
+            state[b] = planner.advance_ring_state(state[b], {a: q[a][b] for a in ARMS})
         # grasp-point paths of the moving arm (world, for path lengths)
         p, _ = grasp_frame(planner.robot.chain(arm), jnp.asarray(traj))
         p = np.asarray(p)

@@ -15,7 +15,8 @@ import chompjax  # noqa: F401
 from chompjax import physics
 from chompjax import ring_energy as re
 
-SPEED = 5.0
+SPEED = 5.0       # replay speed of the checks that do not judge the insertion (CI time)
+REAL_TIME = 1.0   # the insertion is judged at the plan's own speed, as a robot executes it
 SETTLE = 0.5
 
 
@@ -29,7 +30,9 @@ def plan_dir(pr2_plan_dir, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def pr2_validation(plan_dir):
-    return physics.validate(plan_dir, realtime_factor=SPEED, settle_s=SETTLE)
+    # at 5x the plan's speed the ring's dynamics differ (with the backtrack optimiser's
+    # pr2-paper plan the ring flew off at 5x and was inserted at 1x, measured)
+    return physics.validate(plan_dir, realtime_factor=REAL_TIME, settle_s=SETTLE)
 
 
 def _lifted_copy(src, dst, dz=0.1):
@@ -56,7 +59,7 @@ def test_validation_report_written(plan_dir, pr2_validation):
         assert key in v
     sim = v["simulation"]
     assert sim["integrator"] == "implicitfast" and sim["solver"] == "Newton"
-    assert sim["realtime_factor"] == SPEED and sim["sim_s_per_wall_s"] > 0
+    assert sim["realtime_factor"] == REAL_TIME and sim["sim_s_per_wall_s"] > 0
     n = len(v["series"]["t_plan_s"])
     assert n == len(v["series"]["stretch_sim_m"]) == len(v["series"]["x_d_pred_m"])
     assert np.all(np.isfinite(v["series"]["perimeter_m"]))

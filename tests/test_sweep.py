@@ -116,7 +116,8 @@ def test_four_devices_give_the_same_rows(tmp_path):
 
 def test_resume_after_kill(tmp_path):
     out = tmp_path / "sw"
-    args = ["--w-e", "0,0.001,0.002", "--w-s", "1e-5", "--w-c", "1", "--runs", "1",
+    # 6 one-member chunks: the kill lands after the first row and before the last
+    args = ["--w-e", "0,0.001,0.002", "--w-s", "1e-5,2e-5", "--w-c", "1", "--runs", "1",
             "--forms", "original", "--chunk-size", "1", *TINY, "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "chompjax.cli", "sweep", *args], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -125,14 +126,15 @@ def test_resume_after_kill(tmp_path):
     while time.time() - t0 < 600:
         if csv_path.exists() and len(_rows(csv_path)) >= 1:
             break
-        time.sleep(0.5)
+        time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done = len(_rows(csv_path))
-    assert 1 <= done < 3
+    assert 1 <= done < 6
     res = _run([*args, "--resume"])
     assert res.returncode == 0, res.stderr
     rows = _rows(csv_path)
     keys = [(r["w_e"], r["run"], r["cost_form"]) for r in rows]
-    assert len(rows) == 3 and len(set(keys)) == 3
-    assert f"{3 - done} members" in res.stdout
+    keys = [(r["w_e"], r["w_s"], r["run"], r["cost_form"]) for r in rows]
+    assert len(rows) == 6 and len(set(keys)) == 6
+    assert f"{6 - done} members" in res.stdout

@@ -48,6 +48,7 @@ __all__ = [
     "sdf_sphere",
     "sphere_distance",
     "sphere_distance_xyz",
+    "sphere_pair_distance",
 ]
 
 COST_FORMS = ("original", "proposed")
@@ -519,6 +520,30 @@ def sphere_distance_xyz(scene: Scene, centres: tuple, radii: Any) -> jax.Array:
     """:func:`sphere_distance` on centre components ``(x, y, z)``."""
     d = scene_sdf_xyz(scene, centres)
     return d - _like(radii, d)
+
+
+def sphere_pair_distance(ca: Any, ra: Any, cb: Any, rb: Any) -> jax.Array:
+    """Signed distance between spheres: ``|c_a - c_b| - r_a - r_b`` [m], broadcasting.
+
+    The obstacle distance of eq. 15 for arm-arm and self collision: a sphere of the moving
+    arm against a sphere of the other arm (fixed during a step) or of a non-adjacent link
+    of its own arm; it enters the same cost c(d) (eq. 16/17) as the scene's SDF. For all
+    pairs of two sets, pass ``ca[..., :, None, :]`` and ``cb[..., None, :, :]`` (and radii
+    ``ra[:, None]``, ``rb[None, :]``).
+
+    Args:
+      ca, cb: sphere centres, shapes broadcastable to each other, ``(..., 3)`` [m].
+      ra, rb: radii [m], broadcastable to ``ca.shape[:-1]`` / ``cb.shape[:-1]``.
+
+    Returns:
+      Signed distance, the broadcast shape of the centres without the last axis (negative
+      when the spheres overlap). NaN-free gradients where the centres coincide
+      (:func:`safe_norm`: zero there).
+    """
+    ca, cb = _as_points(ca), _as_points(cb)
+    dt = jnp.result_type(ca.dtype, cb.dtype)
+    d = safe_norm(ca.astype(dt) - cb.astype(dt))
+    return d - jnp.asarray(ra, dt) - jnp.asarray(rb, dt)
 
 
 # ---------------------------------------------------------------------------

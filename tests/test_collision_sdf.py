@@ -736,3 +736,41 @@ def test_collision_cost_switch_and_vmap():
 def test_cost_params_reject_bad_input(kwargs, fragment):
     with pytest.raises(ValueError, match="(?i)" + fragment.replace("-", r"\-")):
         CollisionCostParams(**kwargs)
+
+
+# ---------------------------------------------------------------------------
+# Sphere-sphere distance (arm-arm and self collision)
+# ---------------------------------------------------------------------------
+def test_sphere_pair_distance_values_and_broadcast():
+    rng = np.random.default_rng(3)
+    ca, cb = rng.normal(size=(5, 3)), rng.normal(size=(4, 3))
+    ra, rb = rng.uniform(0.01, 0.2, 5), rng.uniform(0.01, 0.2, 4)
+    d = cs.sphere_pair_distance(ca[:, None], ra[:, None], cb[None], rb[None])
+    assert d.shape == (5, 4)
+    # reference: written out with plain loops
+    ref = np.array([[np.sqrt(np.sum((ca[i] - cb[j]) ** 2)) - ra[i] - rb[j] for j in range(4)]
+                    for i in range(5)])
+    np.testing.assert_allclose(d, ref, rtol=1e-12)
+    # touching spheres: zero; overlapping: negative by the overlap
+    np.testing.assert_allclose(cs.sphere_pair_distance([0, 0, 0], 0.1, [0.3, 0, 0], 0.2), 0.0,
+                               atol=1e-15)
+    np.testing.assert_allclose(cs.sphere_pair_distance([0, 0, 0], 0.1, [0.25, 0, 0], 0.2), -0.05)
+    # batch of configurations (T, S, 3) against fixed spheres (F, 3)
+    t = cs.sphere_pair_distance(rng.normal(size=(7, 5, 1, 3)), ra[:, None], cb, rb)
+    assert t.shape == (7, 5, 4)
+
+
+def test_sphere_pair_distance_gradients():
+    ca = jnp.array([[0.1, -0.2, 0.3], [0.0, 0.0, 0.0]])
+    cb = jnp.array([[0.4, 0.1, -0.1], [0.0, 0.0, 0.0]])     # second pair: coincident
+    f = lambda a, b: jnp.sum(cs.sphere_pair_distance(a, 0.05, b, 0.02) ** 2)  # noqa: E731
+    g = jax.grad(f)(ca, cb)
+    assert np.all(np.isfinite(g))
+    np.testing.assert_allclose(g[1], 0.0)                  # zero (not NaN) at coincidence
+    # autodiff against central finite differences at the regular pair
+    fa = lambda a: f(a.reshape(2, 3), cb)                   # noqa: E731
+    x0 = np.asarray(ca).ravel()
+    fd = [(fa(jnp.asarray(x0 + h)) - fa(jnp.asarray(x0 - h))) / 2e-6
+          for h in np.eye(6) * 1e-6]
+    np.testing.assert_allclose(np.asarray(g).ravel()[:3], np.asarray(fd)[:3], rtol=1e-6)
+    check_grads(lambda a: cs.sphere_pair_distance(a, 0.05, cb[0], 0.02), (ca[0],), order=2)

@@ -29,6 +29,7 @@ import mujoco
 import numpy as np
 
 from chompjax import robots as _robots
+from chompjax import spheres as _spheres
 
 HINGE, SLIDE, FIXED = 0, 1, 2
 
@@ -517,108 +518,6 @@ def _rpy_to_mat(rpy) -> np.ndarray:
     ])
 
 
-def _fibonacci_sphere(n: int) -> np.ndarray:
-    i = np.arange(n) + 0.5
-    phi = np.arccos(1 - 2 * i / n)
-    th = np.pi * (1 + 5**0.5) * i
-    return np.stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)], -1)
-
-
-def geom_surface_points(model: mujoco.MjModel, g: int) -> np.ndarray:
-    """Points on the surface of MuJoCo geom ``g`` in its body's frame (mesh vertices
-    for meshes, sampled surfaces for primitives)."""
-    gt, size = int(model.geom_type[g]), model.geom_size[g]
-    if gt == mujoco.mjtGeom.mjGEOM_MESH:
-        mid = model.geom_dataid[g]
-        a, n = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
-        pts = model.mesh_vert[a : a + n].astype(np.float64)
-    elif gt == mujoco.mjtGeom.mjGEOM_SPHERE:
-        pts = size[0] * _fibonacci_sphere(64)
-    elif gt == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
-        pts = size[:3] * _fibonacci_sphere(64)
-    elif gt in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE):
-        r, h = size[0], size[1]
-        th = np.linspace(0, 2 * np.pi, 32, endpoint=False)
-        ring = np.stack([r * np.cos(th), r * np.sin(th)], -1)
-        zs = np.linspace(-h, h, 9)
-        pts = [np.column_stack([ring, np.full(len(th), z)]) for z in zs]
-        if gt == mujoco.mjtGeom.mjGEOM_CAPSULE:
-            s = _fibonacci_sphere(64) * r
-            pts += [s[s[:, 2] >= 0] + [0, 0, h], s[s[:, 2] < 0] - [0, 0, h]]
-        else:
-            for z in (-h, h):
-                for f in (0.33, 0.66):
-                    pts.append(np.column_stack([f * ring, np.full(len(th), z)]))
-                pts.append(np.array([[0.0, 0.0, z]]))
-        pts = np.concatenate(pts)
-    elif gt == mujoco.mjtGeom.mjGEOM_BOX:
-        g1 = np.linspace(-1, 1, 7)
-        a, b = np.meshgrid(g1, g1)
-        a, b = a.ravel(), b.ravel()
-        faces = []
-        for ax in range(3):
-            for s in (-1.0, 1.0):
-                f = np.zeros((a.size, 3))
-                f[:, ax] = s
-                f[:, (ax + 1) % 3] = a
-                f[:, (ax + 2) % 3] = b
-                faces.append(f)
-        pts = np.concatenate(faces) * size[:3]
-    else:
-        return np.zeros((0, 3))
-    rot = _quat_to_mat(model.geom_quat[g])
-    return pts @ rot.T + model.geom_pos[g]
-
-
-def fit_spheres(points: np.ndarray, max_per_axis: int = 5,
-                mid_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Spheres covering a point set: a grid over its principal axes, one sphere per
-    occupied cell, centred on the cell's points' bounding box with the radius of the
-    farthest point (every input point lies inside some sphere).
-
-    Args:
-      points: (P, 3) [m].
-      max_per_axis: most cells along the longest principal axis.
-      mid_factor: cell size as a fraction of the middle extent (smaller: more,
-        tighter spheres).
-
-    Returns:
-      centres (S, 3) [m] and radii (S,) [m].
-    """
-    pts = np.asarray(points, dtype=np.float64)
-    mean = pts.mean(0)
-    _, _, vt = np.linalg.svd(pts - mean, full_matrices=False)
-    local = (pts - mean) @ vt.T
-    lo, hi = local.min(0), local.max(0)
-    ext = np.maximum(hi - lo, 1e-9)
-    cell = max(mid_factor * np.sort(ext)[1], ext.max() / max_per_axis)
-    counts = np.clip(np.ceil(ext / cell).astype(int), 1, max_per_axis)
-    idx = np.minimum(((local - lo) / ext * counts).astype(int), counts - 1)
-    keys = (idx[:, 0] * counts[1] + idx[:, 1]) * counts[2] + idx[:, 2]
-    centres, radii = [], []
-    for k in np.unique(keys):
-        sel = local[keys == k]
-        c = 0.5 * (sel.min(0) + sel.max(0))
-        centres.append(c @ vt + mean)
-        radii.append(np.linalg.norm(sel - c, axis=1).max())
-    return np.array(centres), np.maximum(np.array(radii), 1e-3)
-
-
-def sphere_coverage(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> dict:
-    """Coverage of a point set by spheres: the fraction of points inside some sphere and
-    the mean excess radius (sphere radius minus the mean distance of the points it
-    covers from its centre) [m]."""
-    d = np.linalg.norm(points[:, None, :] - centres[None], axis=-1) - radii[None]
-    inside = (d <= 1e-9).any(axis=1)
-    owner = np.argmin(d, axis=1)
-    excess = []
-    for s in range(len(radii)):
-        sel = owner == s
-        if sel.any():
-            excess.append(radii[s] - np.linalg.norm(points[sel] - centres[s], axis=1).mean())
-    return {"coverage": float(inside.mean()), "mean_excess_radius": float(np.mean(excess))}
-
-
 # --------------------------------------------------------------------------------------
 # Robot
 # --------------------------------------------------------------------------------------
@@ -642,6 +541,7 @@ class Robot:
     approach_axis: np.ndarray
     mjcf_urdf: str = dataclasses.field(repr=False)
     coverage: dict = dataclasses.field(repr=False, default_factory=dict)
+    sphere_bodies: dict = dataclasses.field(repr=False, default_factory=dict)
 
     @property
     def arms(self) -> tuple:
@@ -757,7 +657,10 @@ def _pose(data: mujoco.MjData, b: int) -> np.ndarray:
     return t
 
 
-def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple:
+def _build_chain(model, data, base_name, tip_name, body_geoms) -> tuple:
+    """The arm's chain (without spheres), its names, the bodies moving with it and its
+    rigid groups: root element -> (geoms in the root element's frame, {body name: (geom
+    indices, link class)})."""
     base = _body_id(model, base_name, "base")
     tip = _body_id(model, tip_name, "tip")
     path = _body_path(model, base, tip)
@@ -795,9 +698,7 @@ def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple:
     first = next(b for b, t in zip(path, jtype) if t != FIXED)
     last_joint = max(e for e, t in enumerate(jtype) if t != FIXED)
     on_path = {b: e for e, b in enumerate(path)}
-    moving = set()
-    s_centres, s_radii, s_link = [], [], []
-    cover = {}
+    moving, groups = set(), {}
     for b in range(1, model.nbody):
         a = b
         while a != first and a != 0:
@@ -808,25 +709,19 @@ def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple:
         anc = b
         while anc not in on_path:
             anc = int(model.body_parentid[anc])
-        pts = geom_points.get(b)
-        if pts is None or len(pts) == 0:
+        root = on_path[anc]                       # the rigid group: back to its joint
+        while jtype[root] == FIXED:
+            root -= 1
+        geoms = body_geoms.get(b, [])
+        if not geoms:
             continue
-        rel = np.linalg.inv(_pose(data, anc)) @ _pose(data, b)
-        pts_anc = pts @ rel[:3, :3].T + rel[:3, 3]
-        # the gripper (links after the last joint) works next to the obstacles: finer
-        fine = on_path[anc] >= last_joint
-        c, r = fit_spheres(pts_anc, max_per_axis=8 if fine else 5,
-                           mid_factor=0.5 if fine else 1.0)
-        cover[model.body(b).name] = sphere_coverage(pts_anc, c, r)
-        s_centres.append(c)
-        s_radii.append(r)
-        s_link += [on_path[anc]] * len(r)
+        rel = np.linalg.inv(_pose(data, path[root])) @ _pose(data, b)
+        gs, parts = groups.setdefault(root, ([], {}))
+        # the end effector: the bodies fixed to the arm's last link (not the link itself)
+        kind = "gripper" if root >= last_joint and b != path[root] else "arm"
+        parts[model.body(b).name] = (list(range(len(gs), len(gs) + len(geoms))), kind)
+        gs += [_spheres.transform_geom(g, rel[:3, :3], rel[:3, 3]) for g in geoms]
     base_t = _pose(data, base)
-    # spheres sorted by the link they move with (stable): contiguous per-link groups
-    order = np.argsort(np.asarray(s_link, int), kind="stable")
-    s_link = [s_link[i] for i in order]
-    allc = np.concatenate(s_centres)[order] if s_centres else np.zeros((0, 3))
-    allr = np.concatenate(s_radii)[order] if s_radii else np.zeros((0,))
     chain = ArmChain(
         base_rot=jnp.asarray(base_t[:3, :3]),
         base_pos=jnp.asarray(base_t[:3, 3]),
@@ -836,20 +731,39 @@ def _build_chain(model, data, base_name, tip_name, geom_points) -> tuple:
         jpos=jnp.asarray(np.array(jpos)),
         lower=jnp.asarray(np.array(lower)),
         upper=jnp.asarray(np.array(upper)),
-        sphere_centres=jnp.asarray(allc),
-        sphere_radii=jnp.asarray(allr),
+        sphere_centres=jnp.zeros((0, 3)),
+        sphere_radii=jnp.zeros((0,)),
         jtype=tuple(jtype),
         qidx=tuple(qidx),
-        sphere_link=tuple(s_link),
+        sphere_link=(),
         grasp_link=len(path) - 1,
     )
     names = (tuple(jnames), tuple(model.body(b).name for b in path))
-    return chain, names, moving, cover
+    return chain, names, moving, groups
 
 
-def _dae_points(urdf_text: str, model, data) -> dict:
-    """World points of DAE collision meshes (loaded with trimesh), per link name."""
-    out = {}
+def _with_spheres(chain: ArmChain, names: tuple, fits: dict) -> tuple[ArmChain, tuple]:
+    """The chain with the fitted spheres of its rigid groups (sorted by link), and the
+    name of the body each sphere was fitted to."""
+    cs, rs, links, bodies = [], [], [], []
+    for e, link in enumerate(names[1]):
+        if link in fits:
+            c, r, _, b = fits[link]
+            cs.append(c)
+            rs.append(r)
+            links += [e] * len(r)
+            bodies += list(b)
+    c = np.concatenate(cs) if cs else np.zeros((0, 3))
+    r = np.concatenate(rs) if rs else np.zeros((0,))
+    chain = dataclasses.replace(chain, sphere_centres=jnp.asarray(c),
+                                sphere_radii=jnp.asarray(r), sphere_link=tuple(links))
+    return chain, tuple(bodies)
+
+
+def _dae_geoms(urdf_text: str, model) -> dict:
+    """body id -> convex hulls (body frame) of its DAE collision meshes (loaded with
+    trimesh; MuJoCo has no DAE decoder)."""
+    out: dict = {}
     meshes = _robots.dae_collision_meshes(urdf_text)
     if not meshes:
         return out
@@ -859,20 +773,52 @@ def _dae_points(urdf_text: str, model, data) -> dict:
         bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, link)
         if bid < 0:
             continue
-        pts_all = []
         for path, xyz, rpy in items:
             try:
                 mesh = trimesh.load(path, force="mesh")
             except Exception:  # noqa: BLE001 - a mesh trimesh cannot read is skipped
                 continue
-            v = np.asarray(mesh.vertices, dtype=np.float64)
-            if len(v) > 4000:
-                v = v[np.random.default_rng(0).choice(len(v), 4000, replace=False)]
-            v = v @ _rpy_to_mat(rpy).T + np.asarray(xyz)
-            pts_all.append(v)
-        if pts_all:
-            out[bid] = np.concatenate(pts_all)
+            v = np.asarray(mesh.vertices, dtype=np.float64) @ _rpy_to_mat(rpy).T + np.asarray(xyz)
+            out.setdefault(bid, []).append(_spheres.convex_geom(v, np.asarray(mesh.faces)))
     return out
+
+
+SPHERE_CACHE = os.path.join("~", ".cache", "chompjax", "spheres")
+
+
+def _fit_robot_spheres(text: str, mj_text: str, model, data, groups: dict, moving: set):
+    """Fit the spheres of every arm group and fixed body (cached per URDF content)."""
+    links, parts, fixed = {}, {}, []
+    for name, (gs, prt) in groups.items():
+        links[name], parts[name] = gs, prt
+    for b, gs in _body_geoms(text, model).items():
+        if b in moving or b == 0:
+            continue
+        name = model.body(b).name
+        links[name], parts[name] = gs, {name: (list(range(len(gs))), "body")}
+        fixed.append((b, name))
+    cache = os.environ.get("CHOMPJAX_SPHERE_CACHE", SPHERE_CACHE)
+    fits = _spheres.fit_links(links, parts, cache_dir=cache or None, content=text + mj_text)
+    fc, fr = [], []
+    for b, name in fixed:
+        t = _pose(data, b)
+        fc.append(fits[name][0] @ t[:3, :3].T + t[:3, 3])
+        fr.append(fits[name][1])
+    coverage = {body: rep for fit in fits.values() for body, rep in fit[2].items()}
+    return fits, fc, fr, coverage
+
+
+@functools.lru_cache(maxsize=4)
+def _body_geoms_cached(text: str, mj_text: str) -> dict:
+    model = mujoco.MjModel.from_xml_string(mj_text)
+    out = _spheres.model_body_geoms(model)
+    for b, gs in _dae_geoms(text, model).items():
+        out[b] = out.get(b, []) + gs
+    return out
+
+
+def _body_geoms(text: str, model) -> dict:
+    return _body_geoms_cached(text, _robots.mujoco_urdf(text))
 
 
 @functools.lru_cache(maxsize=16)
@@ -894,33 +840,16 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
             raise ValueError(f"{jn} = {val} is outside its limits {tuple(model.jnt_range[j])}")
         data.qpos[model.jnt_qposadr[j]] = val
     mujoco.mj_kinematics(model, data)
-    # collision points of each body, in the body frame
-    geom_points: dict = {}
-    for g in range(model.ngeom):
-        b = int(model.geom_bodyid[g])
-        if model.geom_rbound[g] < 3e-3 and model.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH:
-            continue  # markers (e.g. Baxter's 1 mm spheres) are not collision bodies
-        pts = geom_surface_points(model, g)
-        geom_points[b] = np.concatenate([geom_points.get(b, np.zeros((0, 3))), pts])
-    for b, wpts in _dae_points(text, model, data).items():
-        inv = np.linalg.inv(_pose(data, b))
-        geom_points[b] = np.concatenate(
-            [geom_points.get(b, np.zeros((0, 3))), wpts @ inv[:3, :3].T + inv[:3, 3]]
-        )
-    chains, names, moving, coverage = {}, {}, set(), {}
+    body_geoms = _body_geoms(text, model)
+    chains, names, moving, groups = {}, {}, set(), {}
     for arm, (base, tip) in arms_key:
-        chains[arm], names[arm], mv, cov = _build_chain(model, data, base, tip, geom_points)
+        chains[arm], names[arm], mv, grp = _build_chain(model, data, base, tip, body_geoms)
         moving |= mv
-        coverage.update(cov)
-    fc, fr = [], []
-    for b, pts in geom_points.items():
-        if b in moving or b == 0 or len(pts) == 0:
-            continue
-        t = _pose(data, b)
-        c, r = fit_spheres(pts)
-        coverage[model.body(b).name] = sphere_coverage(pts, c, r)
-        fc.append(c @ t[:3, :3].T + t[:3, 3])
-        fr.append(r)
+        groups.update({names[arm][1][e]: g for e, g in grp.items()})
+    fits, fc, fr, coverage = _fit_robot_spheres(text, mj_text, model, data, groups, moving)
+    sphere_bodies = {}
+    for arm in chains:
+        chains[arm], sphere_bodies[arm] = _with_spheres(chains[arm], names[arm], fits)
     return Robot(
         name=name,
         urdf_path=urdf_path,
@@ -933,6 +862,7 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
         approach_axis=np.asarray(approach, dtype=np.float64),
         mjcf_urdf=mj_text,
         coverage=coverage,
+        sphere_bodies=sphere_bodies,
     )
 
 

@@ -11,7 +11,7 @@ from jax.test_util import check_grads
 
 import chompjax
 from chompjax import robots as rb
-from chompjax.kinematics import fit_spheres, link_frames, load_robot, sphere_coverage
+from chompjax.kinematics import link_frames, load_robot
 
 N_CONFIGS = 50
 PANDA = ("panda", "panda_description/urdf/panda.urdf", {"arm": ("panda_link0", "panda_hand_tcp")})
@@ -157,22 +157,13 @@ def test_pr2_torso_height_moves_arms():
 
 @pytest.mark.parametrize("name,arm", [("pr2", "left"), ("baxter", "right")])
 def test_spheres_cover_collision_geometry(robots, name, arm):
+    """The fit's own report (the independent check is tests/test_spheres.py)."""
     robot = robots[name]
     assert len(robot.chain(arm).sphere_radii) > 10
-    cov = robot.coverage
-    assert min(v["coverage"] for v in cov.values()) == 1.0
-    assert np.mean([v["mean_excess_radius"] for v in cov.values()]) < 0.03
+    bodies = set(robot.sphere_bodies[arm])
+    assert len(robot.sphere_bodies[arm]) == len(robot.chain(arm).sphere_radii)
+    assert max(robot.coverage[b]["frac_out"] for b in bodies) <= 0.01
     assert len(robot.fixed_sphere_radii) > 3
-
-
-def test_fit_spheres_cover_a_box():
-    g = np.linspace(-1, 1, 11)
-    pts = np.stack(np.meshgrid(g, g, g), -1).reshape(-1, 3) * [0.3, 0.05, 0.02]
-    c, r = fit_spheres(pts)
-    cov = sphere_coverage(pts, c, r)
-    assert cov["coverage"] == 1.0
-    assert 0.0 < cov["mean_excess_radius"] < 0.05
-    assert len(r) >= 3
 
 
 @pytest.mark.parametrize("name,arm", [("pr2", "left"), ("pr2", "right"), ("baxter", "left"),

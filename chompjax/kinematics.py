@@ -625,9 +625,63 @@ class Robot:
                         full_pose=full, iters=iters, n_seeds=n_seeds,
                         pos_tol=pos_tol, rot_tol=rot_tol)
 
+    def self_pairs(self, arm: str, srdf: str | None = None, n_samples: int = 1000,
+                   always: float = 0.95, seed: int = 0) -> np.ndarray:
+        """Sphere index pairs (P, 2) int (i < j) of the arm that may collide with each
+        other (self collision, the obstacle term eq. 15 on sphere-sphere distances).
+
+        Excluded, as MoveIt's setup assistant does: spheres of one rigid group (links
+        joined by fixed joints) or of adjacent groups (joined by one joint), and the body
+        pairs of the allowed-collision list: read from ``srdf`` (a file path; its
+        ``<disable_collisions link1= link2=>``) when given, otherwise computed: pairs in
+        contact (some sphere pair overlapping) at the home pose ("default") or at least
+        ``always`` of ``n_samples`` uniform random in-limit configurations ("always").
+        """
+        return _self_pairs(self, arm, srdf, int(n_samples), float(always), int(seed))
+
     def mj_model(self) -> mujoco.MjModel:
         """The robot compiled by MuJoCo (collision geometry only)."""
         return mujoco.MjModel.from_xml_string(self.mjcf_urdf)
+
+
+def _srdf_disabled(path: str) -> set:
+    import xml.etree.ElementTree as ET
+
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"SRDF file not found: {path!r}")
+    root = ET.parse(path).getroot()
+    return {frozenset((e.get("link1"), e.get("link2")))
+            for e in root.iter("disable_collisions")}
+
+
+@functools.lru_cache(maxsize=16)
+def _self_pairs(robot: Robot, arm: str, srdf, n_samples: int, always: float,
+                seed: int) -> np.ndarray:
+    c = robot.chain(arm)
+    bodies = np.asarray(robot.sphere_bodies[arm])
+    group = np.cumsum([t != FIXED for t in c.jtype])[np.asarray(c.sphere_link, int)]
+    i, j = np.triu_indices(len(bodies), k=1)
+    keep = np.abs(group[i] - group[j]) > 1                    # not one group, not adjacent
+    i, j = i[keep], j[keep]
+    pair = [frozenset((a, b)) for a, b in zip(bodies[i], bodies[j])]
+    if srdf is not None:
+        off = _srdf_disabled(srdf)
+    else:
+        lo, hi = robot.joint_limits(arm)
+        lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
+        q = np.random.default_rng(seed).uniform(lo, hi, size=(n_samples, len(lo)))
+        q = np.vstack([robot.home(arm), q])
+        x = np.asarray(sphere_centres(c, jnp.asarray(q)))             # (N + 1, S, 3)
+        r = np.asarray(c.sphere_radii)
+        hit = np.linalg.norm(x[:, i] - x[:, j], axis=-1) < r[i] + r[j]   # (N + 1, P)
+        names = sorted(set(pair), key=sorted)
+        col = {p: k for k, p in enumerate(names)}
+        idx = np.array([col[p] for p in pair], int)
+        per = np.zeros((len(q), len(names)), bool)
+        np.logical_or.at(per.T, idx, hit.T)                            # any sphere pair
+        off = {p for k, p in enumerate(names) if per[0, k] or per[1:, k].mean() >= always}
+    sel = np.array([p not in off for p in pair], bool)
+    return np.column_stack([i[sel], j[sel]]).astype(int) if len(pair) else np.zeros((0, 2), int)
 
 
 def _body_path(model: mujoco.MjModel, base: int, tip: int) -> list[int]:

@@ -14,8 +14,8 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
 * Line 11, ``x_{i+1} | D = ||P_{i+1} - P_i||``: the root ahead of the other gripper,
   ``x_{i+1} = x_i + sqrt(max(D^2 - (y_{i+1} - y_i)^2 - (z_{i+1} - z_i)^2, 0))``.
 * Collision at a key pose: the moving arm's spheres (at the IK solution) closer than
-  ``task.clearance`` to the cylinder, or the two grasp points closer than
-  ``task.min_gripper_distance`` (the grippers would touch). Reachable: IK succeeds to
+  ``task.clearance`` to the cylinder or to the other arm's spheres (at its current
+  configuration). Reachable: IK succeeds to
   1 mm / 1 degree with the gripper orientation held.
 * The initial D of a step (sec. 4.1: "small at the beginning, d_ring while the ring is
   being deformed, small again at the end"): ``D_init d_ring`` while both grippers are
@@ -283,6 +283,19 @@ class Planner:
         return np.asarray(sdf.sphere_distance(self.plan_scene, c,
                                               self.robot.chain(arm).sphere_radii).min(axis=-1))
 
+    def arm_arm_distances(self, arm: str, q, q_other) -> np.ndarray:
+        """Signed distances (..., S, S_o) [m] between the spheres of ``arm`` at ``q``
+        (..., n) and those of the other arm at ``q_other`` (n,) (negative: overlap)."""
+        other = "right" if arm == "left" else "left"
+        ca, ra = self.robot.spheres(arm, jnp.asarray(q))
+        cb, rb = self.robot.spheres(other, jnp.asarray(q_other))
+        return np.asarray(sdf.sphere_pair_distance(ca[..., :, None, :], ra[:, None],
+                                                   cb[None, :, :], rb[None, :]))
+
+    def arm_arm_clearance(self, arm: str, q, q_other) -> np.ndarray:
+        """Least sphere clearance (...,) [m] between the two arms, batched over q."""
+        return self.arm_arm_distances(arm, q, q_other).min(axis=(-2, -1))
+
     def solve_ik(self, arm: str, p_cyl, seed, local: bool = False
                  ) -> tuple[np.ndarray, np.ndarray]:
         """IK of the held orientation at grasp points ``p_cyl`` (K, 3), cylinder frame.
@@ -320,6 +333,15 @@ class Planner:
                 raise ValueError(f"start.{arm} = {list(p)} puts the {arm} arm in collision "
                                  f"with the cylinder")
             q[arm] = qa[0]
+        d = self.arm_arm_distances("left", q["left"], q["right"])
+        if d.min() < 0.0:
+            i, j = np.unravel_index(np.argmin(d), d.shape)
+            bl, br = self.robot.sphere_bodies["left"][i], self.robot.sphere_bodies["right"][j]
+            raise ValueError(
+                f"start.left = {list(self.sc.start_left)} and start.right = "
+                f"{list(self.sc.start_right)} (cylinder frame) put the arms in contact: "
+                f"{bl} (left) and {br} (right) overlap by {-d.min() * 1e3:.1f} mm (collision "
+                f"spheres); move the start grasp points apart")
         return q
 
     def problem(self, arm: str, q_start, q_goal, q_other) -> StepProblem:
@@ -361,7 +383,8 @@ class Planner:
         qs, ok = self.solve_ik(arm, pts, q[arm], local=True)
         ok = ok & np.append(Ds >= D0 - 1e-12, True)
         ok = ok & (self.arm_clearance(arm, qs) >= task.clearance)
-        ok &= np.linalg.norm(pts - p_other, axis=1) >= task.min_gripper_distance
+        # the two arms apart: sphere clearance at the candidate IK solutions (batched)
+        ok &= self.arm_arm_clearance(arm, qs, q[other]) >= task.clearance
         # each gripper keeps to its own side of the cylinder (crossing over would pass
         # the arm, or the ring, through the cylinder)
         side = 1.0 if arm == "left" else -1.0

@@ -221,3 +221,57 @@ def test_start_pose_with_touching_grippers_is_rejected():
     sc = dataclasses.replace(sc, start_left=(-0.05, 0.05, 0.01), start_right=(-0.05, -0.05, 0.01))
     with pytest.raises(ValueError, match=r"l_gripper_\w+ \(left\) and r_gripper_\w+ \(right\)"):
         Planner(sc).start_configuration()
+
+
+# ---------------------------------------------------------------------------
+# Arm-arm verification in MuJoCo (chompjax.verify)
+# ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def pr2_planner():
+    return Planner(load_scenario("pr2-paper"))
+
+
+def _pr2_pair(pl, y):
+    qa, _ = pl.solve_ik("left", [-0.05, y, 0.01], pl.robot.home("left"))
+    qb, _ = pl.solve_ik("right", [-0.05, -y, 0.01], pl.robot.home("right"))
+    return qa[0], qb[0]
+
+
+def test_arm_arm_penetration_detected(pr2_planner):
+    from chompjax import verify
+
+    pl = pr2_planner
+    check = verify.RobotCheck(pl.robot, pl.cyl)
+    touching, apart = _pr2_pair(pl, 0.05), _pr2_pair(pl, 0.065)
+    arm = [c for c in check.contacts(*touching) if c[0] == "arm-arm"]
+    deepest = min(arm, key=lambda c: c[3])
+    assert deepest[3] < -5e-3
+    assert {deepest[1][:2], deepest[2][:2]} == {"l_", "r_"}
+    # a step whose first waypoint (its start pose) touches: detected, named
+    traj = np.stack([touching[0], apart[0]])
+    res = verify.check_step_robot(check, "left", traj, touching[1])
+    assert not res["arm_collision_free"] and res["n_arm_contacts"] >= 1
+    assert res["min_arm_arm_distance"] < -5e-3 and "finger" in res["worst_arm_arm"][0]
+    assert res["samples"] == 11
+    ok = verify.check_step_robot(check, "left", np.stack([apart[0], apart[0]]), apart[1])
+    assert ok["arm_collision_free"] and ok["min_arm_arm_distance"] > 5e-3
+
+
+def test_spheres_are_conservative_against_mujoco(pr2_planner):
+    """Sphere clearance between the arms is at most MuJoCo's distance + the 2 mm tolerance
+    (the spheres cover the surfaces), at random configurations near each other."""
+    from chompjax import verify
+
+    pl = pr2_planner
+    check = verify.RobotCheck(pl.robot, pl.cyl, margin=0.2)
+    base_l, base_r = _pr2_pair(pl, 0.065)
+    rng = np.random.default_rng(2)
+    measured = 0
+    for _ in range(8):
+        ql = base_l + rng.normal(scale=0.15, size=base_l.shape)
+        qr = base_r + rng.normal(scale=0.15, size=base_r.shape)
+        mj = min((c[3] for c in check.contacts(ql, qr) if c[0] == "arm-arm"), default=None)
+        if mj is not None:
+            measured += 1
+            assert float(pl.arm_arm_clearance("left", ql, qr)) <= mj + TOL
+    assert measured >= 4

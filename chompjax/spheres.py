@@ -26,6 +26,11 @@ Fitting (:func:`fit_solid`) is a greedy set cover:
 of the surface more than ``tol`` outside every sphere, the largest gap, and the excess
 (how far the sphere surfaces reach beyond the solid; and the volume of the spheres outside
 the solid relative to the solid's volume). Units: metres.
+
+:func:`fit_links` fits a whole robot and caches it per content hash (the robot loader uses
+``~/.cache/chompjax/spheres/<hash>.npz``; the environment variable
+``CHOMPJAX_SPHERE_CACHE`` names another folder, or, empty, turns the cache off). Bump
+:data:`CACHE_VERSION` whenever the fitting changes.
 """
 
 from __future__ import annotations
@@ -428,6 +433,8 @@ def fit_solid(geoms: list, kind: str = "arm", params: SphereFitParams = SphereFi
     area = solid_area([geoms[i] for i in (surface or range(len(geoms)))])
     n0 = int(np.clip(area / params.spacing**2, params.min_samples, params.max_samples))
     pts = sample_solid(geoms, n0, rng, surface=surface)
+    if len(pts) == 0:                      # wholly inside the other geoms: nothing to cover
+        return np.zeros((0, 3)), np.zeros(0)
     c0, rho0 = _candidates(geoms, pts, rng)
     e = params.excess_for(kind, float(rho0.max()))
     cand_c, cand_r = _with_radii(c0, rho0, e)
@@ -473,13 +480,13 @@ def coverage_report(geoms: list, centres: np.ndarray, radii: np.ndarray, tol: fl
     """
     rng = np.random.default_rng(seed)
     pts = sample_solid(geoms, n, rng, surface=surface)
-    gap = sphere_gaps(pts, centres, radii)
+    gap = sphere_gaps(pts, centres, radii) if len(pts) else np.zeros(1)
     mine = np.ones(len(radii), bool) if own is None else np.asarray(own, bool)
     surf = (centres[mine, None] + radii[mine, None, None] * _fibonacci(32)[None]).reshape(-1, 3)
     on_union = sphere_gaps(surf, centres, radii) >= -1e-9
     out = np.maximum(solid_sdf(geoms, surf[on_union]), 0.0) if on_union.any() else np.zeros(1)
-    lo = np.minimum((centres - radii[:, None]).min(0), pts.min(0))
-    hi = np.maximum((centres + radii[:, None]).max(0), pts.max(0))
+    ext = np.concatenate([pts, centres - radii[:, None], centres + radii[:, None]])
+    lo, hi = ext.min(0), ext.max(0)
     mc = lo + (hi - lo) * rng.random((8000, 3))
     in_solid = solid_sdf(geoms, mc, exact=False) <= 0
     in_sph = sphere_gaps(mc, centres[mine], radii[mine]) <= 0

@@ -745,7 +745,8 @@ def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
     """Ring deformation ``x_d = l_in + l_out - L0`` [m] (eq. 9; negative when slack).
 
     ``l_in`` (gL_in-gR_in) is eq. 12 or 11, ``l_out`` (gL_out-gR_out) eq. 14 or 13; see the
-    module docstring for the mode choice.
+    module docstring for the mode choice. ``state`` picks the branch the plan's history
+    decided (sec. 4.2): caught, s_in wraps round the back however far the grippers advance.
 
     Args:
         gL_in, gL_out, gR_in, gR_out: grasp points ``(..., 3)`` [m], cylinder-centred.

@@ -40,6 +40,7 @@ DISPLAY_COLOR = 0xFFB000
 STRAIN_RED = 0.10  # strain x_d / L0 drawn fully red
 MAX_MESH_FACES = 8000  # meshes above this are decimated (vertex clustering)
 MAX_FRAMES = 600  # the sampling stride grows so that an animation has at most this many frames
+OFF_SCALE = 1e-3  # scale of a display segment that is off
 
 # seven-segment display: segment -> (centre x, centre y, horizontal) in a 1 x 2 digit cell
 _SEGMENTS = {"a": (0.5, 2.0, True), "b": (1.0, 1.5, False), "c": (1.0, 0.5, False),
@@ -319,6 +320,22 @@ class _Tracks:
             frames, values = [frames[k] for k in keep], [values[k] for k in keep]
         self.tracks.setdefault(path, {})[prop] = (jstype, frames, values)
 
+    def steps(self, path: str, prop: str, jstype: str, values: list):
+        """A piecewise-constant track: at each change a key just before the change frame
+        (the old value) and one at it (the new value), so that linear interpolation holds
+        each value exactly over its frames (three.js boolean tracks, tried in Chromium, do
+        not follow their keys reliably)."""
+        eps = 1e-3  # [frames]
+        frames, vals = [self.frames[0]], [values[0]]
+        for k in range(1, len(values)):
+            if values[k] != values[k - 1]:
+                frames += [self.frames[k] - eps, self.frames[k]]
+                vals += [values[k - 1], values[k]]
+        if frames[-1] != self.frames[-1]:
+            frames.append(self.frames[-1])
+            vals.append(values[-1])
+        self.tracks.setdefault(path, {})[prop] = (jstype, frames, vals)
+
     def pose(self, path: str, mats: np.ndarray, scale: np.ndarray | None = None):
         self.add(path, "position", "vector3", [[float(v) for v in m[:3, 3]] for m in mats])
         self.add(path, "quaternion", "quaternion", [_quat_xyzw(m[:3, :3]) for m in mats])
@@ -383,14 +400,14 @@ def _camera(pd: PlaybackData) -> tuple:
 
 def step_display_layout(pd: PlaybackData) -> tuple:
     """Where the seven-segment step display stands (world): origin (3,), rotation (3, 3)
-    (columns: right, towards the camera's side, up) and segment length ``unit`` [m]; in the
+    (columns: right, away from the camera, up) and segment length ``unit`` [m]; in the
     lower left of the framed view, below the grippers and beside the cylinder."""
     pivot, off = _camera(pd)
     _, radius = framed_region(pd)
     fwd = -off / np.linalg.norm(off)
     right = np.cross(fwd, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
-    normal = np.cross(right, [0.0, 0.0, 1.0])
+    normal = np.cross([0.0, 0.0, 1.0], right)  # right-handed: [right, normal, up] is a rotation
     rot = np.stack([right, normal, [0.0, 0.0, 1.0]], 1)
     unit = 0.16 * radius
     origin = pivot - right * (1.05 * radius) - np.array([0.0, 0.0, 0.75 * radius])
@@ -499,10 +516,12 @@ def build_scene(vis, pd: PlaybackData, frame: int = 0, play: bool = True) -> Non
             path = f"step_display/d{d}/{seg}"
             size = [unit, thick, thick] if horiz else [thick, thick, unit]
             vis[path].set_object(g.Box(size), mat)
-            vis[path].set_transform(_tf(rot, segment_centre(origin, rot, unit, d, seg)))
             on = [seg in _DIGITS[int(ds[d])] and not (d == 0 and ds[0] == "0") for ds in digits]
-            vis[path].set_property("visible", bool(on[frame]))
-            tracks.add(path, "visible", "boolean", on, sparse=True)
+            # a segment that is off is shrunk to a point (scale OFF_SCALE)
+            scale = [[1.0] * 3 if v else [OFF_SCALE] * 3 for v in on]
+            vis[path].set_transform(_tf(rot, segment_centre(origin, rot, unit, d, seg),
+                                        scale[frame]))
+            tracks.steps(path, "scale", "vector3", scale)
 
     # meshcat's orbit controls look at the world origin: move the scene, not the camera
     vis.set_transform(_tf(None, -pivot))
@@ -614,14 +633,31 @@ _OVERLAY = """
   var d = __DATA__;
   var el = document.getElementById("chompjax-overlay");
   var SEGS = "abcdefg", DIGITS = __DIGITS__;
+  function segment(i, j) {
+    return viewer.scene_tree.find(["meshcat", "step_display", "d" + i, SEGS[j]]).object;
+  }
+  function setDisplay(step) {
+    // the step display in the scene shows the header's step: set here, from the same frame
+    // index, after the animator has moved the scene (three.js left some segments of the
+    // animated display at their first value while playing, tried in Chromium)
+    var s = ("0" + Math.min(step, 99)).slice(-2);
+    for (var i = 0; i < 2; i++) {
+      var on = (i === 0 && s[0] === "0") ? "" : DIGITS[+s[i]];
+      for (var j = 0; j < 7; j++) {
+        segment(i, j).scale.setScalar(on.indexOf(SEGS[j]) >= 0 ? 1.0 : __OFF__);
+      }
+    }
+  }
   function shownNumber() {  // the number the step display in the scene shows now
-    var n = 0;
+    var n = 0, segs = [];
     for (var i = 0; i < 2; i++) {
       var on = "";
       for (var j = 0; j < 7; j++) {
-        var node = viewer.scene_tree.find(["meshcat", "step_display", "d" + i, SEGS[j]]);
-        if (node.object.visible) on += SEGS[j];
+        var obj = segment(i, j);
+        if (obj.visible && obj.scale.x > 0.5) on += SEGS[j];
       }
+      segs.push(on);
+      el.dataset.segments = segs.join(",");
       var v = on === "" ? 0 : DIGITS.indexOf(on);
       if (v < 0) return "?";
       n = 10 * n + v;
@@ -634,6 +670,7 @@ _OVERLAY = """
       var f = a.time * d.fps; k = 0;
       while (k + 1 < d.frames.length && d.frames[k + 1] <= f + 1e-9) k++;
     }
+    setDisplay(d.steps[k]);
     el.dataset.frame = k; el.dataset.step = d.steps[k]; el.dataset.digit = shownNumber();
     el.textContent = d.title + " | step " + d.steps[k] + " / " + d.n + " | t = " +
       d.t[k].toFixed(2) + " s | ring strain " + (100 * d.strain[k]).toFixed(1) + " %";
@@ -666,7 +703,7 @@ def scene_html(folder: str, *, frame: int = 0, play: bool = True, every: int = 5
             "frame": int(np.clip(frame if frame >= 0 else F + frame, 0, F - 1)),
             "title": f"chompjax {pd.report.get('scenario', '')} ({pd.report.get('robot', '')})"}
     overlay = _OVERLAY.replace("__DATA__", json.dumps(info).replace("</", "<\\/")).replace(
-        "__DIGITS__", json.dumps(_DIGITS))
+        "__DIGITS__", json.dumps(_DIGITS)).replace("__OFF__", repr(OFF_SCALE))
     html = html.replace("<title>MeshCat</title>", "<title>chompjax playback</title>", 1)
     i = html.rfind("</body>")
     return html[:i] + overlay + html[i:]

@@ -87,6 +87,32 @@ def test_pr2_plan_inserted_in_physics(pr2_validation):
     assert c["final_max_vertex_speed_m_s"] < 0.05
 
 
+def test_stretch_agrees_with_x_d_in_every_step(plan_dir, pr2_validation):
+    """The prediction uses the plan's ring state (the catch): it is the plan's own x_d, and
+    the simulated stretch agrees with it within the stated tolerance (10 mm + 15 % |x_d|)
+    at every taut sample of every step, including the stretched last steps once the ring
+    is caught behind the cylinder (where the uncaught model is off by up to ~80 mm)."""
+    v = pr2_validation
+    with np.load(os.path.join(plan_dir, "trajectory.npz")) as z:
+        caught, x_plan = z["ring_in_caught"], z["x_d"]
+    assert caught.any(), "the plan never caught the ring"
+    n = len(v["series"]["x_d_pred_m"])
+    np.testing.assert_allclose(v["series"]["x_d_pred_m"], x_plan[:n], atol=1e-9)
+    sim = np.asarray(v["series"]["stretch_sim_m"])
+    pred = np.asarray(v["series"]["x_d_pred_m"])
+    taut = np.asarray(v["series"]["taut"])
+    tol = physics.STRETCH_TOL_ABS + physics.STRETCH_TOL_REL * np.abs(pred)
+    np.testing.assert_allclose(v["series"]["tolerance_m"], tol)
+    assert taut[caught[:n]].sum() > 50          # the caught part is checked
+    bad = taut & (np.abs(sim - np.maximum(pred, 0.0)) > tol)
+    t_bad = np.asarray(v["series"]["t_plan_s"])[bad]
+    assert not bad.any(), f"over the tolerance at plan t = {t_bad}"
+    for p in v["per_step"]:
+        assert p["within_tolerance"], p
+        assert p["taut_samples"] == 0 or p["max_excess_over_tolerance_m"] <= 0.0, p
+    assert v["stretch_model"]["within_tolerance"]
+
+
 @pytest.mark.parametrize("ring", ["silicone", "rubber-band"])
 def test_replay_other_rings(plan_dir, ring):
     v = physics.validate(plan_dir, ring, realtime_factor=SPEED, settle_s=SETTLE)

@@ -314,3 +314,43 @@ def test_batched_state_matches_loop():
     for i in range(3):
         assert abs(float(xb[i]) - float(xd(caught[i], front[i]))) < 1e-12
     assert float(xb[1]) > float(xb[0]) + 0.01     # the catch changes the branch here
+
+
+# ------------------------------------------------------------------------------------------
+# The events of report.json along the same motion
+# ------------------------------------------------------------------------------------------
+
+
+def test_report_events_and_continuity_along_catch_and_advance():
+    """chompjax.report.ring_events lists each strand's contact changes (and the state's) in
+    order, and x_d_continuity finds no change beyond the grasp points' own motion."""
+    from chompjax import report
+
+    ring, R, h = SIZES["pr2-paper"]
+    y, x0 = R + 0.012, -0.045
+    path = [(x0, y, z) for z in np.arange(0.02, -0.0201, -0.002)]
+    path += [(x, y, -0.02) for x in np.arange(x0, 0.08, 0.002)]
+    state = RingState.initial()
+    rows = []
+    for p in path:
+        pts = [jnp.asarray(v) for v in grasp_points(ring, p, (p[0], -p[1], p[2]))]
+        s = ring_shape(*pts, ring, R, h, state=state)
+        rows.append(dict(x_d=float(s.x_d), in_wrapped=bool(s.in_wrapped),
+                         out_mode=int(s.out_mode), ring_in_caught=bool(state.in_caught),
+                         ring_out_front=bool(state.out_front),
+                         **{k: np.asarray(v) for k, v in zip(("gl_in", "gl_out", "gr_in",
+                                                              "gr_out"), pts)}))
+        state = advance_ring_state(state, s, *pts)
+    arr = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    arr["t"] = 0.01 * np.arange(len(path))
+    arr["step"] = np.ones(len(path), int)
+    events = report.ring_events(arr)
+    seq = [(e["strand"], e["from"], e["to"]) for e in events]
+    order = [("s_out", "straight", "over the top"), ("s_in", "free", "caught"),
+             ("s_in", "straight", "round the back"), ("s_out", "-", "in front"),
+             ("s_out", "round the front", "straight")]
+    assert [e for e in seq if e in order] == order, seq
+    assert all(abs(e["x_d_jump_m"]) < 5e-3 for e in events)
+    c = report.x_d_continuity(arr, events)
+    assert c["max_jump_beyond_grasp_motion_without_event_m"] < 1e-9
+    assert c["max_jump_m"] < 5e-3

@@ -64,7 +64,8 @@ The ring's state (:class:`RingState`, from the plan's history, sec. 4.2 "caught"
   lifted the same way); it is straight while its chord clears the disk behind it. The side
   wrap candidate of ``s_out`` then goes round the FRONT (through ``+x``). Setting the state
   while s_in's chord clears the disk behind the cylinder (as the catch phase of
-  :mod:`chompjax.task` ensures) changes no length, so x_d is continuous at the catch.
+  :mod:`chompjax.task` ensures) does not change l_in; an s_out that was round the back side
+  goes over the top instead (a contact change of a few mm, reported as an event).
 * ``out_front`` (with ``in_caught``): ``s_out`` has slipped off the top face to the front; it
   is the front wrap, straight once its chord clears the disk, never again draped. Set where
   the front wrap (or the straight strand) was already the shortest candidate, it changes no
@@ -778,34 +779,31 @@ def ring_shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
                        RingState.initial() if state is None else state)
 
 
-def advance_ring_state(state: RingState, shape: RingShape, gL_in, gL_out, gR_in, gR_out,
+def advance_ring_state(state: RingState, shape: RingShape, gL_out, gR_out,
                        caught=False) -> RingState:
     """The ring's state after a configuration (sec. 4.2; the history of the plan).
 
-    ``in_caught`` is set, and stays set, once ``caught`` holds (the task's catch test) or
-    the ring is hooked on the cylinder: s_out draped over the top face (``out_mode == 1``)
-    while s_in passes behind the axis (chord mid-point at ``x < 0``), not touching the
-    cylinder, with an end below the top (s_in can then only leave by being lifted over the
-    top). ``out_front`` is set, once already caught, when s_out is no longer draped: round
-    the front (``out_mode == 3``) or straight in front (``out_mode == 0``, the chord's
-    mid-point ahead of the axis, both ends below the top). Both rules switch where the
-    lengths of both branches agree, so x_d stays continuous.
+    ``in_caught`` is set, and stays set, once ``caught`` holds (the task's catch test: s_in
+    lowered below the top behind the cylinder, clear of it, so its length does not change).
+    ``out_front`` is set, once already caught, when s_out (in ``shape``, evaluated with
+    ``state``) is no longer draped: round the front (``out_mode == 3``) or straight in front
+    (``out_mode == 0``, the chord's mid-point ahead of the axis, both ends below the top);
+    there the front wrap is already the shortest candidate, so x_d does not change either.
+    At the catch itself s_out may change contact (from round the back side, which a caught
+    ring no longer allows, to over the top): a strand contact change, a few mm of x_d.
 
     Args:
         state: the state ``shape`` was evaluated with.
         shape: :func:`ring_shape` (or its flags) at the configuration.
-        gL_in, gL_out, gR_in, gR_out: the grasp points ``(..., 3)`` [m], cylinder-centred.
+        gL_out, gR_out: the outside grasp points ``(..., 3)`` [m], cylinder-centred.
         caught: bool, the task's catch test at the configuration.
     """
-    gL_in, gL_out, gR_in, gR_out = (jnp.asarray(p) for p in (gL_in, gL_out, gR_in, gR_out))
+    gL_out, gR_out = jnp.asarray(gL_out), jnp.asarray(gR_out)
     was = jnp.asarray(state.in_caught, bool)
-    in_behind = (0.5 * (gL_in[..., 0] + gR_in[..., 0]) < 0) & ~shape.in_wrapped
-    in_below = jnp.minimum(gL_in[..., 2], gR_in[..., 2]) < 0
-    hooked = (shape.out_mode == 1) & in_behind & in_below
     ahead = 0.5 * (gL_out[..., 0] + gR_out[..., 0]) > 0
     below = jnp.maximum(gL_out[..., 2], gR_out[..., 2]) < 0
     off_top = (shape.out_mode == 3) | ((shape.out_mode == 0) & ahead & below)
-    return RingState(in_caught=was | hooked | jnp.asarray(caught, bool),
+    return RingState(in_caught=was | jnp.asarray(caught, bool),
                      out_front=jnp.asarray(state.out_front, bool) | (was & off_top))
 
 

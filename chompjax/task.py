@@ -408,10 +408,9 @@ class Planner:
 
     def advance_ring_state(self, state: re.RingState, q: dict) -> re.RingState:
         """The ring state after a step ending at ``q`` (:func:`re.advance_ring_state`):
-        caught once the ring is hooked (s_out over the top, s_in below it behind) or
-        :meth:`caught` holds with both grasp points below the top face (with the catch
-        phase off, ``catch_depth = 0``: below the top and ahead of the axis, the paper's
-        sec. 4.2 guess); s_out in front once it is no longer draped."""
+        caught once :meth:`caught` holds with both grasp points below the top face (with
+        the catch phase off, ``catch_depth = 0``: below the top and ahead of the axis, the
+        paper's sec. 4.2 guess); s_out in front once it is no longer draped."""
         pL, pR = self.grasp_cyl("left", q["left"]), self.grasp_cyl("right", q["right"])
         gl_in, gl_out = self.grasp_points_cyl("left", q["left"])
         gr_in, gr_out = self.grasp_points_cyl("right", q["right"])
@@ -422,7 +421,7 @@ class Planner:
             catch = below and pL[0] > 0.0 and pR[0] > 0.0
         shape = re.ring_shape(gl_in, gl_out, gr_in, gr_out, self.ring, self.cyl.radius,
                               self.cyl.height, state=state)
-        new = re.advance_ring_state(state, shape, gl_in, gl_out, gr_in, gr_out, catch)
+        new = re.advance_ring_state(state, shape, gl_out, gr_out, catch)
         return re.RingState(in_caught=jnp.asarray(bool(new.in_caught)),
                             out_front=jnp.asarray(bool(new.out_front)))
 

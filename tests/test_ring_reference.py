@@ -204,9 +204,10 @@ def test_continuity_through_catch_and_advance():
         s = ring_shape(*pts, ring, R, h, state=state)
         xs.append(float(s.x_d))
         modes.append((bool(s.in_wrapped), int(s.out_mode)))
-        if not bool(state.in_caught) and p[2] < 0:
-            assert not bool(s.in_wrapped)          # s_in clear behind: the catch is free
-        state = advance_ring_state(state, s, *pts)
+        caught = p[2] <= -0.01                     # the task's catch: 1 cm below the top
+        if not bool(state.in_caught) and caught:
+            assert not bool(s.in_wrapped)          # s_in clear behind: its length holds
+        state = advance_ring_state(state, s, pts[1], pts[3], caught)
     assert bool(state.in_caught) and bool(state.out_front)
     assert modes[-1] == (True, 0)                  # s_in round the back, s_out straight
     assert (False, 1) in modes                     # s_out was draped over the top
@@ -340,7 +341,7 @@ def test_report_events_and_continuity_along_catch_and_advance():
                          ring_out_front=bool(state.out_front),
                          **{k: np.asarray(v) for k, v in zip(("gl_in", "gl_out", "gr_in",
                                                               "gr_out"), pts)}))
-        state = advance_ring_state(state, s, *pts)
+        state = advance_ring_state(state, s, pts[1], pts[3], p[2] <= -0.01)
     arr = {k: np.array([r[k] for r in rows]) for k in rows[0]}
     arr["t"] = 0.01 * np.arange(len(path))
     arr["step"] = np.ones(len(path), int)

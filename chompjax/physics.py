@@ -620,7 +620,8 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
         "per_step": per_step,
         "stretch_model": {
             "simulated_stretch": "centre-line perimeter - pi (d_ring + t)",
-            "predicted": "x_d of eq. 9 (ring_deformation) for this ring, rest pi d_ring",
+            "predicted": "x_d of eq. 9 (ring_deformation) for this ring with the plan's "
+                         "ring state per sample, rest pi d_ring",
             "tolerance": f"|sim - max(x_d, 0)| <= {STRETCH_TOL_ABS} m + {STRETCH_TOL_REL} "
                          f"|x_d| while taut (simulated or predicted strain > {TAUT_STRAIN})",
             "taut_samples": int(taut.sum()),

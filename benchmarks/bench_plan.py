@@ -41,14 +41,15 @@ class _Timer:
         self.t = {}
         self.depth = 0
 
-    def wrap(self, name, fn):
+    def wrap(self, name, fn, block=False):
         def timed(*a, **k):
             if self.depth:
                 return fn(*a, **k)
             self.depth += 1
             t0 = time.perf_counter()
             try:
-                return jax.block_until_ready(fn(*a, **k))
+                out = fn(*a, **k)
+                return jax.block_until_ready(out) if block else out
             finally:
                 self.t[name] = self.t.get(name, 0.0) + time.perf_counter() - t0
                 self.depth -= 1
@@ -65,7 +66,7 @@ def warm_plan(name: str, repeats: int):
     timer = _Timer()
     real_ik, real_solve = task.Planner.solve_ik, task.solve_step
     task.Planner.solve_ik = timer.wrap("key-pose IK", real_ik)
-    task.solve_step = timer.wrap("CHOMP", real_solve)
+    task.solve_step = timer.wrap("CHOMP", real_solve, block=True)
     check = timer.wrap("verification", verify.verifier)
     try:
         walls = []

@@ -193,6 +193,7 @@ def report_dict(plan, versions: dict | None = None, arr: dict | None = None) -> 
             and st.verified_mujoco,
             "verified_sdf_10x": bool(st.verified_sdf),
             "verified_mujoco": bool(st.verified_mujoco),
+            **_arm_check(getattr(st, "check", {})),
             "min_clearance_m": float(r["min_clearance"]),
             "max_deformation_m": float(r["max_deformation"]),
             "energy_cost": float(r["energy_cost"]),
@@ -216,6 +217,7 @@ def report_dict(plan, versions: dict | None = None, arr: dict | None = None) -> 
         "inserted": bool(plan.inserted),
         "n_steps": len(plan.steps),
         "steps": steps,
+        "start_pose": _arm_check(getattr(plan, "start_check", {})),
         "total_time_s": float(plan.total_time_s),
         "execution_time_s": float(len(plan.steps) * (sc.planner.n + 1) * float(sc.planner.dt)),
         "weights": {"w_c": float(sc.planner.w_c), "w_s": float(sc.planner.w_s),
@@ -229,6 +231,18 @@ def report_dict(plan, versions: dict | None = None, arr: dict | None = None) -> 
         "x_d_continuity": x_d_continuity(arr, events),
         "versions": versions or library_versions(),
     }
+
+
+def _arm_check(check: dict) -> dict:
+    """report.json fields of a MuJoCo arm check (chompjax.verify.check_step_robot): whether
+    the arms stayed apart, the least arm-arm distance [m] and the closest bodies."""
+    if not check:
+        return {"arm_collision_free": None, "min_arm_arm_distance_m": None}
+    worst = check.get("worst_arm_arm")
+    return {"arm_collision_free": bool(check["arm_collision_free"]),
+            "scene_collision_free_mujoco": bool(check["scene_collision_free"]),
+            "min_arm_arm_distance_m": float(check["min_arm_arm_distance"]),
+            "closest_arm_bodies": None if worst is None else [str(worst[0]), str(worst[1])]}
 
 
 def library_versions() -> dict:

@@ -61,8 +61,6 @@ class TaskParams:
       d_alpha: alpha increment; dD: D increment as a fraction of d_ring.
       D_init, D_max: first and largest D as fractions of d_ring (0.2, 1.2).
       dx, dy: fall-back move (position controller tolerance).
-      min_gripper_distance: grasp points of the two grippers closer than this are a
-        (gripper-gripper) collision.
       clearance: least sphere clearance of the arm at a key pose.
       guard_height: the planning obstacle is the cylinder extended this far above its
         top face, so grippers go round the sides, never over the top [m] (0: off; with
@@ -86,7 +84,6 @@ class TaskParams:
     D_max: float = 1.2
     dx: float = 0.005
     dy: float = 0.005
-    min_gripper_distance: float = 0.06
     clearance: float = 0.005
     guard_height: float = 0.0
     catch_depth: float = 0.01

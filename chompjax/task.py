@@ -201,6 +201,8 @@ class StepRecord:
     caught_after: bool = False
     # the ring state the step's energy term used (re.RingState leaves as bools)
     ring_state: dict = field(default_factory=lambda: {"in_caught": False, "out_front": False})
+    # the verifier's detail (MuJoCo arm-arm and robot-scene check), if it gives one
+    check: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -213,6 +215,7 @@ class AssemblyPlan:
     steps: list = field(default_factory=list)
     inserted: bool = False
     total_time_s: float = 0.0
+    start_check: dict = field(default_factory=dict)   # the verifier's check of the start pose
 
     def joint_trajectory(self) -> tuple[np.ndarray, np.ndarray, list, np.ndarray]:
         """Time stamps (T,) [s], positions (T, 14) [rad], joint names, step index (T,)."""
@@ -475,6 +478,8 @@ class Planner:
         plan = AssemblyPlan(self.sc, self.robot, {k: v.copy() for k, v in q.items()})
         params = self.sc.planner
         ring_state = re.RingState.initial()
+        if verify is not None:
+            plan.start_check = _detail(verify(self, "left", q["left"][None], q["right"]))
         for i in range(1, self.sc.task.max_steps + 1):
             arm = ARMS[(i - 1) % 2]
             other = ARMS[i % 2]
@@ -488,9 +493,10 @@ class Planner:
                 prob = self.problem(arm, q[arm], q_goal, q[other], ring_state)
                 res = jax.device_get(solve_step(prob, params))
                 res = {k: np.asarray(v) for k, v in res._asdict().items()}
-                ok_sdf, ok_mj = True, True
+                ok_sdf, ok_mj, detail = True, True, {}
                 if verify is not None and bool(res["collision_free"]):
-                    ok_sdf, ok_mj = verify(self, arm, res["trajectory"], q[other])
+                    out = verify(self, arm, res["trajectory"], q[other])
+                    ok_sdf, ok_mj, detail = out[0], out[1], _detail(out)
                 if bool(res["collision_free"]) and ok_sdf and ok_mj:
                     chosen = (P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj)
                     break
@@ -505,6 +511,7 @@ class Planner:
             q[arm] = traj[-1].copy()
             rec = StepRecord(i, arm, P, D, al, fb, res, traj, time.perf_counter() - t0,
                              attempt, ok_sdf, ok_mj)
+            rec.check = detail
             rec.inserted_after = self.inserted(q)
             rec.caught_after = self.caught(q)
             rec.ring_state = {"in_caught": bool(ring_state.in_caught),
@@ -522,6 +529,11 @@ class Planner:
                 break
         plan.total_time_s = time.perf_counter() - t_all
         return plan
+
+
+def _detail(verify_result) -> dict:
+    """The verifier's detail dict (its third value), or {} if it gives two values."""
+    return dict(verify_result[2]) if len(verify_result) > 2 else {}
 
 
 def plan_assembly(sc: Scenario, progress=None, verify=None) -> AssemblyPlan:

@@ -209,8 +209,9 @@ def check_plan_robot(plan, factor: int = 10, depth_tol: float = 1e-3) -> list:
 def verifier(planner, arm: str, traj: np.ndarray, q_other: np.ndarray) -> tuple:
     """Both checks for :meth:`chompjax.task.Planner.plan` (``verify=`` argument): the
     spheres against the exact cylinder SDF at 10x, and MuJoCo's collision of the whole
-    robot against the cylinder and of the two arms against each other at 10x."""
+    robot against the cylinder and of the two arms against each other at 10x: (spheres
+    collision-free, MuJoCo collision-free, the MuJoCo check's dict)."""
     ok_sdf, _ = check_sdf_fine(planner.robot, arm, planner.scene, traj)
     check = RobotCheck(planner.robot, planner.cyl)
     res = check_step_robot(check, arm, traj, q_other)
-    return ok_sdf, res["scene_collision_free"] and res["arm_collision_free"]
+    return ok_sdf, res["scene_collision_free"] and res["arm_collision_free"], res

@@ -250,12 +250,14 @@ def test_energy_gradient_converges_to_eq6(pr2_step, traj):
 # --------------------------------------------------------------------------------------
 # The NumPy CHOMP loop against the JAX solver
 # --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("w_e,tol", [(0.0, 2e-3), (1e-3, 0.1)])
+@pytest.mark.parametrize("w_e,tol", [(0.0, 5e-3), (1e-3, 0.1)])
 def test_chomp_numpy_matches_solver_first_iterations(pr2_step, w_e, tol):
     """Two iterations: the displacement from the straight line agrees to ``tol``
     (relative). With the energy term on, the discrete gradient also sees U's jumps (the
     s_in wrap switch at z = 0) as point forces (U_{t+1} - U_{t-1}) / 2 that eq. 6 has
-    not, so the agreement is looser (measured ~4 %)."""
+    not, so the agreement is looser (measured ~4 %). Without it the difference is the
+    O(1/n) discretisation of the obstacle functional gradient: 0.29 % with the
+    surface-fitted spheres (180 per PR2 arm; 0.2 % was the bound with the earlier 89)."""
     n = 100
     params = F.ChompParams(n=n, max_iters=2, min_iters=2, w_e=w_e)
     res = RS.solve_step(pr2_step, params)

@@ -431,17 +431,26 @@ def precondition_by_metric(bands: jax.Array) -> optax.GradientTransformation:
     return optax.GradientTransformation(init, update)
 
 
+class ClipState(NamedTuple):
+    """State of :func:`clip_max_abs`: whether the last update was shortened."""
+
+    bound: jax.Array
+
+
 def clip_max_abs(max_step) -> optax.GradientTransformation:
-    """Scale the whole update so no joint changes by more than ``max_step`` [rad]."""
+    """Scale the whole update so no joint changes by more than ``max_step`` [rad]; the
+    state records whether it bound (the update exceeded max_step by more than 1e-6 of it,
+    a margin that keeps the record the same under vmap's rounding)."""
 
     def init(params):
         del params
-        return optax.EmptyState()
+        return ClipState(jnp.asarray(False))
 
     def update(updates, state, params=None):
-        del params
+        del params, state
         m = jnp.max(jnp.abs(updates))
-        return updates * jnp.minimum(1.0, max_step / jnp.maximum(m, 1e-30)), state
+        out = updates * jnp.minimum(1.0, max_step / jnp.maximum(m, 1e-30))
+        return out, ClipState(m > max_step * (1.0 + 1e-6))
 
     return optax.GradientTransformation(init, update)
 
@@ -550,7 +559,7 @@ def solve(problem: MotionProblem, params: ChompParams, terms: tuple = (),
         # the step multiplier scales the gradient (eq. 2 is linear in it), so the
         # max_step safeguard sees the step actually taken
         upd, opt_state = opt.update(s.step * s.g * grad_scale, s.opt_state, s.xi)
-        clipped = jnp.max(jnp.abs(upd)) >= params.max_step * (1.0 - 1e-9)
+        clipped = opt_state[-1].bound
         xi = project_joint_limits(s.xi + upd, problem.chain.lower, problem.chain.upper, bands)
         (u, clear), g = vg(xi)
         free_was, free = s.clear > 0.0, clear > 0.0

@@ -56,6 +56,7 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -170,6 +171,25 @@ def key_pose_fallback(p_move, task: TaskParams) -> np.ndarray:
     """Algorithm 1 lines 20-21: a small move ahead (dx) and outward (dy)."""
     sgn = np.sign(p_move[1]) or 1.0
     return np.array([p_move[0] + task.dx, p_move[1] + sgn * task.dy, p_move[2]])
+
+
+#: the arm-arm term uses the other arm's spheres nearest to the moving arm's path (the
+#: cost is linear in their number: all 180 PR2 spheres made one sweep step of 36 members
+#: run > 9 min here); MuJoCo's check of every step (chompjax.verify) covers the rest
+ARM_ARM_SPHERES = 48
+
+
+@functools.partial(jax.jit, static_argnums=5)
+def _nearest_spheres(chain, chain_o, q_start, q_goal, q_other, k: int):
+    """The k spheres of ``chain_o`` at ``q_other`` with the smallest gap to any sphere of
+    ``chain`` at 9 configurations on the straight line q_start -> q_goal: (k, 3), (k,)."""
+    s = jnp.linspace(0.0, 1.0, 9)[:, None]
+    c = sphere_centres(chain, q_start + s * (q_goal - q_start)).reshape(-1, 3)
+    r = jnp.tile(chain.sphere_radii, 9)
+    co, ro = sphere_centres(chain_o, q_other), chain_o.sphere_radii
+    gap = jnp.min(jnp.linalg.norm(co[:, None] - c[None], axis=-1) - r[None], axis=1) - ro
+    idx = jnp.argsort(gap)[:k]
+    return co[idx], ro[idx]
 
 
 @jax.jit
@@ -366,7 +386,6 @@ class Planner:
         spheres as fixed bodies), the ring in ``ring_state`` (default: nothing caught)."""
         other = "right" if arm == "left" else "left"
         o_in, o_out = self.grasp_points_cyl(other, q_other)
-        chain_o = self.robot.chain(other)
         return StepProblem(
             chain=self.robot.chain(arm),
             scene=self.plan_scene,
@@ -382,10 +401,20 @@ class Planner:
             strand_axis=jnp.asarray(self.robot.strand_axis),
             strand_sign=jnp.asarray(1.0),
             ring_state=re.RingState.initial() if ring_state is None else ring_state,
-            **(dict(other_centres=sphere_centres(chain_o, jnp.asarray(q_other)),
-                    other_radii=chain_o.sphere_radii) if self.sc.task.arm_arm else {}),
+            **(self._other_arm_spheres(arm, q_start, q_goal, q_other)
+               if self.sc.task.arm_arm else {}),
             moving_is_left=arm == "left",
         )
+
+    def _other_arm_spheres(self, arm: str, q_start, q_goal, q_other) -> dict:
+        """The other arm's ARM_ARM_SPHERES spheres nearest to the moving arm along the
+        straight line from q_start to q_goal (the arm-arm term's fixed bodies)."""
+        other = "right" if arm == "left" else "left"
+        c, r = _nearest_spheres(self.robot.chain(arm), self.robot.chain(other),
+                                jnp.asarray(q_start), jnp.asarray(q_goal),
+                                jnp.asarray(q_other),
+                                min(ARM_ARM_SPHERES, len(self.robot.chain(other).sphere_radii)))
+        return dict(other_centres=c, other_radii=r)
 
     # -- Algorithm 1 ---------------------------------------------------------------------
     def key_pose_search(self, arm: str, q: dict) -> list:

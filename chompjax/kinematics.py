@@ -642,6 +642,7 @@ class Robot:
     approach_axis: np.ndarray
     mjcf_urdf: str = dataclasses.field(repr=False)
     coverage: dict = dataclasses.field(repr=False, default_factory=dict)
+    package_dirs: tuple = ()
 
     @property
     def arms(self) -> tuple:
@@ -877,8 +878,10 @@ def _dae_points(urdf_text: str, model, data) -> dict:
 
 @functools.lru_cache(maxsize=16)
 def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tuple,
-                 approach: tuple, name: str) -> Robot:
-    text = _robots.read_urdf(urdf_path)
+                 approach: tuple, name: str, package_dirs: tuple = (),
+                 ros_package_path: str = "") -> Robot:
+    del ros_package_path  # a cache key only: read_urdf reads the environment
+    text = _robots.read_urdf(urdf_path, package_dirs)
     mj_text = _robots.mujoco_urdf(text)
     try:
         model = mujoco.MjModel.from_xml_string(mj_text)
@@ -933,10 +936,11 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
         approach_axis=np.asarray(approach, dtype=np.float64),
         mjcf_urdf=mj_text,
         coverage=coverage,
+        package_dirs=package_dirs,
     )
 
 
-def load_robot(name_or_urdf_path: str, arms: dict | None = None, *,
+def load_robot(name_or_urdf_path: str, arms: dict | None = None, package_dirs=None, *,
                fixed_joints: dict | None = None, torso_height: float | None = None,
                strand_axis=(1.0, 0.0, 0.0), approach_axis=(0.0, 0.0, 1.0)) -> Robot:
     """Load a robot for planning.
@@ -945,6 +949,9 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, *,
       name_or_urdf_path: ``"pr2"``, ``"baxter"`` (example-robot-data URDFs) or a URDF path.
       arms: arm name -> (base_link, tip_link); required for a URDF path, optional
         override for a built-in robot.
+      package_dirs: folders where ``package://NAME/...`` mesh URIs are looked for
+        (a package folder or a folder holding it), before ``$ROS_PACKAGE_PATH`` and the
+        folders above the URDF (see :func:`chompjax.robots.find_package`).
       fixed_joints: values of joints outside the arms (held fixed), e.g.
         ``{"torso_lift_joint": 0.2}``.
       torso_height: PR2 only, shorthand for ``torso_lift_joint`` [m] (0 to 0.33).
@@ -953,7 +960,7 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, *,
 
     Raises:
       ValueError: unknown robot name, unknown links, bad parameters.
-      FileNotFoundError: the URDF file does not exist.
+      FileNotFoundError: the URDF file, a ``package://`` package or a mesh does not exist.
     """
     if not isinstance(name_or_urdf_path, str):
         raise ValueError(f"robot must be a name or a URDF path, got {name_or_urdf_path!r}")
@@ -993,4 +1000,19 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, *,
         tuple(float(v) for v in strand),
         tuple(float(v) for v in approach),
         name,
+        _package_dirs_key(package_dirs),
+        os.environ.get("ROS_PACKAGE_PATH", ""),
     )
+
+
+def _package_dirs_key(package_dirs) -> tuple:
+    if package_dirs is None:
+        return ()
+    if isinstance(package_dirs, (str, os.PathLike)):
+        package_dirs = [package_dirs]
+    out = []
+    for d in package_dirs:
+        if not isinstance(d, (str, os.PathLike)) or not os.path.isdir(d):
+            raise ValueError(f"package_dirs entries must be existing folders, got {d!r}")
+        out.append(os.path.abspath(d))
+    return tuple(out)

@@ -12,7 +12,7 @@ import os
 import re
 from dataclasses import dataclass
 
-PACKAGE_PREFIX = "package://example-robot-data/robots/"
+PACKAGE_PREFIX = "package://example-robot-data/robots/"  # the built-in robots' meshes
 
 
 @dataclass(frozen=True)
@@ -75,28 +75,124 @@ def robots_root() -> str:
     return str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots"))
 
 
-def resolve_package_paths(urdf_text: str, urdf_dir: str) -> str:
-    """Rewrite ``package://example-robot-data/robots/`` and relative mesh paths to
-    absolute file paths."""
-    text = urdf_text.replace(PACKAGE_PREFIX, robots_root() + "/")
+def _package_xml_name(folder: str) -> str | None:
+    """The ``<name>`` of ``folder/package.xml`` (ROS package manifest), if any."""
+    path = os.path.join(folder, "package.xml")
+    if not os.path.isfile(path):
+        return None
+    with open(path, encoding="utf-8", errors="replace") as f:
+        m = re.search(r"<name>\s*([^<\s]+)\s*</name>", f.read())
+    return m.group(1) if m else None
+
+
+def _is_package(folder: str, name: str) -> bool:
+    if not os.path.isdir(folder):
+        return False
+    tag = _package_xml_name(folder)
+    return tag == name if tag is not None else os.path.basename(os.path.normpath(folder)) == name
+
+
+def _in_root(root: str, name: str) -> str | None:
+    """Package ``name`` at ``root`` itself, ``root/name`` or one level deeper
+    (``root/*/name``, e.g. a workspace's ``src``)."""
+    if _is_package(root, name):
+        return root
+    if _is_package(os.path.join(root, name), name):
+        return os.path.join(root, name)
+    if os.path.isdir(root):
+        for sub in sorted(os.listdir(root)):
+            cand = os.path.join(root, sub, name)
+            if _is_package(cand, name):
+                return cand
+    return None
+
+
+def package_search_path(urdf_dir: str, package_dirs=None) -> list[tuple[str, str]]:
+    """Where ``package://NAME/`` is looked for, in order, as (source, folder) pairs:
+    ``package_dirs``, the entries of ``$ROS_PACKAGE_PATH``, the folders above the URDF."""
+    if isinstance(package_dirs, (str, os.PathLike)):
+        package_dirs = [package_dirs]
+    roots = [("package_dirs", os.path.abspath(str(d))) for d in (package_dirs or ())]
+    env = os.environ.get("ROS_PACKAGE_PATH", "")
+    roots += [("ROS_PACKAGE_PATH", os.path.abspath(d)) for d in env.split(os.pathsep) if d]
+    folder = os.path.abspath(urdf_dir)
+    while True:
+        roots.append(("above the URDF", folder))
+        parent = os.path.dirname(folder)
+        if parent == folder:
+            break
+        folder = parent
+    return roots
+
+
+def find_package(name: str, urdf_dir: str, package_dirs=None) -> str | None:
+    """Folder of ROS package ``name`` for a URDF in ``urdf_dir``, or None.
+
+    Searched in order: ``package_dirs`` (each a package folder, or a folder holding it,
+    directly or one level down), ``$ROS_PACKAGE_PATH`` (the same way), then each folder
+    above the URDF (the folder itself when named ``name`` or whose ``package.xml`` names
+    it, or its child ``name``). ``example-robot-data`` falls back to the installed copy.
+    """
+    for source, root in package_search_path(urdf_dir, package_dirs):
+        if source == "above the URDF":
+            if _is_package(root, name):
+                return root
+            if _is_package(os.path.join(root, name), name):
+                return os.path.join(root, name)
+        else:
+            hit = _in_root(root, name)
+            if hit is not None:
+                return hit
+    if name == "example-robot-data":
+        return os.path.dirname(robots_root())
+    return None
+
+
+def resolve_package_paths(urdf_text: str, urdf_dir: str, package_dirs=None) -> str:
+    """Rewrite ``package://NAME/...``, ``file://`` and relative mesh paths to absolute
+    file paths (see :func:`find_package`).
+
+    Raises:
+      FileNotFoundError: a ``package://`` URI whose package is not found (the message
+        names the URI and the folders searched), or a resolved file that does not exist.
+    """
+    cache: dict = {}
 
     def _abs(match: re.Match) -> str:
-        path = match.group(2)
-        if path.startswith("package://") or os.path.isabs(path):
-            return match.group(0)
-        return f'{match.group(1)}"{os.path.normpath(os.path.join(urdf_dir, path))}"'
+        uri = match.group(2)
+        if uri.startswith("package://"):
+            name, _, rest = uri[len("package://"):].partition("/")
+            if name not in cache:
+                cache[name] = find_package(name, urdf_dir, package_dirs)
+            if cache[name] is None:
+                searched = [f"{s}: {r}" for s, r in package_search_path(urdf_dir, package_dirs)]
+                raise FileNotFoundError(
+                    f"cannot resolve {uri!r}: no ROS package {name!r} found; pass "
+                    f"package_dirs=[folder holding {name}/] or set ROS_PACKAGE_PATH "
+                    f"(searched {searched})")
+            path = os.path.join(cache[name], rest)
+        elif uri.startswith("file://"):
+            path = uri[len("file://"):]
+        else:
+            path = uri if os.path.isabs(uri) else os.path.join(urdf_dir, uri)
+        path = os.path.normpath(path)
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"mesh {uri!r} of the URDF resolves to {path!r}, "
+                                    f"which does not exist")
+        return f'{match.group(1)}"{path}"'
 
-    return re.sub(r'(filename=)"([^"]+)"', _abs, text)
+    return re.sub(r'(filename=)"([^"]+)"', _abs, urdf_text)
 
 
-def clean_urdf(urdf_text: str, urdf_dir: str) -> str:
+def clean_urdf(urdf_text: str, urdf_dir: str, package_dirs=None) -> str:
     """URDF text that MuJoCo's compiler and pytorch-kinematics both accept.
 
-    Removes ``<transmission>`` and ``<gazebo>`` elements and resolves mesh paths.
+    Removes ``<transmission>`` and ``<gazebo>`` elements and resolves mesh paths
+    (:func:`resolve_package_paths`).
     """
     text = re.sub(r"<transmission.*?</transmission>", "", urdf_text, flags=re.S)
     text = re.sub(r"<gazebo.*?</gazebo>", "", text, flags=re.S)
-    return resolve_package_paths(text, urdf_dir)
+    return resolve_package_paths(text, urdf_dir, package_dirs)
 
 
 def mujoco_urdf(urdf_text: str) -> str:
@@ -116,12 +212,12 @@ def mujoco_urdf(urdf_text: str) -> str:
     return re.sub(r"(<robot\b[^>]*>)", r"\1" + compiler, text, count=1)
 
 
-def read_urdf(path: str) -> str:
+def read_urdf(path: str, package_dirs=None) -> str:
     """Read a URDF file and return cleaned text (see :func:`clean_urdf`)."""
     if not os.path.isfile(path):
         raise FileNotFoundError(f"URDF file not found: {path!r}")
     with open(path, encoding="utf-8") as f:
-        return clean_urdf(f.read(), os.path.dirname(os.path.abspath(path)))
+        return clean_urdf(f.read(), os.path.dirname(os.path.abspath(path)), package_dirs)
 
 
 def builtin_urdf_path(name: str) -> str:

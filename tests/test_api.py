@@ -97,3 +97,119 @@ def test_load_robot_unresolved_package_names_the_uri(tmp_path, monkeypatch):
     os.remove(str(tmp_path / "b" / "acme_arm" / "meshes" / "collision" / "link3.stl"))
     with pytest.raises(FileNotFoundError, match="link3.stl"):
         load_robot(path, arms=PANDA_ARM)
+
+
+# --------------------------------------------------------------------------------------
+# MoveIt planning scenes
+# --------------------------------------------------------------------------------------
+MOVEIT_YAML = """
+name: clutter
+robot_state: {is_diff: true}
+world:
+  collision_objects:
+    - header: {frame_id: panda_link0}
+      id: shelf
+      pose:
+        position: {x: 0.6, y: -0.1, z: 0.3}
+        orientation: {x: 0.0, y: 0.0, z: 0.3826834, w: 0.9238795}
+      primitives:
+        - type: 1
+          dimensions: [0.4, 0.3, 0.02]
+        - type: cylinder
+          dimensions: [0.5, 0.03]
+      primitive_poses:
+        - position: {x: 0.0, y: 0.0, z: 0.2}
+          orientation: {x: 0.0, y: 0.0, z: 0.0, w: 1.0}
+        - position: {x: 0.1, y: 0.05, z: 0.0}
+          orientation: {x: 0.7071068, y: 0.0, z: 0.0, w: 0.7071068}
+      operation: 0
+    - id: ball
+      primitives: [{type: 2, dimensions: [0.07]}]
+      primitive_poses: [{position: {x: 0.2, y: 0.4, z: 0.5}}]
+    - id: floor
+      planes: [{coef: [0, 0, 1, 0.05]}]
+"""
+
+
+def _ref_sdf(points) -> np.ndarray:
+    """The scene above, by hand: scipy rotations and closed-form primitive SDFs."""
+    from scipy.spatial.transform import Rotation
+
+    def box(p, h):
+        q = np.abs(p) - h
+        return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(-1), 0)
+
+    def cyl(p, r, hh):
+        q = np.stack([np.linalg.norm(p[:, :2], axis=-1) - r, np.abs(p[:, 2]) - hh], -1)
+        return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(-1), 0)
+
+    r_obj = Rotation.from_quat([0.0, 0.0, 0.3826834, 0.9238795])  # 45 deg about z
+    t_obj = np.array([0.6, -0.1, 0.3])
+    local = r_obj.inv().apply(points - t_obj)
+    d_box = box(local - [0.0, 0.0, 0.2], np.array([0.2, 0.15, 0.01]))
+    r_cyl = Rotation.from_quat([0.7071068, 0.0, 0.0, 0.7071068])  # 90 deg about x
+    d_cyl = cyl(r_cyl.inv().apply(local - [0.1, 0.05, 0.0]), 0.03, 0.25)
+    d_ball = np.linalg.norm(points - [0.2, 0.4, 0.5], axis=-1) - 0.07
+    d_floor = points[:, 2] + 0.05
+    return np.minimum.reduce([d_box, d_cyl, d_ball, d_floor])
+
+
+def test_scene_from_moveit_matches_hand_sdf(tmp_path):
+    import yaml
+
+    from chompjax import collision_sdf as sdf
+    from chompjax.moveit import scene_from_moveit
+
+    path = tmp_path / "scene.yaml"
+    path.write_text(MOVEIT_YAML)
+    scene = scene_from_moveit(str(path))
+    assert (scene.box_centres.shape[0], scene.cylinder_radii.shape[0],
+            scene.sphere_radii.shape[0], scene.halfspace_points.shape[0]) == (1, 1, 1, 1)
+    rng = np.random.default_rng(0)
+    pts = np.concatenate([rng.uniform([0.2, -0.5, -0.1], [1.0, 0.5, 0.7], (3000, 3)),
+                          # points near the surfaces, where sign errors would show
+                          rng.normal([0.6, -0.1, 0.5], 0.05, (1000, 3)),
+                          rng.normal([0.6, -0.1, 0.3], 0.05, (1000, 3))])
+    got = np.asarray(sdf.scene_sdf(scene, pts))
+    np.testing.assert_allclose(got, _ref_sdf(pts), atol=1e-6)
+    # the same scene as a dict
+    again = scene_from_moveit(yaml.safe_load(MOVEIT_YAML))
+    np.testing.assert_allclose(np.asarray(sdf.scene_sdf(again, pts)), got)
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda o: o[0]["primitives"][0].update(type=4), r"shelf.*type 4 is not supported"),
+    (lambda o: o[0]["primitives"][0].update(dimensions=[0.4, 0.3]), r"needs 3 numbers"),
+    (lambda o: o[0]["primitives"][1].update(dimensions=[0.5, -0.03]), r"must be > 0"),
+    (lambda o: o[0]["pose"].update(orientation={"x": 0, "y": 0, "z": 0, "w": 0}),
+     r"shelf.*pose.orientation must be a non-zero quaternion"),
+    (lambda o: o[0]["pose"]["position"].update(q=1.0), r"unknown keys \['q'\]"),
+    (lambda o: o[0]["pose"]["position"].update(x="far"), r"position.x must be a number"),
+    (lambda o: o[1].update(meshes=[{"triangles": []}]), r"ball.*has meshes"),
+    (lambda o: o[1].update(operation=1), r"operation 1 is not supported"),
+    (lambda o: o[0]["primitive_poses"].pop(), r"2 primitives but 1 primitive_poses"),
+    (lambda o: o[2].update(planes=[{"coef": [0, 0, 0, 1]}]), r"non-zero normal"),
+])
+def test_scene_from_moveit_bad_input(change, match):
+    import yaml
+
+    from chompjax.moveit import scene_from_moveit
+
+    d = yaml.safe_load(MOVEIT_YAML)
+    change(d["world"]["collision_objects"])
+    with pytest.raises(ValueError, match=match):
+        scene_from_moveit(d)
+
+
+def test_scene_from_moveit_bad_files(tmp_path):
+    from chompjax.moveit import scene_from_moveit
+
+    with pytest.raises(FileNotFoundError, match="nope.yaml"):
+        scene_from_moveit(str(tmp_path / "nope.yaml"))
+    (tmp_path / "bad.yaml").write_text("world: [unclosed\n")
+    with pytest.raises(ValueError, match="not valid YAML"):
+        scene_from_moveit(str(tmp_path / "bad.yaml"))
+    with pytest.raises(ValueError, match="no 'world.collision_objects'"):
+        scene_from_moveit({"world": {}})
+    with pytest.raises(ValueError, match="YAML file path or a dict"):
+        scene_from_moveit(3)

@@ -1,4 +1,11 @@
-"""chompjax: JAX CHOMP planner for inserting elastic rings onto cylinders.
+"""chompjax: JAX CHOMP planner for inserting elastic rings onto cylinders, and for plain
+joint-goal motions of any URDF arm among primitives.
+
+Public API (imported on first use, so ``import chompjax`` stays light)::
+
+    robot = chompjax.load_robot("arm.urdf", arms={"arm": ("base_link", "tool0")})
+    scene = chompjax.make_scene(boxes=[chompjax.Box([0.5, 0, 0.3], [0.1, 0.3, 0.02])])
+    plan = chompjax.plan_motion(robot, "arm", scene, q_start, q_goal)
 
 Importing chompjax switches on float64 (``jax_enable_x64``) and, unless the user has
 chosen one, JAX's persistent compilation cache in ``$CHOMPJAX_CACHE_DIR`` (default
@@ -22,3 +29,38 @@ if not jax.config.jax_compilation_cache_dir and os.environ.get("CHOMPJAX_CACHE_D
         pass
 
 __version__ = "0.1.0"
+
+# public name -> defining module (explicit re-exports, resolved lazily by __getattr__)
+_EXPORTS = {
+    "load_robot": "chompjax.kinematics",
+    "Robot": "chompjax.kinematics",
+    "make_scene": "chompjax.collision_sdf",
+    "Scene": "chompjax.collision_sdf",
+    "Box": "chompjax.collision_sdf",
+    "Cylinder": "chompjax.collision_sdf",
+    "Sphere": "chompjax.collision_sdf",
+    "HalfSpace": "chompjax.collision_sdf",
+    "plan_motion": "chompjax.motion",
+    "MotionPlan": "chompjax.motion",
+    "scene_from_moveit": "chompjax.moveit",
+    "ChompParams": "chompjax.functional",
+    "Ring": "chompjax.ring_energy",
+    "load_scenario": "chompjax.scenario",
+    "Planner": "chompjax.task",
+}
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'chompjax' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

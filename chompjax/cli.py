@@ -1,4 +1,4 @@
-"""Command line: ``chompjax robots|scenarios|plan|sweep|view|validate``."""
+"""Command line: ``chompjax robots|scenarios|plan|sweep|view|validate|motion``."""
 
 from __future__ import annotations
 
@@ -153,6 +153,114 @@ def _cmd_view(args) -> int:
     return viz.main_view(args.folder, html=args.html, port=args.port) or 0
 
 
+def _joint_values(text: str, names: tuple, what: str) -> np.ndarray:
+    """``--start``/``--goal``: comma-separated values in the arm's joint order, or
+    ``name=value`` pairs naming every joint."""
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    try:
+        if parts and all("=" in p for p in parts):
+            given = {k.strip(): float(v) for k, v in (p.split("=", 1) for p in parts)}
+            unknown = sorted(set(given) - set(names))
+            missing = [n for n in names if n not in given]
+            if unknown or missing:
+                raise ValueError(f"--{what}: unknown joints {unknown}, missing {missing}; "
+                                 f"the arm's joints are {list(names)}")
+            return np.array([given[n] for n in names])
+        vals = np.array([float(p) for p in parts])
+    except ValueError as err:
+        if str(err).startswith(f"--{what}"):
+            raise
+        raise ValueError(f"--{what} must be {len(names)} comma-separated numbers [rad] or "
+                         f"name=value pairs, got {text!r}") from None
+    if len(vals) != len(names):
+        raise ValueError(f"--{what} has {len(vals)} values; the arm has {len(names)} joints "
+                         f"{list(names)}")
+    return vals
+
+
+def _cmd_motion(args) -> int:
+    import json
+    import time
+
+    import jax
+
+    from chompjax import motion, report
+    from chompjax.kinematics import load_robot
+    from chompjax.moveit import scene_from_moveit
+
+    base, sep, tip = args.arm.partition(":")
+    if not sep or not base or not tip:
+        raise ValueError(f"--arm must be BASE_LINK:TIP_LINK, got {args.arm!r}")
+    robot = load_robot(args.urdf, arms={"arm": (base, tip)}, package_dirs=args.package_dir)
+    names = robot.joint_names("arm")
+    qa = _joint_values(args.start, names, "start")
+    qb = _joint_values(args.goal, names, "goal")
+    scene = scene_from_moveit(args.scene)
+    changes = {k: v for k, v in (("n", args.n), ("max_iters", args.max_iters),
+                                 ("dt", args.dt)) if v is not None}
+    params = motion.default_params(**changes)
+    print(f"chompjax motion: {len(names)} joints {base} -> {tip}, {scene.num_primitives} "
+          f"primitives, {args.seeds} starts, n = {params.n}, dt = {params.dt} s", flush=True)
+    t0 = time.perf_counter()
+    plan = motion.plan_motion(robot, "arm", scene, qa, qb, params=params, seeds=args.seeds,
+                              key=jax.random.PRNGKey(args.seed))
+    wall = time.perf_counter() - t0
+    t = np.arange(len(plan.trajectory)) * plan.dt
+    os.makedirs(args.out, exist_ok=True)
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, t=t, q=plan.trajectory, dt=plan.dt, joint_names=np.array(names))
+    report.atomic_write(os.path.join(args.out, "trajectory.npz"), buf.getvalue())
+    rows = ["t," + ",".join(names)] + [
+        f"{ti:.6f}," + ",".join(f"{v:.9f}" for v in q) for ti, q in zip(t, plan.trajectory)]
+    report.atomic_write(os.path.join(args.out, "trajectory.csv"),
+                        ("\n".join(rows) + "\n").encode())
+    rep = motion_report(plan, args, wall, report.library_versions())
+    if args.verify:
+        from chompjax.motion_verify import mujoco_check
+
+        chk = mujoco_check(robot, "arm", scene, plan.trajectory, factor=10)
+        rep["mujoco_check"] = {k: (list(v) if isinstance(v, tuple) else v)
+                               for k, v in chk._asdict().items()}
+    report.atomic_write(os.path.join(args.out, "report.json"),
+                        (json.dumps(rep, indent=2) + "\n").encode())
+    if not args.no_html:
+        from chompjax.motion_viz import export_motion_html
+
+        export_motion_html(robot, "arm", scene, plan.trajectory, plan.dt,
+                           os.path.join(args.out, "playback.html"))
+    free = "collision-free" if plan.collision_free else "IN COLLISION"
+    print(f"{free}: min clearance {1e3 * plan.min_clearance:.1f} mm (10x: "
+          f"{1e3 * plan.fine_clearance:.1f} mm), {plan.iterations} iterations, start "
+          f"{plan.seed} of {plan.seeds_run} run, {wall:.2f} s; wrote {args.out}/")
+    for v in plan.velocity_violations:
+        print(f"  velocity limit: {v.joint} reaches {v.speed:.3f} > {v.limit:.3f} at segment "
+              f"{v.worst_segment} (from segment {v.first_segment}); the path within limits "
+              f"takes {plan.min_duration:.2f} s")
+    if "mujoco_check" in rep:
+        print(f"  MuJoCo (URDF geometry, 10x): "
+              f"{'free' if rep['mujoco_check']['collision_free'] else 'CONTACT'}")
+    return 0 if plan.collision_free else 1
+
+
+def motion_report(plan, args, wall: float, versions: dict) -> dict:
+    """report.json of ``chompjax motion``: inputs, the result and its checks."""
+    return {
+        "urdf": os.path.abspath(args.urdf), "arm": args.arm, "scene": args.scene,
+        "joint_names": list(plan.joint_names),
+        "q_start": plan.trajectory[0].tolist(), "q_goal": plan.trajectory[-1].tolist(),
+        "collision_free": plan.collision_free, "min_clearance_m": plan.min_clearance,
+        "fine_clearance_m": plan.fine_clearance, "iterations": plan.iterations,
+        "dt_s": plan.dt, "duration_s": plan.duration, "waypoints": len(plan.trajectory),
+        "seed_won": plan.seed, "seeds_run": plan.seeds_run,
+        "seeds_collision_free": plan.seeds_collision_free, "objective": plan.objective,
+        "velocity_ok": plan.velocity_ok, "min_duration_s": plan.min_duration,
+        "velocity_violations": [v._asdict() for v in plan.velocity_violations],
+        "planning_time_s": wall, "versions": versions,
+    }
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chompjax", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -207,6 +315,27 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--html", help="write a self-contained HTML page instead of serving")
     s.add_argument("--port", type=int, help="web port of the live viewer (127.0.0.1 only)")
     s.set_defaults(func=_cmd_view)
+    s = sub.add_parser("motion", help="plan a joint-goal motion of any URDF arm in a MoveIt "
+                       "scene")
+    s.add_argument("--urdf", required=True, help="the robot's URDF file")
+    s.add_argument("--arm", required=True, help="BASE_LINK:TIP_LINK of the moving arm")
+    s.add_argument("--scene", required=True, help="MoveIt PlanningScene YAML (collision "
+                   "objects: box, cylinder, sphere primitives)")
+    s.add_argument("--start", required=True, help="start joint values [rad]: comma-separated "
+                   "in joint order, or name=value pairs")
+    s.add_argument("--goal", required=True, help="goal joint values (as --start)")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--package-dir", action="append", help="folder holding the ROS packages "
+                   "of package:// mesh URIs (repeatable; also $ROS_PACKAGE_PATH)")
+    s.add_argument("--seeds", type=int, default=16, help="most CHOMP starts (default 16)")
+    s.add_argument("--seed", type=int, default=0, help="random seed of the perturbed starts")
+    s.add_argument("--n", type=int, help="interior waypoints")
+    s.add_argument("--dt", type=float, help="time step between waypoints [s]")
+    s.add_argument("--max-iters", type=int, help="CHOMP iterations per start")
+    s.add_argument("--verify", action="store_true",
+                   help="re-check the result in MuJoCo on the URDF geometry at 10x resolution")
+    s.add_argument("--no-html", action="store_true", help="do not write playback.html")
+    s.set_defaults(func=_cmd_motion)
     return p
 
 

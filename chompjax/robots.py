@@ -246,3 +246,20 @@ def dae_collision_meshes(urdf_text: str) -> dict:
                 (mesh.group(1), [float(v) for v in xyz.split()], [float(v) for v in rpy.split()])
             )
     return out
+
+
+def joint_velocity_limits(urdf_text: str) -> dict:
+    """joint name -> URDF velocity limit (``<limit velocity=...>``) [rad/s or m/s]; joints
+    without one (fixed, or no ``velocity`` attribute) are absent."""
+    out = {}
+    for m in re.finditer(r"<joint\b([^>]*)>(.*?)</joint>", urdf_text, flags=re.S):
+        name = re.search(r'name="([^"]+)"', m.group(1))
+        lim = re.search(r"<limit\b[^>]*\bvelocity=\"([^\"]+)\"", m.group(2))
+        if name and lim:
+            try:
+                v = float(lim.group(1))
+            except ValueError:
+                continue
+            if v > 0:
+                out[name.group(1)] = v
+    return out

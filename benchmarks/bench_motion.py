@@ -1,0 +1,297 @@
+"""Joint-goal motions of a 7-DOF arm (example-robot-data's panda) in randomized clutter.
+
+The benchmark makes its own problems: scenes of primitives drawn from four families
+(a shelf of four cubbies, a table with boxes on it, scattered boxes, cages of bars), each
+with a start and a goal configuration that MuJoCo finds collision-free on the URDF's
+collision meshes (scene and self contacts) and whose chompjax spheres clear the scene, and
+whose straight joint line collides (MuJoCo, 10x resolution). Every problem is solved by
+:func:`chompjax.plan_motion` with 1 start (plain CHOMP from the straight line) and with 16
+starts; success means MuJoCo finds no scene or self contact on the returned trajectory at
+10x its waypoint resolution (``chompjax.motion_verify.mujoco_check``, independent of the
+planner's spheres). Time per problem is the wall time of ``plan_motion`` once compiled
+(compilation is timed separately on the first problem).
+
+    python benchmarks/bench_motion.py [--problems 40] [--seed 0] [--n 40] [--max-iters 120]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+import chompjax  # noqa: E402,F401
+from _common import markdown_table, publish  # noqa: E402
+from chompjax import collision_sdf as sdf  # noqa: E402
+from chompjax import motion  # noqa: E402
+from chompjax.kinematics import load_robot, sphere_centres  # noqa: E402
+from chompjax.motion_verify import mujoco_check  # noqa: E402
+from chompjax.robots import robots_root  # noqa: E402
+
+ARM = "arm"
+PANDA_ARMS = {ARM: ("panda_link0", "panda_hand_tcp")}
+FLOOR_Z = -0.02  # [m] the robot stands on a 2 cm plate above the floor
+T = 0.02  # [m] panel thickness
+
+
+def panda():
+    return load_robot(os.path.join(robots_root(), "panda_description", "urdf", "panda.urdf"),
+                      arms=PANDA_ARMS)
+
+
+# --------------------------------------------------------------------------------------
+# Scene families: (boxes, cylinders, spheres, regions); a region is (centre, half size,
+# hand rotation or None) of a box of free space where the hand may start or end
+# --------------------------------------------------------------------------------------
+def _rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _box(c, h, yaw=0.0, frame=(np.eye(3), np.zeros(3))):
+    r, o = frame
+    return dict(centre=r @ np.asarray(c, float) + o, half_extents=np.asarray(h, float),
+                rotation=r @ _rot_z(yaw))
+
+
+def shelf(rng):
+    """A bookshelf of 2 x 2 cubbies facing the robot at a random azimuth."""
+    frame = (_rot_z(rng.uniform(-0.6, 0.6)), np.zeros(3))
+    x0, depth = rng.uniform(0.42, 0.55), 0.32
+    w = rng.uniform(0.36, 0.45)  # half width
+    zb, h = rng.uniform(0.05, 0.2), rng.uniform(0.28, 0.34)
+    xc = x0 + depth / 2
+    boxes = [_box([x0 + depth, 0, zb + h], [T / 2, w, h], frame=frame)]          # back
+    boxes += [_box([xc, s * w, zb + h], [depth / 2, T / 2, h], frame=frame) for s in (-1, 1)]
+    boxes += [_box([xc, 0, zb + k * h], [depth / 2, w, T / 2], frame=frame) for k in range(3)]
+    boxes += [_box([xc, 0, zb + h], [depth / 2, T / 2, h], frame=frame)]          # divider
+    regions = []
+    # the hand points into the cubby, its fingers side by side (hand y along the width)
+    fwd, side = frame[0][:, 0], frame[0][:, 1]
+    hand = np.stack([np.cross(side, fwd), side, fwd], axis=1)
+    for k in range(2):
+        for s in (-1, 1):
+            c = np.array([x0 + 0.1, s * w / 2, zb + k * h + h / 2])
+            regions.append((frame[0] @ c, np.array([0.04, w / 2 - 0.12, h / 2 - 0.1]), hand))
+    return boxes, [], [], regions
+
+
+def table(rng):
+    """A table with boxes on it, some tall: the hand moves over or around them, or from
+    under the table top to above it."""
+    xc, zt = rng.uniform(0.5, 0.6), rng.uniform(0.2, 0.32)
+    hx, hy = 0.22, 0.5
+    boxes = [_box([xc, 0, zt - T / 2], [hx, hy, T / 2])]
+    boxes += [_box([xc + sx * (hx - 0.03), sy * (hy - 0.03), (zt - T) / 2 + FLOOR_Z / 2],
+                   [0.02, 0.02, (zt - T - FLOOR_Z) / 2]) for sx in (-1, 1) for sy in (-1, 1)]
+    regions = []
+    ys = np.sort(rng.uniform(-0.35, 0.35, 3))
+    for y in ys:
+        hb = np.array([rng.uniform(0.04, 0.1), rng.uniform(0.03, 0.08), rng.uniform(0.1, 0.2)])
+        boxes.append(_box([xc + rng.uniform(-0.1, 0.1), y, zt + hb[2]], hb,
+                          yaw=rng.uniform(-0.5, 0.5)))
+    for a, b in zip(np.r_[-0.45, ys], np.r_[ys, 0.45]):
+        if b - a > 0.2:
+            regions.append((np.array([xc - 0.05, (a + b) / 2, zt + 0.15]),
+                            np.array([0.1, (b - a) / 2 - 0.09, 0.05]), None))
+    regions.append((np.array([xc - 0.05, 0.0, zt - 0.12]), np.array([0.06, 0.25, 0.02]), None))
+    return boxes, [], [], regions
+
+
+def scattered(rng):
+    """6 to 9 boxes and 1 to 3 balls at random in the arm's workspace."""
+    boxes, spheres = [], []
+    for _ in range(rng.integers(6, 10)):
+        r, a, z = rng.uniform(0.35, 0.75), rng.uniform(-1.6, 1.6), rng.uniform(0.0, 0.75)
+        boxes.append(_box([r * np.cos(a), r * np.sin(a), z], rng.uniform(0.03, 0.12, 3),
+                          yaw=rng.uniform(-np.pi, np.pi)))
+    for _ in range(rng.integers(1, 4)):
+        r, a, z = rng.uniform(0.35, 0.7), rng.uniform(-1.6, 1.6), rng.uniform(0.1, 0.7)
+        spheres.append(dict(centre=[r * np.cos(a), r * np.sin(a), z],
+                            radius=rng.uniform(0.04, 0.1)))
+    regions = [(np.array([0.55 * np.cos(a), 0.55 * np.sin(a), 0.4]),
+                np.array([0.15, 0.15, 0.3]), None) for a in np.linspace(-1.4, 1.4, 5)]
+    return boxes, [], spheres, regions
+
+
+def cages(rng):
+    """Two open-topped cages of vertical bars on plates; the hand starts in one, ends in
+    the other."""
+    boxes, cyls, regions = [], [], []
+    for a in (rng.uniform(-1.2, -0.4), rng.uniform(0.4, 1.2)):
+        r, z0 = rng.uniform(0.45, 0.6), rng.uniform(0.05, 0.3)
+        c = np.array([r * np.cos(a), r * np.sin(a), z0])
+        rc, hb, nb = rng.uniform(0.15, 0.18), rng.uniform(0.15, 0.25), rng.integers(5, 8)
+        boxes.append(_box(c - [0, 0, T / 2], [rc + 0.03, rc + 0.03, T / 2], yaw=a))
+        for k in range(nb):
+            phi = a + np.pi + 2 * np.pi * (k + 0.5) / nb
+            cyls.append(dict(centre=c + [rc * np.cos(phi), rc * np.sin(phi), hb / 2],
+                             axis=[0, 0, 1], radius=0.012, height=hb))
+        down = np.diag([1.0, -1.0, -1.0])  # the hand points down into the cage
+        regions.append((c + [0, 0, 0.1], np.array([0.04, 0.04, 0.03]), _rot_z(a) @ down))
+    return boxes, cyls, [], regions
+
+
+FAMILIES = {"shelf": shelf, "table": table, "boxes": scattered, "cages": cages}
+
+
+# --------------------------------------------------------------------------------------
+# Problems
+# --------------------------------------------------------------------------------------
+def _scene(boxes, cyls, spheres):
+    floor = dict(point=[0.0, 0.0, FLOOR_Z], normal=[0.0, 0.0, 1.0])
+    return sdf.make_scene(boxes=boxes, cylinders=cyls, spheres=spheres, halfspaces=[floor])
+
+
+def _free_configs(robot, scene, regions, rng, per_region=24, margin=0.01):
+    """Collision-free IK solutions (spheres clear by ``margin``, MuJoCo finds no contact)
+    for random hand positions in each region: a list of (region index, q)."""
+    chain = robot.chain(ARM)
+    lo, hi = robot.joint_limits(ARM)
+    out = []
+    for k, (c, h, rot) in enumerate(regions):
+        tp = c + rng.uniform(-1, 1, (per_region, 3)) * h
+        seeds = rng.uniform(lo, hi, (per_region, len(lo)))
+        sol = robot.ik(ARM, tp, rot, q_seed=seeds,
+                       key=jax.random.PRNGKey(int(rng.integers(1 << 30))))
+        q = np.asarray(sol.q)[np.asarray(sol.success)]
+        if not len(q):
+            continue
+        d = np.asarray(sdf.sphere_distance(scene, sphere_centres(chain, jnp.asarray(q)),
+                                           chain.sphere_radii)).min(-1)
+        for qq in q[d > margin]:
+            if mujoco_check(robot, ARM, scene, qq[None], factor=1).collision_free:
+                out.append((k, qq))
+    return out
+
+
+def make_problems(robot, count: int, seed: int = 0, n: int = 40):
+    """``count`` problems (family, scene, q_start, q_goal), families in turn."""
+    rng = np.random.default_rng(seed)
+    names = list(FAMILIES)
+    problems, tries = [], 0
+    while len(problems) < count:
+        tries += 1
+        if tries > 20 * count:
+            raise RuntimeError(f"made only {len(problems)} of {count} problems")
+        fam = names[len(problems) % len(names)]
+        boxes, cyls, spheres, regions = FAMILIES[fam](rng)
+        scene = _scene(boxes, cyls, spheres)
+        free = _free_configs(robot, scene, regions, rng)
+        # start: any free configuration; goal: the nearest free one (joint space) in
+        # another region, as IK seeded from the start would give
+        pairs = []
+        for a in rng.permutation(len(free)):
+            other = [b for b in range(len(free)) if free[b][0] != free[a][0]]
+            if other:
+                dist = [np.linalg.norm(free[b][1] - free[a][1]) for b in other]
+                pairs.append((a, other[int(np.argmin(dist))]))
+        for a, b in pairs[:30]:
+            qa, qb = free[a][1], free[b][1]
+            line = np.linspace(qa, qb, n + 2)
+            if not mujoco_check(robot, ARM, scene, line, factor=10,
+                                self_collision=False).collision_free:
+                problems.append((fam, scene, qa, qb))
+                break
+    return problems
+
+
+# --------------------------------------------------------------------------------------
+# Runs
+# --------------------------------------------------------------------------------------
+def run(robot, problems, seeds: int, params):
+    rows = []
+    for k, (fam, scene, qa, qb) in enumerate(problems):
+        t0 = time.perf_counter()
+        plan = motion.plan_motion(robot, ARM, scene, qa, qb, params=params, seeds=seeds,
+                                  key=jax.random.PRNGKey(k))
+        wall = time.perf_counter() - t0
+        chk = mujoco_check(robot, ARM, scene, plan.trajectory, factor=10)
+        rows.append(dict(family=fam, seeds=seeds, wall=wall, planner_free=plan.collision_free,
+                         mujoco_free=chk.collision_free, scene_bad=chk.scene_samples,
+                         self_bad=chk.self_samples, deepest=chk.deepest,
+                         iterations=plan.iterations, seed=plan.seed,
+                         velocity_ok=plan.velocity_ok))
+        print(f"  {k:3d} {fam:6s} seeds={seeds:2d} {wall:6.2f} s  planner "
+              f"{'free' if plan.collision_free else 'HIT '}  mujoco "
+              f"{'free' if chk.collision_free else 'HIT '} (scene {chk.scene_samples}, self "
+              f"{chk.self_samples}, deepest {1e3 * chk.deepest:.1f} mm) it={plan.iterations} "
+              f"won={plan.seed}", flush=True)
+    return rows
+
+
+def summary(rows) -> list:
+    ok = [r["mujoco_free"] for r in rows]
+    walls = [r["wall"] for r in rows]
+    return [rows[0]["seeds"], len(rows), f"{100 * np.mean(ok):.0f} %",
+            f"{100 * np.mean([r['planner_free'] for r in rows]):.0f} %",
+            f"{statistics.median(walls):.2f}", f"{np.percentile(walls, 90):.2f}",
+            f"{max(walls):.2f}", f"{np.mean([r['velocity_ok'] for r in rows]) * 100:.0f} %"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--problems", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n", type=int, default=None)
+    ap.add_argument("--max-iters", type=int, default=None)
+    ap.add_argument("--seeds", default="1,16")
+    ap.add_argument("--no-append", action="store_true")
+    args = ap.parse_args(argv)
+    load0 = "%.2f %.2f %.2f" % os.getloadavg()
+    t_all = time.perf_counter()
+    robot = panda()
+    changes = {k: v for k, v in (("n", args.n), ("max_iters", args.max_iters)) if v}
+    params = motion.default_params(**changes)
+    t0 = time.perf_counter()
+    problems = make_problems(robot, args.problems, args.seed, params.n)
+    t_gen = time.perf_counter() - t0
+    print(f"{len(problems)} problems in {t_gen:.1f} s; n = {params.n}, dt = {params.dt}, "
+          f"max_iters = {params.max_iters}, eta = {params.eta}", flush=True)
+    results, compile_s = {}, {}
+    for s in (int(v) for v in args.seeds.split(",")):
+        fam, scene, qa, qb = problems[0]
+        t0 = time.perf_counter()
+        motion.plan_motion(robot, ARM, scene, qa, qb, params=params, seeds=s)
+        compile_s[s] = time.perf_counter() - t0
+        results[s] = run(robot, problems, s, params)
+    head = ["starts", "problems", "success (MuJoCo, 10x)", "planner says free",
+            "median s / problem", "p90 s", "max s", "within velocity limits"]
+    table = markdown_table(head, [summary(r) for r in results.values()])
+    fams = []
+    for s, rows in results.items():
+        for fam in FAMILIES:
+            sel = [r for r in rows if r["family"] == fam]
+            if sel:
+                fams.append([s, fam, len(sel), f"{100 * np.mean([r['mujoco_free'] for r in sel]):.0f} %",
+                             f"{statistics.median([r['wall'] for r in sel]):.2f}"])
+    fam_table = markdown_table(["starts", "family", "problems", "success", "median s"], fams)
+    best = max(results)
+    succ = 100 * np.mean([r["mujoco_free"] for r in results[best]])
+    med = statistics.median([r["wall"] for r in results[best]])
+    targets = [[f"success, {best} starts", ">= 90 %", f"{succ:.0f} %", "yes" if succ >= 90 else "NO"],
+               [f"median time, {best} starts", "<= 1 s", f"{med:.2f} s", "yes" if med <= 1 else "NO"]]
+    notes = (f"Problems: {len(problems)} generated with seed {args.seed} in {t_gen:.0f} s "
+             f"(families in turn: {', '.join(FAMILIES)}). Planner: n = {params.n}, dt = "
+             f"{params.dt} s, max_iters = {params.max_iters}, eta = {params.eta}, w_s = "
+             f"{params.w_s}, eps = {params.eps} m, cost {params.cost_form}. Compile (first "
+             f"call): " + ", ".join(f"{s} starts {c:.1f} s" for s, c in compile_s.items())
+             + ". CPU shared with other agents' jobs (see the load averages).")
+    publish("Joint-goal motions in clutter (panda, bench_motion.py)",
+            [table, fam_table, notes], target_headers=["target", "goal", "measured", "met"],
+            targets=targets, total_s=time.perf_counter() - t_all, load_at_start=load0,
+            append=not args.no_append)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -28,9 +28,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+from _common import markdown_table, publish  # noqa: E402
 
 import chompjax  # noqa: E402,F401
-from _common import markdown_table, publish  # noqa: E402
 from chompjax import collision_sdf as sdf  # noqa: E402
 from chompjax import motion  # noqa: E402
 from chompjax.kinematics import load_robot, sphere_centres  # noqa: E402
@@ -108,13 +108,13 @@ def table(rng):
 
 
 def scattered(rng):
-    """6 to 9 boxes and 1 to 3 balls at random in the arm's workspace."""
+    """8 boxes and 2 balls at random in the arm's workspace."""
     boxes, spheres = [], []
-    for _ in range(rng.integers(6, 10)):
+    for _ in range(8):
         r, a, z = rng.uniform(0.35, 0.75), rng.uniform(-1.6, 1.6), rng.uniform(0.0, 0.75)
         boxes.append(_box([r * np.cos(a), r * np.sin(a), z], rng.uniform(0.03, 0.12, 3),
                           yaw=rng.uniform(-np.pi, np.pi)))
-    for _ in range(rng.integers(1, 4)):
+    for _ in range(2):
         r, a, z = rng.uniform(0.35, 0.7), rng.uniform(-1.6, 1.6), rng.uniform(0.1, 0.7)
         spheres.append(dict(centre=[r * np.cos(a), r * np.sin(a), z],
                             radius=rng.uniform(0.04, 0.1)))
@@ -124,13 +124,13 @@ def scattered(rng):
 
 
 def cages(rng):
-    """Two open-topped cages of vertical bars on plates; the hand starts in one, ends in
-    the other."""
+    """Two open-topped cages of 6 vertical bars on plates; the hand starts in one, ends
+    in the other."""
     boxes, cyls, regions = [], [], []
     for a in (rng.uniform(-1.2, -0.4), rng.uniform(0.4, 1.2)):
         r, z0 = rng.uniform(0.45, 0.6), rng.uniform(0.05, 0.3)
         c = np.array([r * np.cos(a), r * np.sin(a), z0])
-        rc, hb, nb = rng.uniform(0.15, 0.18), rng.uniform(0.15, 0.25), rng.integers(5, 8)
+        rc, hb, nb = rng.uniform(0.15, 0.18), rng.uniform(0.15, 0.25), 6
         boxes.append(_box(c - [0, 0, T / 2], [rc + 0.03, rc + 0.03, T / 2], yaw=a))
         for k in range(nb):
             phi = a + np.pi + 2 * np.pi * (k + 0.5) / nb
@@ -259,9 +259,11 @@ def main(argv=None) -> int:
           f"max_iters = {params.max_iters}, eta = {params.eta}", flush=True)
     results, compile_s = {}, {}
     for s in (int(v) for v in args.seeds.split(",")):
-        fam, scene, qa, qb = problems[0]
+        # compile once per family (each family has fixed primitive counts: one shape)
         t0 = time.perf_counter()
-        motion.plan_motion(robot, ARM, scene, qa, qb, params=params, seeds=s)
+        for fam in FAMILIES:
+            _, scene, qa, qb = next(p for p in problems if p[0] == fam)
+            motion.plan_motion(robot, ARM, scene, qa, qb, params=params, seeds=s)
         compile_s[s] = time.perf_counter() - t0
         results[s] = run(robot, problems, s, params)
     head = ["starts", "problems", "success (MuJoCo, 10x)", "planner says free",
@@ -272,19 +274,23 @@ def main(argv=None) -> int:
         for fam in FAMILIES:
             sel = [r for r in rows if r["family"] == fam]
             if sel:
-                fams.append([s, fam, len(sel), f"{100 * np.mean([r['mujoco_free'] for r in sel]):.0f} %",
+                ok = 100 * np.mean([r["mujoco_free"] for r in sel])
+                fams.append([s, fam, len(sel), f"{ok:.0f} %",
                              f"{statistics.median([r['wall'] for r in sel]):.2f}"])
     fam_table = markdown_table(["starts", "family", "problems", "success", "median s"], fams)
     best = max(results)
     succ = 100 * np.mean([r["mujoco_free"] for r in results[best]])
     med = statistics.median([r["wall"] for r in results[best]])
-    targets = [[f"success, {best} starts", ">= 90 %", f"{succ:.0f} %", "yes" if succ >= 90 else "NO"],
-               [f"median time, {best} starts", "<= 1 s", f"{med:.2f} s", "yes" if med <= 1 else "NO"]]
+    targets = [[f"success, {best} starts", ">= 90 %", f"{succ:.0f} %",
+                "yes" if succ >= 90 else "NO"],
+               [f"median time, {best} starts", "<= 1 s", f"{med:.2f} s",
+                "yes" if med <= 1 else "NO"]]
     notes = (f"Problems: {len(problems)} generated with seed {args.seed} in {t_gen:.0f} s "
              f"(families in turn: {', '.join(FAMILIES)}). Planner: n = {params.n}, dt = "
              f"{params.dt} s, max_iters = {params.max_iters}, eta = {params.eta}, w_s = "
-             f"{params.w_s}, eps = {params.eps} m, cost {params.cost_form}. Compile (first "
-             f"call): " + ", ".join(f"{s} starts {c:.1f} s" for s, c in compile_s.items())
+             f"{params.w_s}, eps = {params.eps} m, cost {params.cost_form}. Warm-up (one "
+             f"call per family, compiling unless JAX's persistent cache has it): "
+             + ", ".join(f"{s} starts {c:.1f} s" for s, c in compile_s.items())
              + ". CPU shared with other agents' jobs (see the load averages).")
     publish("Joint-goal motions in clutter (panda, bench_motion.py)",
             [table, fam_table, notes], target_headers=["target", "goal", "measured", "met"],

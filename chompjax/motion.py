@@ -37,10 +37,11 @@ __all__ = ["MotionPlan", "VelocityViolation", "default_params", "initial_traject
 
 
 def default_params(**changes) -> Any:
-    """ChompParams for joint-goal motions (a 7-DOF arm in clutter on a 2-core CPU): 40
-    interior waypoints at dt = 0.05 s (a 2.05 s motion), the original CHOMP cost (eq. 16,
-    linear inside obstacles) with a 5 cm margin; ``changes`` override fields."""
-    base = dict(n=40, dt=0.05, max_iters=120, min_iters=5, eta=1.0, w_c=1.0, w_s=1e-3,
+    """ChompParams for joint-goal motions (a 7-DOF arm in clutter on a 2-core CPU): 24
+    interior waypoints at dt = 0.1 s (a 2.5 s motion), the original CHOMP cost (eq. 16,
+    linear inside obstacles) with a 5 cm margin, at most 80 iterations per start;
+    ``changes`` override fields."""
+    base = dict(n=24, dt=0.1, max_iters=80, min_iters=5, eta=1.0, w_c=1.0, w_s=1e-3,
                 eps=0.05, d_clear=0.05, cost_form="original", max_step=0.15, rel_tol=1e-3)
     fields = {f.name for f in dataclasses.fields(_functional.ChompParams)}
     base.update(changes)
@@ -287,10 +288,30 @@ def _fixed_spheres(robot, chain: ArmChain, qs) -> tuple[np.ndarray, np.ndarray]:
     return fc[keep], fr[keep]
 
 
-def _self_pairs(robot, arm: str) -> np.ndarray:
+def default_self_pairs(chain: ArmChain, qs, min_joints: int = 2) -> np.ndarray:
+    """Self-collision sphere pairs (P, 2) of an arm when the robot defines none: spheres on
+    links with at least ``min_joints`` movable joints between them, except pairs that
+    already touch at any configuration of ``qs`` (the start and goal: such links are
+    close by design, like MoveIt's "Default" allowed collisions)."""
+    link = np.asarray(chain.sphere_link, dtype=int)
+    moving = np.cumsum([t != 2 for t in chain.jtype])              # joints up to element e
+    i, j = np.triu_indices(len(link), 1)
+    sep = np.abs(moving[link[i]] - moving[link[j]])
+    i, j = i[sep >= min_joints], j[sep >= min_joints]
+    r = np.asarray(chain.sphere_radii)
+    keep = np.ones(len(i), bool)
+    for q in qs:
+        c = np.asarray(sphere_centres(chain, jnp.asarray(q)))
+        keep &= np.linalg.norm(c[i] - c[j], axis=1) - r[i] - r[j] > 0.0
+    return np.stack([i[keep], j[keep]], axis=1).astype(np.int32)
+
+
+def _self_pairs(robot, arm: str, chain: ArmChain, qs) -> np.ndarray:
+    """The robot's own self-collision pairs (``robot.self_pairs(arm)``, where the robot
+    provides them), else :func:`default_self_pairs`."""
     fn = getattr(robot, "self_pairs", None)
     if fn is None:
-        return np.zeros((0, 2), dtype=np.int32)
+        return default_self_pairs(chain, qs)
     return np.asarray(fn(arm), dtype=np.int32).reshape(-1, 2)
 
 
@@ -401,7 +422,7 @@ def plan_motion(robot, arm: str, scene: sdf.Scene, q_start, q_goal, *, params=No
     problem = _cast(_functional.MotionProblem(
         chain, padded, jnp.asarray(qa), jnp.asarray(qb),
         fixed_centres=jnp.asarray(fc), fixed_radii=jnp.asarray(fr),
-        self_pairs=jnp.asarray(_self_pairs(robot, arm))), dtype)
+        self_pairs=jnp.asarray(_self_pairs(robot, arm, chain, (qa, qb)))), dtype)
     xi0 = initial_trajectories(chain, padded, qa, qb, params.n, int(seeds), key, sigma=sigma,
                                margin=float(np.max(params.eps)))
     res, fine, _ = _solve_rounds(problem, params, tuple(terms), xi0.astype(dtype), chain,

@@ -213,3 +213,43 @@ def test_scene_from_moveit_bad_files(tmp_path):
         scene_from_moveit({"world": {}})
     with pytest.raises(ValueError, match="YAML file path or a dict"):
         scene_from_moveit(3)
+
+
+# --------------------------------------------------------------------------------------
+# Package exports and the README example
+# --------------------------------------------------------------------------------------
+def test_public_api_exports():
+    import subprocess
+    import sys
+
+    names = ["load_robot", "make_scene", "Box", "Cylinder", "Sphere", "HalfSpace", "Scene",
+             "plan_motion", "scene_from_moveit", "ChompParams", "Ring", "load_scenario",
+             "Planner"]
+    for name in names:
+        assert name in chompjax.__all__ and callable(getattr(chompjax, name)), name
+    assert chompjax.make_scene is __import__("chompjax.collision_sdf").collision_sdf.make_scene
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        chompjax.nope  # noqa: B018
+    # `import chompjax` loads none of the planner modules (lazy re-exports)
+    code = ("import sys, chompjax; print(sorted(m for m in sys.modules if m.startswith("
+            "'chompjax.')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONPATH": os.path.dirname(
+                             os.path.dirname(os.path.abspath(chompjax.__file__)))})
+    assert out.stdout.strip() == "[]"
+
+
+def test_readme_library_example_runs(capsys):
+    import re
+
+    readme = os.path.join(os.path.dirname(__file__), "..", "README.md")
+    with open(readme, encoding="utf-8") as f:
+        text = f.read()
+    section = text[text.index("## Library use"):]
+    section = section[: section.index("\n## ", 5)]
+    code = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
+    scope: dict = {}
+    exec(compile(code, "README.md (Library use)", "exec"), scope)
+    plan = scope["plan"]
+    assert plan.collision_free and plan.trajectory.shape == (14, 7)
+    assert str(plan.collision_free) in capsys.readouterr().out

@@ -1,0 +1,186 @@
+"""plan_motion: joint-goal motions of a third-party 7-DOF arm (example-robot-data's panda),
+checked by MuJoCo on the URDF's collision meshes; its starts, velocity check, padding and
+the ``chompjax motion`` command."""
+
+import json
+import os
+
+import jax
+import numpy as np
+import pytest
+
+import chompjax
+from chompjax import collision_sdf as sdf
+from chompjax import motion
+from chompjax.motion_verify import mujoco_check
+from chompjax.robots import robots_root
+
+ARMS = {"arm": ("panda_link0", "panda_hand_tcp")}
+URDF = os.path.join(robots_root(), "panda_description", "urdf", "panda.urdf")
+# the hand swings from one side of a 40 cm high box wall to the other (joint 1)
+Q_A = np.array([-0.8, 0.4, 0.0, -1.9, 0.0, 2.3, 0.8])
+Q_B = np.array([0.8, 0.4, 0.0, -1.9, 0.0, 2.3, 0.8])
+WALL = dict(centre=[0.5, 0.0, 0.2], half_extents=[0.1, 0.04, 0.2])
+# CI-sized planner (shared by the tests, the CLI test and the README example: one compile)
+SMALL = dict(n=12, max_iters=40)
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return chompjax.load_robot(URDF, arms=ARMS)
+
+
+@pytest.fixture(scope="module")
+def wall_plan(panda):
+    scene = chompjax.make_scene(boxes=[WALL])
+    plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B,
+                                params=motion.default_params(**SMALL), seeds=4)
+    return scene, plan
+
+
+def test_plan_motion_clears_a_wall_in_mujoco(panda, wall_plan):
+    scene, plan = wall_plan
+    # the straight line hits the wall on the real geometry ...
+    line = np.linspace(Q_A, Q_B, SMALL["n"] + 2)
+    assert not mujoco_check(panda, "arm", scene, line).collision_free
+    # ... the plan does not, at 10x its resolution (scene and self contacts)
+    chk = mujoco_check(panda, "arm", scene, plan.trajectory, factor=10)
+    assert plan.collision_free and chk.collision_free, (plan, chk)
+    assert plan.trajectory.shape == (SMALL["n"] + 2, 7)
+    np.testing.assert_array_equal(plan.trajectory[0], Q_A)
+    np.testing.assert_array_equal(plan.trajectory[-1], Q_B)
+    lo, hi = panda.joint_limits("arm")
+    assert np.all(plan.trajectory >= lo - 1e-6) and np.all(plan.trajectory <= hi + 1e-6)
+    assert plan.min_clearance > 0 and plan.fine_clearance > 0
+    assert 1 <= plan.iterations <= SMALL["max_iters"]
+    assert plan.joint_names == panda.joint_names("arm")
+    assert 1 <= plan.seeds_run <= 4 and 0 <= plan.seed < plan.seeds_run
+    assert np.all(np.isfinite(plan.trajectory))
+
+
+def test_correlated_noise_has_covariance_a_inverse():
+    n, count = 10, 20000
+    z = np.asarray(motion.correlated_noise(jax.random.PRNGKey(1), n, 1, np.ones(count), count))
+    a = 2 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1)   # tridiag(-1, 2, -1), written here
+    ref = np.linalg.inv(a)
+    ref /= ref.diagonal().max()                             # largest std = sigma = 1
+    cov = np.cov(z[:, :, 0].T)
+    np.testing.assert_allclose(cov, ref, atol=0.04)
+    # vanishing at the fixed ends, largest mid-path
+    assert cov[0, 0] < 0.4 * cov[n // 2, n // 2]
+
+
+def test_initial_trajectories(panda):
+    chain = panda.chain("arm")
+    scene = chompjax.make_scene(boxes=[WALL])
+    xi = np.asarray(motion.initial_trajectories(chain, scene, Q_A, Q_B, 12, 5,
+                                                jax.random.PRNGKey(0)))
+    assert xi.shape == (5, 12, 7)
+    np.testing.assert_allclose(xi[0], np.linspace(Q_A, Q_B, 14)[1:-1], atol=1e-12)
+    assert np.all(np.ptp(xi, axis=0) > 0)  # the starts differ
+    lo, hi = panda.joint_limits("arm")
+    assert np.all(xi >= lo) and np.all(xi <= hi)
+
+
+def test_velocity_violations_name_joint_and_segment():
+    traj = np.zeros((5, 2))
+    traj[:, 1] = [0.0, 0.1, 0.5, 0.6, 0.7]        # 4 rad/s from waypoint 1 to 2 at dt 0.1
+    viol, dur = motion.velocity_violations(traj, 0.1, np.array([1.0, 2.0]), ("a", "b"))
+    assert len(viol) == 1 and viol[0].joint == "b"
+    assert viol[0].first_segment == 1 and viol[0].worst_segment == 1
+    assert viol[0].speed == pytest.approx(4.0) and viol[0].limit == 2.0
+    assert dur == pytest.approx(0.4 * 2.0)
+    none, dur = motion.velocity_violations(traj, 1.0, np.array([1.0, 2.0]), ("a", "b"))
+    assert none == () and dur == pytest.approx(4.0)
+
+
+def test_plan_reports_velocity_limits(panda, wall_plan):
+    _, plan = wall_plan
+    lim = motion.velocity_limits(panda, "arm")
+    np.testing.assert_allclose(lim, [2.175] * 4 + [2.61] * 3)   # panda.urdf <limit velocity>
+    speed = np.abs(np.diff(plan.trajectory, axis=0)).max(0) / plan.dt
+    assert plan.velocity_ok == bool(np.all(speed <= lim))
+    assert plan.min_duration >= plan.duration - 1e-12
+    assert plan.min_duration == pytest.approx(plan.duration * max(1.0, np.max(speed / lim)))
+
+
+def test_pad_scene_changes_no_distance():
+    scene = chompjax.make_scene(boxes=[WALL], cylinders=[dict(
+        centre=[0.3, 0.2, 0.3], axis=[0, 1, 1], radius=0.05, height=0.3)],
+        spheres=[dict(centre=[0.1, 0.4, 0.5], radius=0.1)])
+    padded = motion.pad_scene(scene, counts=(8, 4, 4))
+    assert (padded.box_centres.shape[0], padded.cylinder_radii.shape[0],
+            padded.sphere_radii.shape[0]) == (8, 4, 4)
+    x = np.random.default_rng(0).uniform(-1, 1, (500, 3))
+    np.testing.assert_allclose(np.asarray(sdf.scene_sdf(padded, x)),
+                               np.asarray(sdf.scene_sdf(scene, x)), atol=1e-12)
+
+
+def test_default_self_pairs(panda):
+    chain = panda.chain("arm")
+    pairs = motion.default_self_pairs(chain, (Q_A,))
+    link = np.asarray(chain.sphere_link)
+    joints = np.cumsum([t != 2 for t in chain.jtype])
+    assert len(pairs) > 0
+    assert np.all(np.abs(joints[link[pairs[:, 0]]] - joints[link[pairs[:, 1]]]) >= 2)
+    # the hand can reach the upper arm (link 5 / element 4): such pairs are checked
+    assert np.any((link[pairs[:, 1]] == max(link)) & (link[pairs[:, 0]] <= 4))
+    c = np.asarray(panda.spheres("arm", Q_A)[0])
+    r = np.asarray(chain.sphere_radii)
+    gap = np.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=1) - r[pairs[:, 0]] - r[pairs[:, 1]]
+    assert np.all(gap > 0)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(q_start=Q_A[:6]), r"q_start must have shape \(7,\)"),
+    (dict(q_goal=np.r_[Q_B[:3], -0.01, Q_B[4:]]), r"q_goal\[3\] \(panda_joint4\) = -0.01 "
+                                                  r"is outside its limits"),
+    (dict(q_start=np.r_[np.nan, Q_A[1:]]), r"q_start must be finite"),
+    (dict(seeds=0), r"seeds must be an integer >= 1"),
+    (dict(batch=0), r"batch must be None or an integer >= 1"),
+    (dict(scene={"boxes": []}), r"scene must be a chompjax Scene"),
+    (dict(arm="left"), r"unknown arm 'left'"),
+])
+def test_plan_motion_bad_input(panda, kw, match):
+    args = dict(arm="arm", scene=chompjax.make_scene(boxes=[WALL]), q_start=Q_A, q_goal=Q_B)
+    args.update(kw)
+    with pytest.raises(ValueError, match=match):
+        chompjax.plan_motion(panda, args.pop("arm"), args.pop("scene"), args.pop("q_start"),
+                             args.pop("q_goal"), **args)
+
+
+def test_cli_motion_writes_outputs(tmp_path, panda, wall_plan):
+    from chompjax.cli import main
+
+    scene_yaml = tmp_path / "wall.yaml"
+    scene_yaml.write_text(
+        "world:\n  collision_objects:\n    - id: wall\n      primitives:\n"
+        "        - {type: 1, dimensions: [0.2, 0.08, 0.4]}\n"
+        "      primitive_poses:\n        - position: {x: 0.5, y: 0.0, z: 0.2}\n")
+    out = tmp_path / "out"
+    rc = main(["motion", "--urdf", URDF, "--arm", "panda_link0:panda_hand_tcp",
+               "--scene", str(scene_yaml), "--start", ",".join(map(str, Q_A)),
+               "--goal", ",".join(f"panda_joint{j + 1}={v}" for j, v in enumerate(Q_B)),
+               "--out", str(out), "--seeds", "4", "--n", str(SMALL["n"]),
+               "--max-iters", str(SMALL["max_iters"]), "--verify"])
+    assert rc == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["collision_free"] and rep["mujoco_check"]["collision_free"]
+    arr = np.load(out / "trajectory.npz")
+    # the same problem as the wall_plan fixture (same starts and key): the same plan
+    np.testing.assert_allclose(arr["q"], wall_plan[1].trajectory, atol=1e-9)
+    csv = (out / "trajectory.csv").read_text().splitlines()
+    assert csv[0] == "t," + ",".join(panda.joint_names("arm")) and len(csv) == SMALL["n"] + 3
+    html = (out / "playback.html").read_text()
+    assert "<title>chompjax motion</title>" in html and len(html) > 10000
+
+
+def test_cli_motion_bad_arguments(tmp_path, capsys):
+    from chompjax.cli import main
+
+    rc = main(["motion", "--urdf", URDF, "--arm", "panda_link0", "--scene", "x.yaml",
+               "--start", "0", "--goal", "0", "--out", str(tmp_path)])
+    assert rc == 2 and "--arm must be BASE_LINK:TIP_LINK" in capsys.readouterr().err
+    rc = main(["motion", "--urdf", URDF, "--arm", "panda_link0:panda_hand_tcp",
+               "--scene", "x.yaml", "--start", "0,1", "--goal", "0", "--out", str(tmp_path)])
+    assert rc == 2 and "--start has 2 values; the arm has 7 joints" in capsys.readouterr().err

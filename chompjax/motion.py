@@ -292,7 +292,8 @@ def default_self_pairs(chain: ArmChain, qs, min_joints: int = 2) -> np.ndarray:
     """Self-collision sphere pairs (P, 2) of an arm when the robot defines none: spheres on
     links with at least ``min_joints`` movable joints between them, except pairs that
     already touch at any configuration of ``qs`` (the start and goal: such links are
-    close by design, like MoveIt's "Default" allowed collisions)."""
+    close by design, like MoveIt's "Default" allowed collisions). Those are replaced by
+    repeats of a kept pair, so P depends only on the chain (one compiled solver)."""
     link = np.asarray(chain.sphere_link, dtype=int)
     moving = np.cumsum([t != 2 for t in chain.jtype])              # joints up to element e
     i, j = np.triu_indices(len(link), 1)
@@ -303,7 +304,13 @@ def default_self_pairs(chain: ArmChain, qs, min_joints: int = 2) -> np.ndarray:
     for q in qs:
         c = np.asarray(sphere_centres(chain, jnp.asarray(q)))
         keep &= np.linalg.norm(c[i] - c[j], axis=1) - r[i] - r[j] > 0.0
-    return np.stack([i[keep], j[keep]], axis=1).astype(np.int32)
+    if not keep.any():
+        return np.zeros((0, 2), dtype=np.int32)
+    # dropped pairs repeat a kept one (the minimum is unchanged): the count, and so the
+    # compiled solver, is the same for every start and goal of the arm
+    first = np.flatnonzero(keep)[0]
+    i, j = np.where(keep, i, i[first]), np.where(keep, j, j[first])
+    return np.stack([i, j], axis=1).astype(np.int32)
 
 
 def _self_pairs(robot, arm: str, chain: ArmChain, qs) -> np.ndarray:

@@ -119,6 +119,7 @@ def test_pad_scene_changes_no_distance():
 def test_default_self_pairs(panda):
     chain = panda.chain("arm")
     pairs = motion.default_self_pairs(chain, (Q_A,))
+    assert len(pairs) == len(motion.default_self_pairs(chain, (Q_B, Q_A)))  # a fixed count
     link = np.asarray(chain.sphere_link)
     joints = np.cumsum([t != 2 for t in chain.jtype])
     assert len(pairs) > 0

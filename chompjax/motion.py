@@ -274,7 +274,8 @@ def _check_q(robot, arm: str, q, name: str) -> np.ndarray:
 
 def _fixed_spheres(robot, chain: ArmChain, qs) -> tuple[np.ndarray, np.ndarray]:
     """The robot's fixed-body spheres that clear the arm's spheres at the start and goal
-    (those touching there are the bodies the arm is mounted on, not obstacles)."""
+    (those touching there are the bodies the arm is mounted on, not obstacles; they are
+    moved FAR away rather than removed, so the count stays the same)."""
     fc = np.asarray(robot.fixed_sphere_centres, dtype=np.float64).reshape(-1, 3)
     fr = np.asarray(robot.fixed_sphere_radii, dtype=np.float64).reshape(-1)
     if len(fr) == 0:
@@ -285,7 +286,8 @@ def _fixed_spheres(robot, chain: ArmChain, qs) -> tuple[np.ndarray, np.ndarray]:
         r = np.asarray(chain.sphere_radii)
         gap = np.linalg.norm(c[:, None] - fc[None], axis=-1) - r[:, None] - fr[None]
         keep &= gap.min(axis=0) > 0.0
-    return fc[keep], fr[keep]
+    # dropped spheres move FAR away (a fixed count: one compiled solver per robot)
+    return np.where(keep[:, None], fc, FAR), np.where(keep, fr, 1e-3)
 
 
 def default_self_pairs(chain: ArmChain, qs, min_joints: int = 2) -> np.ndarray:

@@ -160,8 +160,8 @@ def test_cli_motion_writes_outputs(tmp_path, panda, wall_plan):
         "      primitive_poses:\n        - position: {x: 0.5, y: 0.0, z: 0.2}\n")
     out = tmp_path / "out"
     rc = main(["motion", "--urdf", URDF, "--arm", "panda_link0:panda_hand_tcp",
-               "--scene", str(scene_yaml), "--start", ",".join(map(str, Q_A)),
-               "--goal", ",".join(f"panda_joint{j + 1}={v}" for j, v in enumerate(Q_B)),
+               "--scene", str(scene_yaml), "--start=" + ",".join(map(str, Q_A)),
+               "--goal=" + ",".join(f"panda_joint{j + 1}={v}" for j, v in enumerate(Q_B)),
                "--out", str(out), "--seeds", "4", "--n", str(SMALL["n"]),
                "--max-iters", str(SMALL["max_iters"]), "--verify"])
     assert rc == 0

@@ -100,7 +100,8 @@ def _stack(trees: list):
 #: arm chain, scene, ring and cylinder are the same for every member and stay unbatched,
 #: so the vmapped solve keeps them as shared constants (one GEMM per link for the whole
 #: batch instead of a batched matmul of B copies)
-MEMBER_FIELDS = ("q_start", "q_goal", "other_in", "other_out", "other_centres", "ring_state")
+MEMBER_FIELDS = ("q_start", "q_goal", "other_in", "other_out", "other_centres", "other_radii",
+                 "ring_state")
 _DATA_FIELDS = tuple(f.name for f in dataclasses.fields(StepProblem) if f.name != "moving_is_left")
 
 

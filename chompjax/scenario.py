@@ -72,6 +72,10 @@ class TaskParams:
       max_steps: the assembly gives up after this many steps.
       arm_arm: the other arm's collision spheres are obstacles of each step (the arm-arm
         term: sphere-sphere distance in eq. 15 with the cost of eq. 16 / 17).
+      grasp_tilt_deg: the held gripper orientation: approach axis down the cylinder axis,
+        tilted about the held strand (the cylinder frame's x) by this angle towards the
+        other gripper, the two grippers mirror-symmetric [deg] (0: pointing down, 90:
+        reaching in horizontally from the sides; not in the paper, issue 11).
     """
 
     dX: float = 0.02
@@ -89,6 +93,7 @@ class TaskParams:
     catch_depth: float = 0.01
     max_steps: int = 12
     arm_arm: bool = False
+    grasp_tilt_deg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -246,6 +251,13 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
                     raise ValueError(f"scenario field task.arm_arm must be true or false, "
                                      f"got {task_tbl[f.name]!r}")
                 task_kw[f.name] = task_tbl[f.name]
+            elif f.name == "grasp_tilt_deg":
+                v = _num(task_tbl, f.name, "task")
+                if not -90.0 <= v <= 90.0:
+                    raise ValueError(f"scenario field task.grasp_tilt_deg must lie in [-90, 90] "
+                                     f"degrees (0: grippers pointing down the cylinder axis, "
+                                     f"90: reaching in from the sides), got {v!r}")
+                task_kw[f.name] = float(v)
             else:
                 task_kw[f.name] = _num(task_tbl, f.name, "task",
                                        positive=f.name not in ("z_min", "guard_height",

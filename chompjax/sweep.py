@@ -197,7 +197,7 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
         # seeded from the unperturbed start, so every run starts in the same IK branch
         q0, ok0 = planner.solve_ik(arm, np.asarray(p0), planner.robot.home(arm))
         sol = planner.robot.ik(arm, planner.cyl.to_world(np.asarray(p0) + offs),
-                               planner.rot_world, q_seed=q0[0], n_seeds=32, iters=200)
+                               planner.rot_world[arm], q_seed=q0[0], n_seeds=32, iters=200)
         qs, ok = np.asarray(sol.q), np.asarray(sol.success)
         if not (ok0.all() and ok.all()):
             bad = [member_key(m) for m, o in zip(members_p, ok) if not o]

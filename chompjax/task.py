@@ -48,6 +48,10 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
 * Obstacle for planning: the cylinder extended above its top face by
   ``task.guard_height``, so no gripper passes over the top (that would lift the ring
   off the cylinder); the re-checks of each step use the real cylinder.
+* The held orientation (not in the paper, issue 11): the strand along +x, the approach
+  axis down the cylinder axis tilted about the strand by ``task.grasp_tilt_deg`` towards
+  the other gripper, the two grippers mirror images in the x-z plane
+  (:func:`grasp_rotation_cyl`); tilted grippers let the grasp points come closer together.
 * Each gripper keeps to its own side (left y > 0, right y < 0): a candidate across
   is treated as a collision.
 * A step whose CHOMP trajectory is in collision is discarded and the next feasible
@@ -77,15 +81,23 @@ MAX_RETRIES = 3
 # --------------------------------------------------------------------------------------
 # Geometry in the cylinder frame
 # --------------------------------------------------------------------------------------
-def grasp_rotation_cyl(robot: Robot) -> np.ndarray:
-    """Held gripper orientation in the cylinder frame: approach axis along -z (pointing
-    down the cylinder axis), the held strand along +x (the assembly direction)."""
+def grasp_rotation_cyl(robot: Robot, arm: str = "left", tilt: float = 0.0) -> np.ndarray:
+    """Held gripper orientation of ``arm`` in the cylinder frame (a rotation, tool to
+    cylinder frame): the held strand along +x (the assembly direction) and the approach
+    axis pointing down the cylinder axis (-z), tilted about the strand (x) by ``tilt``
+    [rad] towards the other gripper (not in the paper; issue 11): the left gripper's
+    approach is (0, -sin tilt, -cos tilt), the right one's its mirror image in the x-z
+    plane (0, +sin tilt, -cos tilt); tilt pi/2 reaches in horizontally from the sides."""
+    if arm not in ARMS:
+        raise ValueError(f"arm must be one of {ARMS}, got {arm!r}")
     a = np.asarray(robot.approach_axis, float)
     s = np.asarray(robot.strand_axis, float)
-    c = np.cross(a, s)
-    tool = np.column_stack([a, s, c])              # tool-frame vectors
-    cyl = np.column_stack([[0, 0, -1.0], [1.0, 0, 0], np.cross([0, 0, -1.0], [1.0, 0, 0])])
-    return cyl @ tool.T                            # R such that R a = -z, R s = +x
+    tool = np.column_stack([a, s, np.cross(a, s)])           # tool-frame vectors
+    sgn = -1.0 if arm == "left" else 1.0
+    a_cyl = np.array([0.0, sgn * np.sin(tilt), -np.cos(tilt)])
+    s_cyl = np.array([1.0, 0.0, 0.0])
+    cyl = np.column_stack([a_cyl, s_cyl, np.cross(a_cyl, s_cyl)])
+    return cyl @ tool.T                            # R such that R a = a_cyl, R s = +x
 
 
 def segment_hits_cylinder(a, b, radius: float, height: float, samples: int = 200) -> bool:
@@ -244,7 +256,10 @@ class Planner:
         cyl = sc.cylinder
         self.cyl = cyl
         self.cyl_rot = cyl.frame()
-        self.rot_world = self.cyl_rot @ grasp_rotation_cyl(self.robot)
+        # the held orientation of each gripper (world frame), tilted by task.grasp_tilt_deg
+        tilt = np.radians(sc.task.grasp_tilt_deg)
+        self.rot_world = {arm: self.cyl_rot @ grasp_rotation_cyl(self.robot, arm, tilt)
+                          for arm in ARMS}
         # the real cylinder (for the re-checks) and the planning obstacle: the cylinder
         # extended above its top by task.guard_height, so the grippers go round the
         # sides and never over the top (which would lift the ring off)
@@ -254,7 +269,8 @@ class Planner:
             cyl.centre + 0.5 * g * self.cyl_rot[:, 2], cyl.axis, cyl.radius, cyl.height + g)
         self.ring = sc.ring
         self.d_ring = float(sc.ring.d_ring)
-        self.strand_world = self.rot_world @ self.robot.strand_axis
+        # the held strand's direction (world), the same for both grippers (+x of the cylinder)
+        self.strand_world = self.rot_world["left"] @ self.robot.strand_axis
         self._check_inputs()
 
     # -- checks ------------------------------------------------------------------------
@@ -313,7 +329,8 @@ class Planner:
 
     def solve_ik(self, arm: str, p_cyl, seed, local: bool = False
                  ) -> tuple[np.ndarray, np.ndarray]:
-        """IK of the held orientation at grasp points ``p_cyl`` (K, 3), cylinder frame.
+        """IK of the held orientation (``rot_world[arm]``) at grasp points ``p_cyl`` (K, 3),
+        cylinder frame.
 
         ``local``: first iterate from ``seed`` alone (the arm's current branch), and take
         the multi-start solution only where that fails; continuous joints are unwrapped to
@@ -321,11 +338,11 @@ class Planner:
         forearm turned by up to 2 pi) makes the straight joint-space initial trajectory of
         CHOMP swing the gripper far over the cylinder, lifting the ring off it."""
         p_world = self.cyl.to_world(np.atleast_2d(p_cyl))
-        sol = self.robot.ik(arm, p_world, self.rot_world, q_seed=seed, n_seeds=8)
+        sol = self.robot.ik(arm, p_world, self.rot_world[arm], q_seed=seed, n_seeds=8)
         q, ok = np.array(sol.q), np.array(sol.success)
         if not local:
             return q, ok
-        sol1 = self.robot.ik(arm, p_world, self.rot_world, q_seed=seed, n_seeds=1)
+        sol1 = self.robot.ik(arm, p_world, self.rot_world[arm], q_seed=seed, n_seeds=1)
         q1, ok1 = np.asarray(sol1.q), np.asarray(sol1.success)
         q[ok1] = q1[ok1]
         ok |= ok1
@@ -342,7 +359,8 @@ class Planner:
             if not ok[0]:
                 raise ValueError(
                     f"start.{arm} = {list(p)} (cylinder frame) is out of reach of the "
-                    f"{arm} arm with the gripper pointing down the cylinder axis: the "
+                    f"{arm} arm with the gripper pointing down the cylinder axis tilted by "
+                    f"{self.sc.task.grasp_tilt_deg} deg (task.grasp_tilt_deg): the "
                     f"cylinder at {list(self.cyl.top_centre)} may be out of reach")
             if self.arm_clearance(arm, qa[0]) < 0:
                 raise ValueError(f"start.{arm} = {list(p)} puts the {arm} arm in collision "

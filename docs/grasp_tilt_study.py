@@ -14,21 +14,17 @@ import sys
 import numpy as np
 
 from chompjax.scenario import load_scenario
-from chompjax.task import Planner
+from chompjax.task import Planner, grasp_rotation_cyl
 
 TILTS_DEG = (0, 15, 30, 45, 60, 75, 90)
-
-
-def _rx(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def smallest_D(pl: Planner, x: float, z: float, tilt: float, ys: np.ndarray):
     """Smallest feasible D [m] on the grid ``2 ys`` (None if none)."""
     q, ok = {}, {}
     for arm, sgn in (("left", 1.0), ("right", -1.0)):
-        rot = pl.cyl_rot @ _rx(-sgn * tilt) @ pl.cyl_rot.T @ pl.rot_world
+        # the planner's held orientation at this tilt (task.grasp_tilt_deg)
+        rot = pl.cyl_rot @ grasp_rotation_cyl(pl.robot, arm, tilt)
         p = pl.cyl.to_world(np.column_stack([np.full_like(ys, x), sgn * ys,
                                              np.full_like(ys, z)]))
         sol = pl.robot.ik(arm, p, rot, q_seed=pl.robot.home(arm), n_seeds=16)

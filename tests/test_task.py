@@ -165,6 +165,49 @@ def test_grasp_orientation_points_down_the_axis(pr2):
     assert np.linalg.det(r) == pytest.approx(1.0)
 
 
+@pytest.mark.parametrize("deg", [0.0, 30.0, 90.0])
+def test_tilted_grasp_is_mirror_symmetric_about_the_strand(pr2, deg):
+    # the approach axis written out by hand: down the cylinder axis (-z), turned about x
+    # towards the other gripper by the tilt; the strand stays along +x for both grippers
+    t = np.radians(deg)
+    rl, rr = grasp_rotation_cyl(pr2, "left", t), grasp_rotation_cyl(pr2, "right", t)
+    np.testing.assert_allclose(rl @ pr2.approach_axis, [0, -np.sin(t), -np.cos(t)], atol=1e-12)
+    np.testing.assert_allclose(rr @ pr2.approach_axis, [0, np.sin(t), -np.cos(t)], atol=1e-12)
+    for r in (rl, rr):
+        np.testing.assert_allclose(r @ pr2.strand_axis, [1, 0, 0], atol=1e-12)
+        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(r) == pytest.approx(1.0)
+    # mirror in the x-z plane: M rl M maps every tool axis like rr up to the mirror's
+    # flip of the third (cross-product) axis
+    m = np.diag([1.0, -1.0, 1.0])
+    for v in (pr2.approach_axis, pr2.strand_axis):
+        np.testing.assert_allclose(m @ rl @ v, rr @ v, atol=1e-12)
+    with pytest.raises(ValueError, match="arm must be one of"):
+        grasp_rotation_cyl(pr2, "middle")
+
+
+def test_planner_holds_the_tilted_grasp(tmp_path):
+    # the IK of the start pose reaches the tilted orientation: the gripper's approach
+    # axis read back from forward kinematics, in the cylinder frame
+    import dataclasses
+
+    from chompjax.task import Planner
+
+    sc = load_scenario("pr2-paper")
+    sc = dataclasses.replace(sc, task=dataclasses.replace(sc.task, grasp_tilt_deg=30.0))
+    pl = Planner(sc)
+    t = np.radians(30.0)
+    for arm, sgn in (("left", -1.0), ("right", 1.0)):
+        q, ok = pl.solve_ik(arm, np.asarray(sc.start_left if arm == "left" else sc.start_right),
+                            pl.robot.home(arm))
+        assert ok[0]
+        _, r = pl.robot.fk(arm, q[0])
+        a = pl.cyl_rot.T @ np.asarray(r) @ pl.robot.approach_axis
+        np.testing.assert_allclose(a, [0, sgn * np.sin(t), -np.cos(t)], atol=2e-2)
+        s = pl.cyl_rot.T @ np.asarray(r) @ pl.robot.strand_axis
+        np.testing.assert_allclose(s, [1, 0, 0], atol=2e-2)
+
+
 def _bad(tmp_path, capsys, edit, name="bad.toml"):
     """``chompjax plan`` on an edited pr2-paper file: exit code 2, no output folder."""
     from chompjax.cli import main
@@ -204,6 +247,10 @@ def test_bad_inputs_give_clear_errors_and_no_files(tmp_path, capsys):
     err = _bad(tmp_path, capsys, lambda s: s.replace('preset = "pr2-paper"',
                                              'preset = "pr2-paper"\nelongation_at_break = 0.0001'))
     assert "elongation" in err
+    for bad in ("120.0", '"steep"'):
+        err = _bad(tmp_path, capsys, lambda s: s.replace("arm_arm = true",
+                                                 f"arm_arm = true\ngrasp_tilt_deg = {bad}"))
+        assert "task.grasp_tilt_deg" in err
 
 
 def test_unknown_scenario_and_missing_file(tmp_path):

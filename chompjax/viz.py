@@ -509,7 +509,10 @@ def build_scene(vis, pd: PlaybackData, frame: int = 0, play: bool = True) -> Non
     pivot, off = _camera(pd)
     origin, rot, unit = step_display_layout(pd)
     thick = 0.25 * unit
-    mat = g.MeshBasicMaterial(color=DISPLAY_COLOR)  # unlit: the same colour from any side
+    # unlit: the same colour from any side; drawn in the transparent pass without a depth
+    # test, so an arm passing in front of it never hides a segment (it did in pr2-paper)
+    mat = g.MeshBasicMaterial(color=DISPLAY_COLOR, transparent=True, opacity=1.0,
+                              depthTest=False)
     digits = [f"{min(int(s), 99):02d}" for s in pd.steps]
     for d in range(2):
         for seg, (sx, sy, horiz) in _SEGMENTS.items():

@@ -318,7 +318,13 @@ def objective(problem: MotionProblem, params: ChompParams, xi: jax.Array,
     A cost term is any pytree with a ``weight`` and ``__call__(kin: Kinematics) ->
     scalar`` (its unweighted value), in the manner of optax's chained transforms."""
     q = full_trajectory(xi, problem.q_start, problem.q_goal)
-    kin = kinematics(problem, q, params.dt)
+    return objective_of(problem, params, xi, kinematics(problem, q, params.dt), terms)
+
+
+def objective_of(problem: MotionProblem, params: ChompParams, xi: jax.Array,
+                 kin: Kinematics, terms: tuple = ()) -> Costs:
+    """:func:`objective` with the trajectory's kinematics ``kin`` already computed (a task
+    that needs them for its own by-products runs forward kinematics once)."""
     d = clearances(problem, kin.centres, kin.radii)
     f_obs = obstacle_integral(kin.centres, d, params.cost_params, params.dt)
     f_smooth = smoothness_cost(xi, problem.q_start, problem.q_goal, params.dt, params.smoothness)

@@ -169,10 +169,14 @@ class RingEnergyTerm:
         g_in, g_out = _grasp_points(self.problem, kin.transforms[self.grasp_link][1:-1])
         return _deformation(self.problem, g_in, g_out)
 
-    def __call__(self, kin: fn.Kinematics) -> jax.Array:
-        u = re.ring_energy(self.deformation(kin), self.problem.ring)
+    def energy(self, kin: fn.Kinematics, x_d: jax.Array) -> jax.Array:
+        """F_energy (eq. 5) [J rad] from the interior samples' deformations x_d (n,) [m]."""
+        u = re.ring_energy(x_d, self.problem.ring)
         speed = sdf.safe_norm(fn.centred_velocity(kin.q, kin.dt), axis=-1)
         return jnp.sum(u * speed) * kin.dt
+
+    def __call__(self, kin: fn.Kinematics) -> jax.Array:
+        return self.energy(kin, self.deformation(kin))
 
 
 def energy_term(problem: StepProblem, weight) -> RingEnergyTerm:
@@ -239,18 +243,21 @@ class Costs(NamedTuple):
 
 def objective(problem: StepProblem, params: ChompParams, xi: jax.Array) -> Costs:
     """U = w_c F_obs + w_s F_smooth + w_e F_energy (eq. 4) and its unweighted terms."""
+    kin = _kin(problem, params, xi)                 # forward kinematics once for all
     term = energy_term(problem, params.w_e)
-    c = fn.objective(motion_problem(problem), params, xi, (term,))
-    xd = term.deformation(_kin(problem, params, xi))
-    return Costs(c.objective, c.obstacle, c.smoothness, c.terms[0], c.min_clearance,
-                 jnp.max(xd))
+    xd = term.deformation(kin)
+    f_energy = term.energy(kin, xd)
+    c = fn.objective_of(motion_problem(problem), params, xi, kin)
+    return Costs(c.objective + params.w_e * f_energy, c.obstacle, c.smoothness, f_energy,
+                 c.min_clearance, jnp.max(xd))
 
 
 @jax.jit
 def _energy_and_max_deformation(problem, params, traj):
     kin = fn.kinematics(motion_problem(problem), traj, params.dt)
     term = energy_term(problem, 1.0)
-    return term(kin), jnp.max(term.deformation(kin))
+    xd = term.deformation(kin)
+    return term.energy(kin, xd), jnp.max(xd)
 
 
 # --------------------------------------------------------------------------------------

@@ -7,10 +7,10 @@ Public API (imported on first use, so ``import chompjax`` stays light)::
     scene = chompjax.make_scene(boxes=[chompjax.Box([0.5, 0, 0.3], [0.1, 0.3, 0.02])])
     plan = chompjax.plan_motion(robot, "arm", scene, q_start, q_goal)
 
-Importing chompjax switches on float64 (``jax_enable_x64``) and, unless the user has
-chosen one, JAX's persistent compilation cache in ``$CHOMPJAX_CACHE_DIR`` (default
-``~/.cache/chompjax/xla``), so a second ``chompjax plan`` or ``chompjax sweep`` starts
-without recompiling the step planner.
+Importing chompjax switches on float64 (``jax_enable_x64``). It does not touch JAX's
+persistent compilation cache: :func:`enable_compilation_cache` turns it on (the ``chompjax``
+command does, in ``$CHOMPJAX_CACHE_DIR``, default ``~/.cache/chompjax/xla``), so a second
+``chompjax plan`` or ``chompjax sweep`` starts without recompiling the step planner.
 """
 
 import os
@@ -18,15 +18,32 @@ import os
 import jax
 
 jax.config.update("jax_enable_x64", True)
-if not jax.config.jax_compilation_cache_dir and os.environ.get("CHOMPJAX_CACHE_DIR") != "":
-    _cache = os.environ.get("CHOMPJAX_CACHE_DIR") or os.path.join(
-        os.path.expanduser("~"), ".cache", "chompjax", "xla")
+
+
+def enable_compilation_cache(path: str | None = None) -> str | None:
+    """Turn on JAX's persistent compilation cache in ``path`` (default
+    ``$CHOMPJAX_CACHE_DIR``, else ``~/.cache/chompjax/xla``); returns the folder, or None
+    when it is off (``CHOMPJAX_CACHE_DIR=""``, a cache the user chose already, or a
+    read-only home).
+
+    Not turned on by ``import chompjax`` (a library should not change global JAX state),
+    nor in the test suite: with jax/jaxlib 0.10.2 a long pytest process that had compiled
+    a few hundred programs crashed (SIGSEGV inside ``backend.deserialize_executable``)
+    reading an entry another test had written, twice with a fresh cache (CI and here);
+    the same entry loaded fine in a fresh process. Short CLI runs read it without trouble.
+    """
+    env = os.environ.get("CHOMPJAX_CACHE_DIR")
+    if env == "" or jax.config.jax_compilation_cache_dir:
+        return None
+    path = path or env or os.path.join(os.path.expanduser("~"), ".cache", "chompjax", "xla")
     try:
-        os.makedirs(_cache, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", _cache)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        os.makedirs(path, exist_ok=True)
     except OSError:  # a read-only home: run without the cache
-        pass
+        return None
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return path
+
 
 __version__ = "0.1.0"
 
@@ -48,7 +65,7 @@ _EXPORTS = {
     "load_scenario": "chompjax.scenario",
     "Planner": "chompjax.task",
 }
-__all__ = sorted(_EXPORTS) + ["__version__"]
+__all__ = sorted(_EXPORTS) + ["__version__", "enable_compilation_cache"]
 
 
 def __getattr__(name: str):

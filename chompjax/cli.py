@@ -340,6 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from chompjax import enable_compilation_cache
+
+    enable_compilation_cache()
     try:
         return args.func(args)
     except (ValueError, FileNotFoundError) as err:

@@ -1,5 +1,11 @@
 """Shared fixtures: real robots and a canonical PR2 step around a cylinder."""
 
+import os
+
+# no persistent compilation cache in the suite, nor in the CLI runs it starts (they
+# inherit this): see chompjax.enable_compilation_cache for the crash it caused here
+os.environ["CHOMPJAX_CACHE_DIR"] = ""
+
 import jax.numpy as jnp
 import numpy as np
 import pytest

@@ -239,6 +239,25 @@ def test_public_api_exports():
     assert out.stdout.strip() == "[]"
 
 
+def test_compilation_cache_is_opt_in(tmp_path):
+    """`import chompjax` leaves JAX's persistent cache off; enable_compilation_cache turns
+    it on in the folder asked for, and CHOMPJAX_CACHE_DIR="" keeps it off."""
+    import subprocess
+    import sys
+
+    code = ("import jax, chompjax; a = jax.config.jax_compilation_cache_dir; "
+            "b = chompjax.enable_compilation_cache(); "
+            "print(repr(a), repr(b), repr(jax.config.jax_compilation_cache_dir))")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(chompjax.__file__)))
+    run = lambda env: subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                     text=True, check=True,
+                                     env={**os.environ, "PYTHONPATH": root, **env}).stdout
+    folder = str(tmp_path / "xla")
+    assert run({"CHOMPJAX_CACHE_DIR": folder}).split() == ["None", repr(folder), repr(folder)]
+    assert os.path.isdir(folder)
+    assert run({"CHOMPJAX_CACHE_DIR": ""}).split() == ["None", "None", "None"]
+
+
 def test_readme_library_example_runs(capsys):
     import re
 

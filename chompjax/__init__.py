@@ -51,6 +51,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "load_robot": "chompjax.kinematics",
     "Robot": "chompjax.kinematics",
+    "Holder": "chompjax.robots",
     "make_scene": "chompjax.collision_sdf",
     "Scene": "chompjax.collision_sdf",
     "Box": "chompjax.collision_sdf",

@@ -546,6 +546,8 @@ class Robot:
     coverage: dict = dataclasses.field(repr=False, default_factory=dict)
     sphere_bodies: dict = dataclasses.field(repr=False, default_factory=dict)
     package_dirs: tuple = ()
+    holder: object = None          # chompjax.robots.Holder on each gripper, or None
+    urdf_text: str = dataclasses.field(repr=False, default="")  # cleaned, holder added
 
     @property
     def arms(self) -> tuple:
@@ -882,9 +884,13 @@ def _body_geoms(text: str, model) -> dict:
 @functools.lru_cache(maxsize=16)
 def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tuple,
                  approach: tuple, name: str, package_dirs: tuple = (),
-                 ros_package_path: str = "") -> Robot:
+                 ros_package_path: str = "", holder: tuple = ()) -> Robot:
     del ros_package_path  # a cache key only: read_urdf reads the environment
     text = _robots.read_urdf(urdf_path, package_dirs)
+    if holder:
+        text, tips = _robots.add_holder(text, [t for _, (_, t) in arms_key],
+                                        _robots.Holder(*holder), approach, strand)
+        arms_key = tuple((a, (b, tips[t])) for a, (b, t) in arms_key)
     mj_text = _robots.mujoco_urdf(text)
     try:
         model = mujoco.MjModel.from_xml_string(mj_text)
@@ -924,12 +930,15 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
         coverage=coverage,
         sphere_bodies=sphere_bodies,
         package_dirs=package_dirs,
+        holder=_robots.Holder(*holder) if holder else None,
+        urdf_text=text,
     )
 
 
 def load_robot(name_or_urdf_path: str, arms: dict | None = None, package_dirs=None, *,
                fixed_joints: dict | None = None, torso_height: float | None = None,
-               strand_axis=(1.0, 0.0, 0.0), approach_axis=(0.0, 0.0, 1.0)) -> Robot:
+               strand_axis=(1.0, 0.0, 0.0), approach_axis=(0.0, 0.0, 1.0),
+               holder=None) -> Robot:
     """Load a robot for planning.
 
     Args:
@@ -944,6 +953,8 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, package_dirs=No
       torso_height: PR2 only, shorthand for ``torso_lift_joint`` [m] (0 to 0.33).
       strand_axis: for URDF paths, the grasp-frame axis along which the ring is held.
       approach_axis: for URDF paths, the grasp-frame axis pointing out of the gripper.
+      holder: a :class:`chompjax.robots.Holder` fixed to every arm's tip link (the tip,
+        i.e. the grasp frame, moves to the holder's cross-bar), or None.
 
     Raises:
       ValueError: unknown robot name, unknown links, bad parameters.
@@ -989,7 +1000,16 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, package_dirs=No
         name,
         _package_dirs_key(package_dirs),
         os.environ.get("ROS_PACKAGE_PATH", ""),
+        _holder_key(holder),
     )
+
+
+def _holder_key(holder) -> tuple:
+    if holder is None:
+        return ()
+    if not isinstance(holder, _robots.Holder):
+        raise ValueError(f"holder must be a chompjax.robots.Holder or None, got {holder!r}")
+    return (float(holder.length), float(holder.radius), float(holder.width))
 
 
 def _package_dirs_key(package_dirs) -> tuple:

@@ -64,6 +64,72 @@ BUILTIN_ROBOTS = {
 }
 
 
+@dataclass(frozen=True)
+class Holder:
+    """A rigid ring holder fixed to each gripper's grasp frame (not in the paper's PR2
+    simulation; its Baxter experiment held the rings with a holder on the fingers,
+    Fig. 14): a rod of ``length`` [m] along the approach axis out of the fingers, ending
+    in a cross-bar of ``width`` [m] along the strand axis that carries the ring; both of
+    ``radius`` [m]. The grasp point moves to the cross-bar, so the bulky fingers stay
+    ``length`` away from the ring and the cylinder wall (issue 11).
+
+    The holder is added to the URDF as a link (collision and visual cylinders) on a
+    fixed joint, so the collision spheres, MuJoCo's checks and the viewer all see it.
+    """
+
+    length: float
+    radius: float = 0.004
+    width: float = 0.02
+
+    def __post_init__(self):
+        for name, lo, hi in (("length", 0.0, 0.3), ("radius", 0.0, 0.02),
+                             ("width", 0.0, 0.1)):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not (lo < float(v) <= hi):
+                raise ValueError(f"holder {name} must be a number in ({lo}, {hi}] m, got {v!r}")
+
+
+def _rpy_z_to(v) -> str:
+    """URDF ``rpy`` of a rotation that takes the local z axis onto unit vector ``v``."""
+    import numpy as np
+
+    z = np.asarray(v, float) / np.linalg.norm(v)
+    t = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(t, z)
+    x /= np.linalg.norm(x)
+    r = np.column_stack([x, np.cross(z, x), z])          # R = Rz(yaw) Ry(pitch) Rx(roll)
+    pitch = np.arcsin(-np.clip(r[2, 0], -1.0, 1.0))
+    roll, yaw = np.arctan2(r[2, 1], r[2, 2]), np.arctan2(r[1, 0], r[0, 0])
+    return f"{roll:.12g} {pitch:.12g} {yaw:.12g}"
+
+
+def add_holder(urdf_text: str, tips, holder: Holder, approach, strand) -> tuple[str, dict]:
+    """URDF text with a :class:`Holder` link ``{tip}_holder`` on each tip link in ``tips``
+    (its frame at the cross-bar, oriented as the tip's), and tip -> holder link names."""
+    import numpy as np
+
+    a, s = np.asarray(approach, float), np.asarray(strand, float)
+    L, r, w = float(holder.length), float(holder.radius), float(holder.width)
+    rod_at = " ".join(f"{v:.12g}" for v in -0.5 * L * a)
+    geoms = (f'<origin xyz="{rod_at}" rpy="{_rpy_z_to(a)}"/><geometry><cylinder '
+             f'radius="{r:.12g}" length="{L:.12g}"/></geometry>',
+             f'<origin xyz="0 0 0" rpy="{_rpy_z_to(s)}"/><geometry><cylinder '
+             f'radius="{r:.12g}" length="{w:.12g}"/></geometry>')
+    names, parts = {}, []
+    for tip in tips:
+        if not re.search(rf'<link\s+name="{re.escape(tip)}"', urdf_text):
+            raise ValueError(f"holder: no link {tip!r} in the URDF")
+        name = f"{tip}_holder"
+        names[tip] = name
+        body = "".join(f"<visual>{g}</visual><collision>{g}</collision>" for g in geoms)
+        at = " ".join(f"{v:.12g}" for v in L * a)
+        parts.append(f'<link name="{name}">{body}</link><joint name="{name}_joint" '
+                     f'type="fixed"><parent link="{tip}"/><child link="{name}"/>'
+                     f'<origin xyz="{at}" rpy="0 0 0"/></joint>')
+    i = urdf_text.rindex("</robot>")
+    return urdf_text[:i] + "".join(parts) + urdf_text[i:], names
+
+
 def robots_root() -> str:
     """Folder holding example-robot-data's robots (``.../example-robot-data/robots``)."""
     try:

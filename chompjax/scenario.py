@@ -146,6 +146,7 @@ class Scenario:
     planner: ChompParams = field(default_factory=ChompParams)
     torso_height: float | None = None
     source: str = ""
+    holder: object = None      # chompjax.robots.Holder on both grippers ([holder]), or None
 
 
 def _vec3(tbl: dict, key: str, where: str) -> tuple:
@@ -214,7 +215,7 @@ def _ring(tbl: dict) -> re.Ring:
 def scenario_from_dict(d: dict, source: str = "") -> Scenario:
     """Build and validate a :class:`Scenario` from parsed TOML."""
     _check_keys(d, ("name", "robot", "torso_height", "ring", "cylinder", "start", "task",
-                    "planner", "weights", "description"), "")
+                    "planner", "weights", "description", "holder"), "")
     if "robot" not in d or not isinstance(d["robot"], str):
         raise ValueError("scenario field robot is missing (e.g. robot = \"pr2\")")
     for sec in ("ring", "cylinder", "start"):
@@ -289,6 +290,7 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
     torso = d.get("torso_height")
     if torso is not None:
         torso = _num(d, "torso_height", "", positive=False, minimum=0.0)
+    holder = _holder(d["holder"], ring) if "holder" in d else None
     return Scenario(
         name=str(d.get("name", "scenario")),
         robot=d["robot"],
@@ -300,7 +302,24 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
         planner=planner,
         torso_height=torso,
         source=source,
+        holder=holder,
     )
+
+
+def _holder(tbl, ring: re.Ring):
+    """[holder]: length, radius [m] and width [m] (default: the ring's grasp width g_w)."""
+    from chompjax.robots import Holder
+
+    if not isinstance(tbl, dict):
+        raise ValueError("scenario section [holder] must be a table (length, radius, width)")
+    _check_keys(tbl, ("length", "radius", "width"), "holder")
+    kw = {"length": _num(tbl, "length", "holder", positive=True)}
+    kw["radius"] = _num(tbl, "radius", "holder", default=0.004, positive=True)
+    kw["width"] = _num(tbl, "width", "holder", default=float(ring.g_w), positive=True)
+    try:
+        return Holder(**kw)
+    except ValueError as err:
+        raise ValueError(f"scenario field {err}") from err
 
 
 def builtin_scenarios() -> dict:

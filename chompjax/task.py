@@ -272,7 +272,7 @@ class Planner:
 
     def __init__(self, sc: Scenario):
         self.sc = sc
-        self.robot = load_robot(sc.robot, torso_height=sc.torso_height)
+        self.robot = load_robot(sc.robot, torso_height=sc.torso_height, holder=sc.holder)
         cyl = sc.cylinder
         self.cyl = cyl
         self.cyl_rot = cyl.frame()

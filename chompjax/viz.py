@@ -194,7 +194,6 @@ class PlaybackData:
         import mujoco
 
         from chompjax import ring_energy as re
-        from chompjax import robots as rb
         from chompjax.kinematics import load_robot
 
         arr, rep, sc = load_plan_scenario(folder, (
@@ -205,7 +204,7 @@ class PlaybackData:
         kw = {}
         if str(robot_name).lower() == "pr2" and getattr(sc, "torso_height", None) is not None:
             kw["torso_height"] = sc.torso_height
-        robot = load_robot(robot_name, **kw)
+        robot = load_robot(robot_name, holder=getattr(sc, "holder", None), **kw)
         self.robot = robot
         T = len(arr["t"])
         dt = float(arr["dt"]) if "dt" in arr else float(np.median(np.diff(arr["t"])))
@@ -218,9 +217,7 @@ class PlaybackData:
         self.frame_times = (arr["t"][idx] - arr["t"][0]) * self.fps  # animation frame numbers
 
         # robot visuals and link poses (MuJoCo forward kinematics)
-        with open(robot.urdf_path, encoding="utf-8") as f:
-            text = rb.clean_urdf(f.read(), os.path.dirname(os.path.abspath(robot.urdf_path)))
-        self.visuals = urdf_visuals(text)
+        self.visuals = urdf_visuals(robot.urdf_text)   # cleaned, holder links included
         model = mujoco.MjModel.from_xml_string(robot.mjcf_urdf)
         data = mujoco.MjData(model)
         names = [str(n) for n in arr["joint_names"]]

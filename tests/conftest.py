@@ -93,3 +93,15 @@ def pr2_plan_dir(pr2_plan, tmp_path_factory):
     out = tmp_path_factory.mktemp("pr2-plan")
     report.write_plan(pr2_plan, str(out))
     return str(out)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _fresh_jax_caches():
+    """Drop JAX's compiled programs after each test module. Without this, one pytest
+    process holding every module's programs crashed (SIGSEGV in XLA's compile-and-load
+    of the step solver, tests/test_sweep.py, at the same test in three full runs: CI and
+    here, with and without the persistent cache); that test passes in a fresh process."""
+    yield
+    import jax
+
+    jax.clear_caches()

@@ -342,3 +342,44 @@ def test_ik_prefers_the_solution_nearest_the_seed(robots):
     assert ok.mean() >= 0.95
     d = np.linalg.norm(np.asarray(sol.q) - q, axis=-1)[ok]
     assert np.mean(d < 0.1) >= 0.95
+
+
+def test_holder_moves_the_grasp_point_and_is_collision_geometry(robots):
+    """A Holder (issue 11) is a URDF link: the grasp frame moves by its length along the
+    approach axis, MuJoCo compiles its rod and cross-bar, and the collision spheres cover
+    its surface (<= 1 % more than 2 mm outside, on independent samples)."""
+    from chompjax.robots import Holder
+
+    plain = robots["pr2"]
+    held = load_robot("pr2", holder=Holder(0.05, 0.004, 0.02))
+    assert held.holder == Holder(0.05, 0.004, 0.02) and plain.holder is None
+    q = _random_q(plain, "left", 5, seed=3)
+    p0, r0 = plain.fk("left", q)
+    p1, r1 = held.fk("left", q)
+    np.testing.assert_allclose(np.asarray(r1), np.asarray(r0), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(p1), np.asarray(p0) + 0.05 * np.asarray(r0)
+                               @ plain.approach_axis, atol=1e-12)
+    model = mujoco.MjModel.from_xml_string(held.mjcf_urdf)
+    for tip in ("l_gripper_tool_frame_holder", "r_gripper_tool_frame_holder"):
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, tip)
+        sizes = sorted(tuple(np.round(model.geom_size[g, :2], 6))
+                       for g in range(model.ngeom) if model.geom_bodyid[g] == b)
+        assert sizes == [(0.004, 0.01), (0.004, 0.025)]       # radius, half-length
+        cov = held.coverage[tip]
+        assert cov["frac_out"] <= 0.01 and cov["n_spheres"] > 0, cov
+    assert "l_gripper_tool_frame_holder" in held.sphere_bodies["left"]
+    assert len(held.chain("left").sphere_radii) > len(plain.chain("left").sphere_radii)
+    assert "l_gripper_tool_frame_holder" in held.urdf_text       # the viewer draws it
+
+
+@pytest.mark.parametrize("kw,match", [(dict(length=0.0), "length"),
+                                      (dict(length=0.05, radius=-1.0), "radius"),
+                                      (dict(length=float("nan")), "length"),
+                                      (dict(length=0.05, width=0.5), "width")])
+def test_holder_bad_values(kw, match):
+    from chompjax.robots import Holder
+
+    with pytest.raises(ValueError, match=match):
+        Holder(**kw)
+    with pytest.raises(ValueError, match="Holder"):
+        load_robot("pr2", holder=(0.05, 0.004))

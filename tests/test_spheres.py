@@ -216,8 +216,16 @@ def test_self_pairs_from_srdf(robots, tmp_path):
     assert frozenset(("l_gripper_palm_link", "l_shoulder_lift_link")) in names
 
 
-def test_start_pose_with_touching_grippers_is_rejected():
+def _pointing_down():
+    """pr2-paper as planned before the holder: the PR2's own fingers, pointing down the
+    axis (the grippers then touch at y = +-0.05, issue 11)."""
     sc = load_scenario("pr2-paper")
+    return dataclasses.replace(sc, holder=None,
+                               task=dataclasses.replace(sc.task, grasp_tilt_deg=0.0))
+
+
+def test_start_pose_with_touching_grippers_is_rejected():
+    sc = _pointing_down()
     sc = dataclasses.replace(sc, start_left=(-0.05, 0.05, 0.01), start_right=(-0.05, -0.05, 0.01))
     with pytest.raises(ValueError, match=r"l_gripper_\w+ \(left\) and r_gripper_\w+ \(right\)"):
         Planner(sc).start_configuration()
@@ -228,7 +236,7 @@ def test_start_pose_with_touching_grippers_is_rejected():
 # ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def pr2_planner():
-    return Planner(load_scenario("pr2-paper"))
+    return Planner(_pointing_down())
 
 
 def _pr2_pair(pl, y):

@@ -226,7 +226,7 @@ def test_bad_inputs_give_clear_errors_and_no_files(tmp_path, capsys):
     err = _bad(tmp_path, capsys, lambda s: s.replace('preset = "pr2-paper"',
                                              'preset = "pr2-paper"\nd_ring = 0.2'))
     assert "already larger than the cylinder" in err
-    err = _bad(tmp_path, capsys, lambda s: s.replace("D_max = 2.2", "D_max = 0.5"))
+    err = _bad(tmp_path, capsys, lambda s: s.replace("D_max = 1.3", "D_max = 0.5"))
     assert "D_max" in err
     err = _bad(tmp_path, capsys, lambda s: s.replace("z_min = -0.02",
                                              "z_min = -0.02\ncatch_depth = 0.03"))
@@ -248,9 +248,14 @@ def test_bad_inputs_give_clear_errors_and_no_files(tmp_path, capsys):
                                              'preset = "pr2-paper"\nelongation_at_break = 0.0001'))
     assert "elongation" in err
     for bad in ("120.0", '"steep"'):
-        err = _bad(tmp_path, capsys, lambda s: s.replace("arm_arm = true",
-                                                 f"arm_arm = true\ngrasp_tilt_deg = {bad}"))
+        err = _bad(tmp_path, capsys, lambda s: s.replace("grasp_tilt_deg = 90.0",
+                                                 f"grasp_tilt_deg = {bad}"))
         assert "task.grasp_tilt_deg" in err
+    for old, new, what in (("length = 0.05", "length = -0.05", "holder.length"),
+                           ("length = 0.05", "length = 0.5", "holder length"),
+                           ("radius = 0.004", "colour = 1", "holder.colour")):
+        err = _bad(tmp_path, capsys, lambda s: s.replace(old, new))
+        assert what in err, err
 
 
 def test_unknown_scenario_and_missing_file(tmp_path):

@@ -26,11 +26,11 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
     when it is off (``CHOMPJAX_CACHE_DIR=""``, a cache the user chose already, or a
     read-only home).
 
-    Not turned on by ``import chompjax`` (a library should not change global JAX state),
-    nor in the test suite: with jax/jaxlib 0.10.2 a long pytest process that had compiled
-    a few hundred programs crashed (SIGSEGV inside ``backend.deserialize_executable``)
-    reading an entry another test had written, twice with a fresh cache (CI and here);
-    the same entry loaded fine in a fresh process. Short CLI runs read it without trouble.
+    Not turned on by ``import chompjax``: a library should not change global JAX state.
+    The test suite runs without it too. (With jax/jaxlib 0.10.2 a full pytest run crashed,
+    SIGSEGV at the same test, both with a fresh cache, in ``deserialize_executable``, and
+    without one, in ``backend_compile_and_load``: the cache was not the cause; dropping
+    the compiled programs after each test module, ``tests/conftest.py``, avoids it.)
     """
     env = os.environ.get("CHOMPJAX_CACHE_DIR")
     if env == "" or jax.config.jax_compilation_cache_dir:

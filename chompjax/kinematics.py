@@ -887,9 +887,10 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
                  ros_package_path: str = "", holder: tuple = ()) -> Robot:
     del ros_package_path  # a cache key only: read_urdf reads the environment
     text = _robots.read_urdf(urdf_path, package_dirs)
-    if holder:
-        text, tips = _robots.add_holder(text, [t for _, (_, t) in arms_key],
-                                        _robots.Holder(*holder), approach, strand)
+    holder = _robots.Holder(*holder) if holder else None
+    if holder is not None:
+        text, tips = _robots.add_holder(text, [t for _, (_, t) in arms_key], holder,
+                                        approach, strand)
         arms_key = tuple((a, (b, tips[t])) for a, (b, t) in arms_key)
     mj_text = _robots.mujoco_urdf(text)
     try:
@@ -930,7 +931,7 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
         coverage=coverage,
         sphere_bodies=sphere_bodies,
         package_dirs=package_dirs,
-        holder=_robots.Holder(*holder) if holder else None,
+        holder=holder,
         urdf_text=text,
     )
 

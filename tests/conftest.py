@@ -3,7 +3,7 @@
 import os
 
 # no persistent compilation cache in the suite, nor in the CLI runs it starts (they
-# inherit this): see chompjax.enable_compilation_cache for the crash it caused here
+# inherit this): each test starts from compiled code of its own run only
 os.environ["CHOMPJAX_CACHE_DIR"] = ""
 
 import jax.numpy as jnp

@@ -225,7 +225,7 @@ def _cmd_motion(args) -> int:
     report.atomic_write(os.path.join(args.out, "report.json"),
                         (json.dumps(rep, indent=2) + "\n").encode())
     if not args.no_html:
-        from chompjax.motion_viz import export_motion_html
+        from chompjax.viz import export_motion_html
 
         export_motion_html(robot, "arm", scene, plan.trajectory, plan.dt,
                            os.path.join(args.out, "playback.html"))

@@ -14,6 +14,10 @@ this process, bound to 127.0.0.1 only (the stock server listens on all interface
 port), and closes its sockets on exit, Ctrl-C or SIGTERM.
 
 Run ``python -m chompjax.viz DIR [--html FILE] [--port N]`` (same as ``chompjax view``).
+
+The same robot drawing serves :func:`chompjax.plan_motion`: :func:`export_motion_html` writes
+the playback page of a joint motion of one arm among a scene's boxes, cylinders, spheres and
+half-spaces (``chompjax motion`` writes it as ``playback.html``).
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
+from chompjax import collision_sdf as sdf
+from chompjax import robots as rb
 from chompjax.report import atomic_write, load_plan_scenario
 
 RING_RADIUS_DRAW = 0.003  # [m] drawn tube radius of the ring
@@ -40,6 +46,8 @@ DISPLAY_COLOR = 0xFFB000
 STRAIN_RED = 0.10  # strain x_d / L0 drawn fully red
 MAX_MESH_FACES = 8000  # meshes above this are decimated (vertex clustering)
 MAX_FRAMES = 600  # the sampling stride grows so that an animation has at most this many frames
+MOTION_MAX_FRAMES = 400  # the same for a joint motion's page
+SCENE_COLOR = 0x8899AA  # boxes, cylinders and spheres of a motion's scene
 OFF_SCALE = 1e-3  # scale of a display segment that is off
 
 # seven-segment display: segment -> (centre x, centre y, horizontal) in a 1 x 2 digit cell
@@ -180,6 +188,87 @@ def _mesh_arrays(path: str, scale: tuple, max_faces: int) -> tuple:
     return v.astype(np.float32), f.astype(np.uint32)
 
 
+def _link_poses(robot, joint_names, q: np.ndarray, links) -> dict:
+    """link -> (F, 4, 4) world poses at the joint values ``q`` (F, m) [rad] of
+    ``joint_names``, by MuJoCo's kinematics; the robot's fixed joints at their values, links
+    MuJoCo does not know left out."""
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(robot.mjcf_urdf)
+    data = mujoco.MjData(model)
+    jid = {jn: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
+           for jn in (*joint_names, *robot.fixed_joints)}
+    missing = [jn for jn in joint_names if jid[jn] < 0]
+    if missing:
+        raise ValueError(f"joints {missing} are not in robot {robot.name!r}")
+    for jn, val in robot.fixed_joints.items():
+        if jid[jn] >= 0:
+            data.qpos[model.jnt_qposadr[jid[jn]]] = val
+    adr = [int(model.jnt_qposadr[jid[jn]]) for jn in joint_names]
+    bids = {ln: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ln) for ln in links}
+    bids = {ln: b for ln, b in bids.items() if b >= 0}
+    out = {ln: np.zeros((len(q), 4, 4)) for ln in bids}
+    for k, qk in enumerate(np.asarray(q, dtype=np.float64)):
+        data.qpos[adr] = qk
+        mujoco.mj_kinematics(model, data)
+        for ln, b in bids.items():
+            out[ln][k] = _tf(data.xmat[b].reshape(3, 3), data.xpos[b])
+    return out
+
+
+def link_poses(robot, arm: str, traj: np.ndarray, links) -> dict:
+    """link -> (F, 4, 4) world poses [m] along ``traj`` (F, m) [rad] of ``robot``'s ``arm``,
+    by MuJoCo's kinematics."""
+    return _link_poses(robot, robot.joint_names(arm), traj, links)
+
+
+def _visual_geometry(v: dict):
+    """The meshcat geometry and its origin in the link (4x4) of URDF visual ``v``; None
+    for a missing mesh file and for frame markers (boxes up to 11 mm, spheres up to 5 mm)."""
+    import meshcat.geometry as g
+
+    origin = v["origin"]
+    if v["kind"] == "mesh":
+        if not os.path.isfile(v["filename"]):
+            return None
+        verts, faces = _mesh_arrays(v["filename"], tuple(float(s) for s in v["scale"]),
+                                    MAX_MESH_FACES)
+        return g.TriangularMeshGeometry(verts, faces), origin
+    if v["kind"] == "box":
+        small = np.max(v["size"]) <= 0.011  # markers (1 cm boxes of PR2's frames)
+        return None if small else (g.Box([float(s) for s in v["size"]]), origin)
+    if v["kind"] == "cylinder":
+        return g.Cylinder(v["length"], v["radius"]), origin @ _tf(_RX90)
+    return None if v["radius"] <= 0.005 else (g.Sphere(v["radius"]), origin)
+
+
+def draw_robot(vis, visuals, poses: dict, tracks, frame: int = 0) -> None:
+    """Draw the robot's ``visuals`` under ``robot/LINK``, each link at its pose ``frame`` of
+    ``poses`` (link -> (F, 4, 4) world poses), with an animation track per moving link."""
+    import meshcat.geometry as g
+
+    for n, v in enumerate(visuals):
+        item = _visual_geometry(v)
+        if item is None:
+            continue
+        path = f"robot/{v['link']}/v{n}"
+        vis[path].set_object(item[0], g.MeshPhongMaterial(
+            color=_rgb_hex(v["rgba"]), opacity=float(v["rgba"][3]),
+            transparent=bool(v["rgba"][3] < 1.0)))
+        vis[path].set_transform(item[1])
+    for ln, mats in poses.items():
+        vis[f"robot/{ln}"].set_transform(mats[frame])
+        if np.max(np.abs(mats - mats[:1])) > 1e-9:
+            tracks.pose(f"robot/{ln}", mats)
+
+
+def _background(vis) -> None:
+    """No grid; a white-to-grey background."""
+    vis["/Grid"].set_property("visible", False)
+    vis["/Background"].set_property("top_color", [1.0, 1.0, 1.0])
+    vis["/Background"].set_property("bottom_color", [0.78, 0.80, 0.84])
+
+
 class PlaybackData:
     """Everything :func:`build_scene` draws, computed from a plan folder.
 
@@ -191,8 +280,6 @@ class PlaybackData:
     """
 
     def __init__(self, folder: str, every: int = 5):
-        import mujoco
-
         from chompjax import ring_energy as re
         from chompjax.kinematics import load_robot
 
@@ -217,32 +304,11 @@ class PlaybackData:
         self.frame_times = (arr["t"][idx] - arr["t"][0]) * self.fps  # animation frame numbers
 
         # robot visuals and link poses (MuJoCo forward kinematics)
-        self.visuals = urdf_visuals(robot.urdf_text)   # cleaned, holder links included
-        model = mujoco.MjModel.from_xml_string(robot.mjcf_urdf)
-        data = mujoco.MjData(model)
+        visuals = urdf_visuals(robot.urdf_text)   # cleaned, holder links included
         names = [str(n) for n in arr["joint_names"]]
-        adr = []
-        for jn in names:
-            j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
-            if j < 0:
-                raise ValueError(f"joint {jn!r} of the plan is not in robot {robot_name!r}")
-            adr.append(int(model.jnt_qposadr[j]))
-        for jn, val in robot.fixed_joints.items():
-            j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
-            if j >= 0:
-                data.qpos[model.jnt_qposadr[j]] = val
-        links = sorted({v["link"] for v in self.visuals})
-        bids = {ln: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ln) for ln in links}
-        bids = {ln: b for ln, b in bids.items() if b >= 0}
-        self.visuals = [v for v in self.visuals if v["link"] in bids]
-        poses = {ln: np.zeros((len(idx), 4, 4)) for ln in bids}
-        q = np.asarray(arr["q"])
-        for k, i in enumerate(idx):
-            data.qpos[adr] = q[i]
-            mujoco.mj_kinematics(model, data)
-            for ln, b in bids.items():
-                poses[ln][k] = _tf(data.xmat[b].reshape(3, 3), data.xpos[b])
-        self.link_poses = poses
+        self.link_poses = _link_poses(robot, names, np.asarray(arr["q"])[idx],
+                                      sorted({v["link"] for v in visuals}))
+        self.visuals = [v for v in visuals if v["link"] in self.link_poses]
 
         # ring shape from the model, in world coordinates
         ring = sc.ring
@@ -426,40 +492,10 @@ def build_scene(vis, pd: PlaybackData, frame: int = 0, play: bool = True) -> Non
     frame = int(np.clip(frame if frame >= 0 else F + frame, 0, F - 1))
     tracks = _Tracks(pd.frame_times)
     vis.delete()
-    vis["/Grid"].set_property("visible", False)
+    _background(vis)
     vis["/Axes"].set_property("visible", False)
-    vis["/Background"].set_property("top_color", [1.0, 1.0, 1.0])
-    vis["/Background"].set_property("bottom_color", [0.78, 0.80, 0.84])
 
-    # robot
-    for n, v in enumerate(pd.visuals):
-        path = f"robot/{v['link']}/v{n}"
-        mat = g.MeshPhongMaterial(color=_rgb_hex(v["rgba"]), opacity=float(v["rgba"][3]),
-                                  transparent=bool(v["rgba"][3] < 1.0))
-        origin = v["origin"]
-        if v["kind"] == "mesh":
-            fn = v["filename"]
-            if not os.path.isfile(fn):
-                continue
-            verts, faces = _mesh_arrays(fn, tuple(float(s) for s in v["scale"]), MAX_MESH_FACES)
-            geom = g.TriangularMeshGeometry(verts, faces)
-        elif v["kind"] == "box":
-            if np.max(v["size"]) <= 0.011:
-                continue  # markers (1 cm boxes of PR2's frames)
-            geom = g.Box([float(s) for s in v["size"]])
-        elif v["kind"] == "cylinder":
-            geom = g.Cylinder(v["length"], v["radius"])
-            origin = origin @ _tf(_RX90)
-        else:
-            if v["radius"] <= 0.005:
-                continue
-            geom = g.Sphere(v["radius"])
-        vis[path].set_object(geom, mat)
-        vis[path].set_transform(origin)
-    for ln, mats in pd.link_poses.items():
-        vis[f"robot/{ln}"].set_transform(mats[frame])
-        if np.max(np.abs(mats - mats[:1])) > 1e-9:
-            tracks.pose(f"robot/{ln}", mats)
+    draw_robot(vis, pd.visuals, pd.link_poses, tracks, frame)
 
     # cylinder
     arr = pd.arrays
@@ -772,6 +808,96 @@ def main_view(folder: str, html: str | None = None, port: int | None = None, *,
     return None
 
 
+# --------------------------------------------------------------------------------------------
+# Joint motion in a scene (chompjax.plan_motion, ``chompjax motion``)
+# --------------------------------------------------------------------------------------------
+
+
+def _y_frame(d: np.ndarray) -> np.ndarray:
+    """A rotation (3, 3) whose y column is ``d`` normalised (meshcat cylinders run along y)."""
+    y = np.asarray(d, dtype=float) / np.linalg.norm(d)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(y[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(y, ref)
+    x /= np.linalg.norm(x)
+    return np.stack([x, y, np.cross(x, y)], 1)
+
+
+def draw_scene(vis, scene: sdf.Scene) -> None:
+    """Draw ``scene``'s primitives under ``scene/``: boxes, cylinders and spheres as they are
+    [m], each half-space as a 2 m x 2 m slab 2 mm thick below its surface."""
+    import meshcat.geometry as g
+
+    mat = g.MeshLambertMaterial(color=SCENE_COLOR, opacity=0.85, transparent=True)
+    a = {f: np.asarray(getattr(scene, f)) for f in sdf._SCENE_FIELDS}
+    for i, (c, r, h) in enumerate(zip(a["box_centres"], a["box_rotations"],
+                                      a["box_half_extents"])):
+        vis[f"scene/box{i}"].set_object(g.Box([float(v) for v in 2 * h]), mat)
+        vis[f"scene/box{i}"].set_transform(_tf(r, c))
+    for i, (c, ax, r, h) in enumerate(zip(a["cylinder_centres"], a["cylinder_axes"],
+                                          a["cylinder_radii"], a["cylinder_heights"])):
+        vis[f"scene/cyl{i}"].set_object(g.Cylinder(float(h), float(r)), mat)
+        vis[f"scene/cyl{i}"].set_transform(_tf(_y_frame(ax), c))
+    for i, (c, r) in enumerate(zip(a["sphere_centres"], a["sphere_radii"])):
+        vis[f"scene/sphere{i}"].set_object(g.Sphere(float(r)), mat)
+        vis[f"scene/sphere{i}"].set_transform(_tf(None, c))
+    plane = g.MeshLambertMaterial(color=0xDDDDDD)
+    for i, (p, n) in enumerate(zip(a["halfspace_points"], a["halfspace_normals"])):
+        y = n / np.linalg.norm(n)
+        vis[f"scene/plane{i}"].set_object(g.Box([2.0, 0.002, 2.0]), plane)
+        vis[f"scene/plane{i}"].set_transform(_tf(_y_frame(y), p - 0.001 * y))
+
+
+def _motion_frames(T: int) -> tuple:
+    """Sample indices of the animation frames of a T-row trajectory (at most about
+    MOTION_MAX_FRAMES, the last row always included) and the stride between them [rows]."""
+    every = max(1, int(np.ceil(T / MOTION_MAX_FRAMES)))
+    idx = np.arange(0, T, every)
+    return (idx if idx[-1] == T - 1 else np.append(idx, T - 1)), every
+
+
+def _robot_visuals(robot) -> list[dict]:
+    """URDF visual elements of ``robot`` (its cleaned URDF text, else its URDF file)."""
+    text = robot.urdf_text
+    if not text:
+        with open(robot.urdf_path, encoding="utf-8") as f:
+            text = rb.clean_urdf(f.read(), os.path.dirname(os.path.abspath(robot.urdf_path)),
+                                 robot.package_dirs or None)
+    return urdf_visuals(text)
+
+
+def motion_html(robot, arm: str, scene: sdf.Scene, traj: np.ndarray, dt: float,
+                title: str = "chompjax motion") -> str:
+    """The playback page (HTML text) of trajectory ``traj`` (T, m) [rad], one row every
+    ``dt`` [s], of ``robot``'s arm in ``scene``, playing at real time."""
+    traj = np.asarray(traj, dtype=np.float64)
+    idx, every = _motion_frames(len(traj))
+    visuals = _robot_visuals(robot)
+    poses = link_poses(robot, arm, traj[idx], sorted({v["link"] for v in visuals}))
+    visuals = [v for v in visuals if v["link"] in poses]
+    fps = 1.0 / (dt * every)  # [frames / s]: real time
+    tracks = _Tracks(np.arange(len(idx)))
+    with LocalServer() as srv:
+        vis = srv.visualizer()
+        try:
+            vis.delete()
+            _background(vis)
+            draw_robot(vis, visuals, poses, tracks)
+            draw_scene(vis, scene)
+            _send_animation(vis, tracks.animation(vis, fps), True)
+            html = vis.static_html()
+        finally:
+            _close_vis(vis)
+    return html.replace("<title>MeshCat</title>", f"<title>{title}</title>", 1)
+
+
+def export_motion_html(robot, arm: str, scene: sdf.Scene, traj, dt: float, path: str,
+                       title: str = "chompjax motion") -> str:
+    """Write :func:`motion_html` of ``traj`` (T, m) [rad], ``dt`` [s] per row, to ``path``
+    atomically; returns the path."""
+    atomic_write(path, motion_html(robot, arm, scene, traj, dt, title).encode("utf-8"))
+    return path
+
+
 def _main(argv=None) -> int:
     import argparse
 
@@ -795,4 +921,5 @@ if __name__ == "__main__":
 
 
 __all__ = ["PlaybackData", "LocalServer", "build_scene", "export_html", "main_view",
-           "scene_html", "strain_rgb", "urdf_visuals", "decimate"]
+           "scene_html", "strain_rgb", "urdf_visuals", "decimate", "link_poses", "draw_robot",
+           "draw_scene", "motion_html", "export_motion_html"]

@@ -188,6 +188,21 @@ def test_playback_data_is_real_time_and_consistent(plan_dir):
     assert np.all(d < 0.25)
 
 
+def test_motion_link_poses_match_the_plan_playback(plan_dir):
+    """viz.link_poses (the motion page's robot posing) and the plan playback agree: the left
+    arm's links posed from its own joints alone sit where the plan's playback puts them."""
+    pd = viz.PlaybackData(plan_dir, every=5)
+    names = [str(n) for n in pd.arrays["joint_names"]]
+    left = [names.index(j) for j in pd.robot.joint_names("left")]
+    q = np.asarray(pd.arrays["q"])[pd.idx][:, left]
+    poses = viz.link_poses(pd.robot, "left", q, ["l_gripper_palm_link", "no_such_link"])
+    assert list(poses) == ["l_gripper_palm_link"]
+    np.testing.assert_allclose(poses["l_gripper_palm_link"],
+                               pd.link_poses["l_gripper_palm_link"], atol=1e-9)
+    with pytest.raises(ValueError, match="not in robot"):
+        viz._link_poses(pd.robot, ["no_such_joint"], q[:, :1], ["l_gripper_palm_link"])
+
+
 def test_strain_colours_and_decimation():
     assert viz.strain_rgb(-0.2) == viz.strain_rgb(0.0)
     g, r = viz.strain_rgb(0.0), viz.strain_rgb(viz.STRAIN_RED)

@@ -44,6 +44,7 @@ import numpy as np
 import optax
 
 from chompjax import collision_sdf as sdf
+from chompjax.distance_grid import DistanceGrid, grid_distance_xyz
 from chompjax.kinematics import ArmChain, link_transforms, sphere_centres, sphere_centres_xyz
 
 SMOOTHNESS = ("velocity", "acceleration")
@@ -133,7 +134,7 @@ def _is_number_like(v) -> bool:
 @functools.partial(
     jax.tree_util.register_dataclass,
     data_fields=["chain", "scene", "q_start", "q_goal", "fixed_centres", "fixed_radii",
-                 "self_pairs"],
+                 "self_pairs", "fixed_grid"],
     meta_fields=[],
 )
 @dataclasses.dataclass(frozen=True)
@@ -148,6 +149,9 @@ class MotionProblem:
         (F, 3), (F,) [m] (e.g. the other arm of a dual-arm robot); F may be 0.
       self_pairs: (P, 2) int sphere index pairs of the moving arm that may collide
         (non-adjacent links, not in the allowed-collision list); P may be 0.
+      fixed_grid: fixed bodies as a precomputed distance field
+        (:class:`chompjax.distance_grid.DistanceGrid`, e.g. the other arm's spheres), or
+        None; looked up once per sphere and waypoint, whatever the bodies' count.
     """
 
     chain: ArmChain
@@ -158,6 +162,7 @@ class MotionProblem:
     fixed_radii: jax.Array = dataclasses.field(default_factory=lambda: jnp.zeros((0,)))
     self_pairs: jax.Array = dataclasses.field(
         default_factory=lambda: jnp.zeros((0, 2), jnp.int32))
+    fixed_grid: DistanceGrid | None = None
 
 
 class Kinematics(NamedTuple):
@@ -263,14 +268,17 @@ def _self_distance(x: tuple, radii, pairs) -> jax.Array:
 def clearances(problem: MotionProblem, x: tuple, radii) -> jax.Array:
     """Signed clearance d (..., S) [m] of each collision sphere (centres ``x = (x, y, z)``)
     to everything it may hit: the scene (``sdf - r``), the fixed spheres and the arm's own
-    paired spheres (``||c_a - c_b|| - r_a - r_b``); negative when penetrating. Shapes are
-    static, so an absent kind (F = 0 or P = 0) costs nothing."""
+    paired spheres (``||c_a - c_b|| - r_a - r_b``), the fixed distance grid (``phi - r``);
+    negative when penetrating. Shapes are static, so an absent kind (F = 0, P = 0, no
+    grid) costs nothing."""
     d = sdf.sphere_distance_xyz(problem.scene, x, radii)
     if problem.fixed_radii.shape[0]:
         d = jnp.minimum(d, _fixed_distance(x, radii, problem.fixed_centres.astype(d.dtype),
                                            problem.fixed_radii.astype(d.dtype)))
     if problem.self_pairs.shape[0]:
         d = jnp.minimum(d, _self_distance(x, radii, problem.self_pairs))
+    if problem.fixed_grid is not None:
+        d = jnp.minimum(d, grid_distance_xyz(problem.fixed_grid, x) - radii)
     return d
 
 

@@ -26,6 +26,7 @@ import numpy as np
 from chompjax import collision_sdf as sdf
 from chompjax import functional as fn
 from chompjax import ring_energy as re
+from chompjax.distance_grid import DistanceGrid
 from chompjax.functional import ChompParams
 from chompjax.kinematics import ArmChain, link_transforms
 
@@ -38,7 +39,8 @@ def _empty(*shape, dtype=jnp.float64):
     jax.tree_util.register_dataclass,
     data_fields=["chain", "scene", "q_start", "q_goal", "ring", "other_in", "other_out",
                  "cyl_rot", "cyl_origin", "cyl_radius", "cyl_height", "strand_axis",
-                 "strand_sign", "ring_state", "other_centres", "other_radii", "self_pairs"],
+                 "strand_sign", "ring_state", "other_centres", "other_radii", "self_pairs",
+                 "other_grid"],
     meta_fields=["moving_is_left"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +61,9 @@ class StepProblem:
       other_centres, other_radii: the fixed arm's collision spheres, world (F, 3), (F,)
         [m] (F = 0: the arm-arm term is off).
       self_pairs: (P, 2) sphere index pairs of the moving arm checked for self-collision.
+      other_grid: the fixed arm's spheres as a distance field
+        (:class:`chompjax.distance_grid.DistanceGrid`) or None; the planner's arm-arm
+        term (other_centres then empty).
       moving_is_left: static; the moving arm is the left one.
     """
 
@@ -79,6 +84,7 @@ class StepProblem:
     other_centres: jax.Array = _empty(0, 3)
     other_radii: jax.Array = _empty(0)
     self_pairs: jax.Array = _empty(0, 2, dtype=jnp.int32)
+    other_grid: DistanceGrid | None = None
     moving_is_left: bool = True
 
 
@@ -186,9 +192,11 @@ def energy_term(problem: StepProblem, weight) -> RingEnergyTerm:
 
 def motion_problem(problem: StepProblem) -> fn.MotionProblem:
     """The core's view of a step: the moving arm, the scene, the other arm's spheres as
-    fixed bodies and the self-collision pairs (no ring fields)."""
+    fixed bodies (spheres, or their distance grid) and the self-collision pairs (no ring
+    fields)."""
     return fn.MotionProblem(problem.chain, problem.scene, problem.q_start, problem.q_goal,
-                            problem.other_centres, problem.other_radii, problem.self_pairs)
+                            problem.other_centres, problem.other_radii, problem.self_pairs,
+                            problem.other_grid)
 
 
 def _is_zero(w) -> bool:

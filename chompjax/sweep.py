@@ -101,7 +101,7 @@ def _stack(trees: list):
 #: so the vmapped solve keeps them as shared constants (one GEMM per link for the whole
 #: batch instead of a batched matmul of B copies)
 MEMBER_FIELDS = ("q_start", "q_goal", "other_in", "other_out", "other_centres", "other_radii",
-                 "ring_state")
+                 "ring_state", "other_grid")
 _DATA_FIELDS = tuple(f.name for f in dataclasses.fields(StepProblem) if f.name != "moving_is_left")
 
 

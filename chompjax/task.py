@@ -60,7 +60,6 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
 
 from __future__ import annotations
 
-import functools
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -70,6 +69,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from chompjax import collision_sdf as sdf
+from chompjax import distance_grid as dg
 from chompjax import ring_energy as re
 from chompjax.kinematics import Robot, load_robot, sphere_centres
 from chompjax.ring_step import StepProblem, solve_step
@@ -185,23 +185,30 @@ def key_pose_fallback(p_move, task: TaskParams) -> np.ndarray:
     return np.array([p_move[0] + task.dx, p_move[1] + sgn * task.dy, p_move[2]])
 
 
-#: the arm-arm term uses the other arm's spheres nearest to the moving arm's path (the
-#: cost is linear in their number: all 180 PR2 spheres made one sweep step of 36 members
-#: run > 9 min here); MuJoCo's check of every step (chompjax.verify) covers the rest
-ARM_ARM_SPHERES = 48
+#: the arm-arm grid's box: the other arm's spheres grown by the cost's reach (max(eps,
+#: d_clear)) plus ARM_ARM_RADIUS, cut to the part of the moving arm's straight-line sweep
+#: that comes that close plus ARM_ARM_REACH, grown by ARM_ARM_REACH [m]. Moving spheres larger than ARM_ARM_RADIUS (the PR2's shoulder and
+#: upper arm) see the grid's continuation outside the box; MuJoCo's check of every step
+#: (chompjax.verify) covers them.
+ARM_ARM_RADIUS = 0.05
+ARM_ARM_REACH = 0.10
 
 
-@functools.partial(jax.jit, static_argnums=5)
-def _nearest_spheres(chain, chain_o, q_start, q_goal, q_other, k: int):
-    """The k spheres of ``chain_o`` at ``q_other`` with the smallest gap to any sphere of
-    ``chain`` at 9 configurations on the straight line q_start -> q_goal: (k, 3), (k,)."""
+@jax.jit
+def _near_boxes(chain, chain_o, q_start, q_goal, q_other, near):
+    """Where the arms can meet: the bounding box [m] of ``chain``'s sphere centres, at 9
+    configurations on the straight line q_start -> q_goal, that come within ``near`` [m]
+    of ``chain_o``'s spheres at q_other (the whole sweep's box if none does); the bounding
+    box of ``chain_o``'s sphere surfaces; ``chain_o``'s sphere centres (F, 3)."""
     s = jnp.linspace(0.0, 1.0, 9)[:, None]
     c = sphere_centres(chain, q_start + s * (q_goal - q_start)).reshape(-1, 3)
     r = jnp.tile(chain.sphere_radii, 9)
     co, ro = sphere_centres(chain_o, q_other), chain_o.sphere_radii
-    gap = jnp.min(jnp.linalg.norm(co[:, None] - c[None], axis=-1) - r[None], axis=1) - ro
-    idx = jnp.argsort(gap)[:k]
-    return co[idx], ro[idx]
+    gap = jnp.min(jnp.linalg.norm(c[:, None] - co[None], axis=-1) - ro, axis=1) - r
+    close = (gap < near)[:, None] | ~jnp.any(gap < near)
+    lo = jnp.min(jnp.where(close, c, jnp.inf), axis=0)
+    hi = jnp.max(jnp.where(close, c, -jnp.inf), axis=0)
+    return lo, hi, (co - ro[:, None]).min(0), (co + ro[:, None]).max(0), co
 
 
 @jax.jit
@@ -425,14 +432,18 @@ class Planner:
         )
 
     def _other_arm_spheres(self, arm: str, q_start, q_goal, q_other) -> dict:
-        """The other arm's ARM_ARM_SPHERES spheres nearest to the moving arm along the
-        straight line from q_start to q_goal (the arm-arm term's fixed bodies)."""
+        """The arm-arm term's fixed bodies: every sphere of the other arm at q_other as a
+        :class:`chompjax.distance_grid.DistanceGrid` over the box the moving arm can reach
+        (built once per step)."""
         other = "right" if arm == "left" else "left"
-        c, r = _nearest_spheres(self.robot.chain(arm), self.robot.chain(other),
-                                jnp.asarray(q_start), jnp.asarray(q_goal),
-                                jnp.asarray(q_other),
-                                min(ARM_ARM_SPHERES, len(self.robot.chain(other).sphere_radii)))
-        return dict(other_centres=c, other_radii=r)
+        chain_o = self.robot.chain(other)
+        p = self.sc.planner
+        pad = float(np.max(np.maximum(p.eps, p.d_clear))) + ARM_ARM_RADIUS
+        lo, hi, flo, fhi, co = _near_boxes(
+            self.robot.chain(arm), chain_o, jnp.asarray(q_start), jnp.asarray(q_goal),
+            jnp.asarray(q_other), pad + ARM_ARM_REACH)
+        blo, bhi = dg.covering_box(lo, hi, flo, fhi, pad, ARM_ARM_REACH)
+        return dict(other_grid=dg.sphere_union_grid(co, chain_o.sphere_radii, blo, bhi))
 
     # -- Algorithm 1 ---------------------------------------------------------------------
     def key_pose_search(self, arm: str, q: dict) -> list:

@@ -41,7 +41,7 @@ HINGE, SLIDE, FIXED = 0, 1, 2
     jax.tree_util.register_dataclass,
     data_fields=["base_rot", "base_pos", "rot0", "pos0", "axis", "jpos", "lower", "upper",
                  "sphere_centres", "sphere_radii"],
-    meta_fields=["jtype", "qidx", "sphere_link", "grasp_link"],
+    meta_fields=["jtype", "qidx", "sphere_link", "grasp_link", "parent"],
 )
 @dataclass(frozen=True)
 class ArmChain:
@@ -59,7 +59,10 @@ class ArmChain:
       jtype: HINGE/SLIDE/FIXED per element (static, like the fields below; names live
       in :class:`Robot`, so mirrored arms share one compiled function);
       qidx: index in q of each element's joint (-1 for fixed); sphere_link: element
-      index of each sphere; grasp_link: element index of the grasp frame.
+      index of each sphere; grasp_link: element index of the grasp frame; parent: the
+      element each element hangs from (-1: the base), empty for a serial chain (element
+      e - 1): several arms planned as one chain (:func:`chompjax.motion.combined_chain`)
+      branch from the base. IK and :func:`grasp_jacobian` assume a serial chain.
     """
 
     base_rot: jax.Array
@@ -76,6 +79,7 @@ class ArmChain:
     qidx: tuple = field(default=())
     sphere_link: tuple = field(default=())
     grasp_link: int = -1
+    parent: tuple = field(default=())
 
     @property
     def n_joints(self) -> int:
@@ -150,8 +154,10 @@ def link_transforms(chain: ArmChain, q: jax.Array) -> list[jax.Array]:
     qf = q.reshape((-1, q.shape[-1]))
     base = jnp.concatenate([chain.base_rot.astype(dt), chain.base_pos.astype(dt)[:, None]], 1)
     t = jnp.broadcast_to(base, (qf.shape[0], 3, 4))
-    out = []
+    base_t, out = t, []
     for e, (jt, c) in enumerate(_link_constants(chain, dt)):
+        if chain.parent:  # a branched chain: from the base or from the parent element
+            t = base_t if chain.parent[e] < 0 else out[chain.parent[e]]
         g = t @ c                                                   # (N, 3, 4k)
         if jt == HINGE:
             a = qf[:, chain.qidx[e], None, None]
@@ -913,7 +919,13 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
         chains[arm], names[arm], mv, grp = _build_chain(model, data, base, tip, body_geoms)
         moving |= mv
         groups.update({names[arm][1][e]: g for e, g in grp.items()})
-    fits, fc, fr, coverage = _fit_robot_spheres(text, mj_text, model, data, groups, moving)
+    # the arms' rigid groups change shape with the joints below an arm that no arm moves
+    # (fingers): their values are part of the sphere cache's key
+    inner = sorted((jn, v) for jn, v in fixed.items()
+                   if model.jnt_bodyid[model.joint(jn).id] in moving
+                   and not any(jn in names[a][0] for a in names))
+    fits, fc, fr, coverage = _fit_robot_spheres(text, mj_text + (repr(inner) if inner else ""),
+                                                model, data, groups, moving)
     sphere_bodies = {}
     for arm in chains:
         chains[arm], sphere_bodies[arm] = _with_spheres(chains[arm], names[arm], fits)
@@ -1003,6 +1015,45 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, package_dirs=No
         os.environ.get("ROS_PACKAGE_PATH", ""),
         _holder_key(holder),
     )
+
+
+def with_fixed_joints(robot: Robot, values: dict) -> Robot:
+    """The robot loaded again with the joints outside its arms at ``values`` (joint name
+    -> position [rad or m]; the others keep ``robot.fixed_joints`` or 0): the arms' bases,
+    their spheres (fingers) and the fixed bodies' spheres move with them. Returns
+    ``robot`` itself when no value changes.
+
+    Raises:
+      ValueError: a joint that is not in the URDF or belongs to an arm, a value outside
+        the joint's limits, or a robot with a holder (load it with ``fixed_joints``).
+    """
+    arm_joints = {j for a in robot.arms for j in robot.joint_names(a)}
+    model = robot.mj_model()
+    known = {model.joint(i).name for i in range(model.njnt)}
+    bad = sorted(set(values) - known)
+    if bad:
+        raise ValueError(f"unknown joints {bad} of robot {robot.name!r}; its joints outside "
+                         f"the arms are {sorted(known - arm_joints)}")
+    if set(values) & arm_joints:
+        raise ValueError(f"joints {sorted(set(values) & arm_joints)} belong to an arm; "
+                         f"only joints outside the arms can be fixed")
+    fixed = dict(robot.fixed_joints)
+    changed = {j: float(v) for j, v in values.items() if float(v) != fixed.get(j, 0.0)}
+    if not changed:
+        return robot
+    if robot.holder is not None:
+        raise ValueError(f"cannot move joints {sorted(changed)} of a robot with a holder; "
+                         f"load it with fixed_joints={changed!r}")
+    fixed.update(changed)
+    arms_key = []
+    for arm in robot.arms:
+        first = model.body(robot.link_names(arm)[0]).id
+        arms_key.append((arm, (model.body(int(model.body_parentid[first])).name,
+                               robot.link_names(arm)[-1])))
+    return _load_cached(robot.urdf_path, tuple(arms_key), tuple(sorted(fixed.items())),
+                        tuple(float(v) for v in robot.strand_axis),
+                        tuple(float(v) for v in robot.approach_axis), robot.name,
+                        robot.package_dirs, os.environ.get("ROS_PACKAGE_PATH", ""), ())
 
 
 def _holder_key(holder) -> tuple:

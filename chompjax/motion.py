@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Mapping
 from typing import Any, NamedTuple
 
 import jax
@@ -29,11 +30,13 @@ import numpy as np
 
 from chompjax import collision_sdf as sdf
 from chompjax import functional as _functional
+from chompjax import kinematics as _kinematics
 from chompjax import robots as _robots
-from chompjax.kinematics import ArmChain, sphere_centres
+from chompjax.kinematics import FIXED, ArmChain, sphere_centres
 
-__all__ = ["MotionPlan", "VelocityViolation", "default_params", "initial_trajectories",
-           "pad_scene", "plan_motion", "velocity_limits", "velocity_violations"]
+__all__ = ["MotionPlan", "VelocityViolation", "combined_chain", "default_params",
+           "initial_trajectories", "mujoco_check_motion", "pad_scene", "plan_motion",
+           "velocity_limits", "velocity_violations"]
 
 
 def default_params(**changes) -> Any:
@@ -73,7 +76,8 @@ class MotionPlan:
       min_clearance: smallest sphere clearance at the waypoints [m].
       fine_clearance: the same at 10x resolution [m].
       iterations: CHOMP iterations of the returned start.
-      dt: time step [s]; joint_names: the arm's joints in the columns' order.
+      dt: time step [s]; joint_names: the arms' joints in the columns' order (the
+        first arm's, then the next one's); arms: the planned arms.
       seed: which start won (0: the straight line); seeds_run: how many starts were
         optimised (rounds stop at the first with a success); seeds_collision_free: how
         many of them ended collision-free (at 10x resolution).
@@ -100,6 +104,7 @@ class MotionPlan:
     velocity_violations: tuple
     min_duration: float
     results: Any = dataclasses.field(repr=False, default=None)
+    arms: tuple = ()
 
     @property
     def duration(self) -> float:
@@ -231,10 +236,12 @@ def _urdf_velocity_limits(urdf_path: str) -> dict:
         return _robots.joint_velocity_limits(f.read())
 
 
-def velocity_limits(robot, arm: str) -> np.ndarray:
-    """The arm's URDF velocity limits (m,) [rad/s or m/s]; inf where the URDF has none."""
+def velocity_limits(robot, arm) -> np.ndarray:
+    """The URDF velocity limits (m,) [rad/s or m/s] of an arm's joints (or of several
+    arms', concatenated); inf where the URDF has none."""
     lim = _urdf_velocity_limits(robot.urdf_path)
-    return np.array([lim.get(j, np.inf) for j in robot.joint_names(arm)])
+    names = [j for a in _arm_names(robot, arm) for j in robot.joint_names(a)]
+    return np.array([lim.get(j, np.inf) for j in names])
 
 
 def velocity_violations(traj: np.ndarray, dt: float, limits: np.ndarray,
@@ -256,9 +263,21 @@ def velocity_violations(traj: np.ndarray, dt: float, limits: np.ndarray,
 # --------------------------------------------------------------------------------------
 # The plan
 # --------------------------------------------------------------------------------------
-def _check_q(robot, arm: str, q, name: str) -> np.ndarray:
-    lo, hi = robot.joint_limits(arm)
-    names = robot.joint_names(arm)
+def _arm_names(robot, arm) -> tuple:
+    """``arm`` as a tuple of distinct arm names of ``robot`` (a name or a sequence)."""
+    arms = (arm,) if isinstance(arm, str) else tuple(arm) if isinstance(arm, (tuple, list)) \
+        else None
+    if not arms or not all(isinstance(a, str) for a in arms):
+        raise ValueError(f"arm must be an arm name or a tuple of them (robot {robot.name!r} "
+                         f"has {sorted(robot.arms)}), got {arm!r}")
+    if len(set(arms)) != len(arms):
+        raise ValueError(f"arm names must be distinct, got {arms!r}")
+    for a in arms:
+        robot.chain(a)  # unknown arm -> ValueError
+    return arms
+
+
+def _check_q(names: tuple, lo, hi, q, name: str, arm) -> np.ndarray:
     arr = np.asarray(q, dtype=np.float64)
     if arr.shape != (len(names),):
         raise ValueError(f"{name} must have shape ({len(names)},) for arm {arm!r} (joints "
@@ -272,12 +291,78 @@ def _check_q(robot, arm: str, q, name: str) -> np.ndarray:
     return arr
 
 
-def _fixed_spheres(robot, chain: ArmChain, qs) -> tuple[np.ndarray, np.ndarray]:
-    """The robot's fixed-body spheres that clear the arm's spheres at the start and goal
-    (those touching there are the bodies the arm is mounted on, not obstacles; they are
-    moved FAR away rather than removed, so the count stays the same)."""
+def combined_chain(robot, arms: tuple) -> tuple[ArmChain, tuple, tuple]:
+    """Several arms of ``robot`` as one branched :class:`ArmChain` (each arm's elements
+    hang from the first arm's base, its joints and spheres follow the previous arm's),
+    with its joint names and the body of each sphere. One arm: its own chain."""
+    chains = [robot.chain(a) for a in arms]
+    names = tuple(j for a in arms for j in robot.joint_names(a))
+    bodies = tuple(b for a in arms for b in robot.sphere_bodies.get(a, ()))
+    if len(chains) == 1:
+        return chains[0], names, bodies
+    base = np.eye(4)
+    base[:3, :3], base[:3, 3] = np.asarray(chains[0].base_rot), np.asarray(chains[0].base_pos)
+    rot0, pos0, parent, jtype, qidx, link = [], [], [], [], [], []
+    e0 = m0 = 0
+    for c in chains:
+        own = np.eye(4)
+        own[:3, :3], own[:3, 3] = np.asarray(c.base_rot), np.asarray(c.base_pos)
+        rel = np.linalg.inv(base) @ own          # this arm's base in the first arm's
+        r0, p0 = np.array(c.rot0), np.array(c.pos0)
+        r0[0], p0[0] = rel[:3, :3] @ r0[0], rel[:3, :3] @ p0[0] + rel[:3, 3]
+        rot0.append(r0)
+        pos0.append(p0)
+        parent += [-1] + [e0 + e for e in range(len(c.jtype) - 1)]
+        jtype += list(c.jtype)
+        qidx += [q if q < 0 else q + m0 for q in c.qidx]
+        link += [e + e0 for e in c.sphere_link]
+        e0 += len(c.jtype)
+        m0 += c.n_joints
+    cat = lambda f: jnp.concatenate([jnp.asarray(getattr(c, f)) for c in chains])
+    chain = ArmChain(
+        base_rot=chains[0].base_rot, base_pos=chains[0].base_pos,
+        rot0=jnp.asarray(np.concatenate(rot0)), pos0=jnp.asarray(np.concatenate(pos0)),
+        axis=cat("axis"), jpos=cat("jpos"), lower=cat("lower"), upper=cat("upper"),
+        sphere_centres=cat("sphere_centres"), sphere_radii=cat("sphere_radii"),
+        jtype=tuple(jtype), qidx=tuple(qidx), sphere_link=tuple(link),
+        grasp_link=chains[0].grasp_link, parent=tuple(parent))
+    return chain, names, bodies
+
+
+def _arm_q(robot, arms: tuple, q) -> list:
+    """A combined configuration split into the arms' parts."""
+    out, k = [], 0
+    for a in arms:
+        m = len(robot.joint_names(a))
+        out.append(q[..., k : k + m])
+        k += m
+    return out
+
+
+def _other_arm_spheres(robot, arms: tuple, joint_positions: dict) -> tuple:
+    """World spheres (centres (F, 3), radii (F,)) of the arms not planned, at
+    ``joint_positions`` (joints not given at 0, within their limits)."""
+    cs, rs = [np.zeros((0, 3))], [np.zeros((0,))]
+    for a in robot.arms:
+        if a in arms:
+            continue
+        lo, hi = robot.joint_limits(a)
+        q = np.clip([joint_positions.get(j, 0.0) for j in robot.joint_names(a)], lo, hi)
+        c = robot.chain(a)
+        cs.append(np.asarray(sphere_centres(c, jnp.asarray(q))))
+        rs.append(np.asarray(c.sphere_radii))
+    return np.concatenate(cs), np.concatenate(rs)
+
+
+def _fixed_spheres(robot, chain: ArmChain, qs, extra=None) -> tuple[np.ndarray, np.ndarray]:
+    """The robot's fixed-body spheres (and ``extra`` ones: (centres, radii)) that clear the
+    arm's spheres at the start and goal (those touching there are the bodies the arm is
+    mounted on, not obstacles; they are moved FAR away rather than removed, so the count
+    stays the same)."""
     fc = np.asarray(robot.fixed_sphere_centres, dtype=np.float64).reshape(-1, 3)
     fr = np.asarray(robot.fixed_sphere_radii, dtype=np.float64).reshape(-1)
+    if extra is not None:
+        fc, fr = np.concatenate([fc, extra[0]]), np.concatenate([fr, extra[1]])
     if len(fr) == 0:
         return fc, fr
     keep = np.ones(len(fr), bool)
@@ -288,6 +373,24 @@ def _fixed_spheres(robot, chain: ArmChain, qs) -> tuple[np.ndarray, np.ndarray]:
         keep &= gap.min(axis=0) > 0.0
     # dropped spheres move FAR away (a fixed count: one compiled solver per robot)
     return np.where(keep[:, None], fc, FAR), np.where(keep, fr, 1e-3)
+
+
+def _drop_touching(pairs: np.ndarray, chain: ArmChain, qs) -> np.ndarray:
+    """``pairs`` (P, 2) without those whose spheres touch at any configuration of ``qs``
+    (the start and goal: close by design); they repeat a kept pair, so P stays fixed."""
+    if len(pairs) == 0:
+        return pairs.astype(np.int32).reshape(0, 2)
+    i, j = pairs[:, 0], pairs[:, 1]
+    r = np.asarray(chain.sphere_radii)
+    keep = np.ones(len(i), bool)
+    for q in qs:
+        c = np.asarray(sphere_centres(chain, jnp.asarray(q)))
+        keep &= np.linalg.norm(c[i] - c[j], axis=1) - r[i] - r[j] > 0.0
+    if not keep.any():
+        return np.zeros((0, 2), dtype=np.int32)
+    first = np.flatnonzero(keep)[0]
+    i, j = np.where(keep, i, i[first]), np.where(keep, j, j[first])
+    return np.stack([i, j], axis=1).astype(np.int32)
 
 
 def default_self_pairs(chain: ArmChain, qs, min_joints: int = 2) -> np.ndarray:
@@ -301,40 +404,188 @@ def default_self_pairs(chain: ArmChain, qs, min_joints: int = 2) -> np.ndarray:
     i, j = np.triu_indices(len(link), 1)
     sep = np.abs(moving[link[i]] - moving[link[j]])
     i, j = i[sep >= min_joints], j[sep >= min_joints]
-    r = np.asarray(chain.sphere_radii)
-    keep = np.ones(len(i), bool)
-    for q in qs:
-        c = np.asarray(sphere_centres(chain, jnp.asarray(q)))
-        keep &= np.linalg.norm(c[i] - c[j], axis=1) - r[i] - r[j] > 0.0
-    if not keep.any():
-        return np.zeros((0, 2), dtype=np.int32)
-    # dropped pairs repeat a kept one (the minimum is unchanged): the count, and so the
-    # compiled solver, is the same for every start and goal of the arm
-    first = np.flatnonzero(keep)[0]
-    i, j = np.where(keep, i, i[first]), np.where(keep, j, j[first])
-    return np.stack([i, j], axis=1).astype(np.int32)
+    return _drop_touching(np.stack([i, j], axis=1), chain, qs)
 
 
-def _self_pairs(robot, arm: str, chain: ArmChain, qs) -> np.ndarray:
-    """The robot's own self-collision pairs (``robot.self_pairs(arm)``, where the robot
-    provides them), else :func:`default_self_pairs`."""
+def _acm_pairs(robot, arm: str, allowed: frozenset) -> np.ndarray:
+    """Sphere pairs (P, 2) of one arm that may collide under an allowed-collision matrix:
+    not of one rigid group or of adjacent ones (joined by one joint), and not of a link
+    pair the matrix allows."""
+    c = robot.chain(arm)
+    bodies = np.asarray(robot.sphere_bodies[arm])
+    group = np.cumsum([t != FIXED for t in c.jtype])[np.asarray(c.sphere_link, int)]
+    i, j = np.triu_indices(len(bodies), k=1)
+    keep = np.abs(group[i] - group[j]) > 1
+    i, j = i[keep], j[keep]
+    sel = np.array([frozenset((a, b)) not in allowed for a, b in zip(bodies[i], bodies[j])],
+                   bool)
+    return np.stack([i[sel], j[sel]], axis=1) if len(i) else np.zeros((0, 2), int)
+
+
+def _cross_pairs(robot, arms: tuple, allowed: frozenset) -> np.ndarray:
+    """Sphere pairs (P, 2) between different arms (indices in the combined chain), except
+    link pairs the matrix ``allowed`` allows."""
+    sizes = [len(robot.chain(a).sphere_radii) for a in arms]
+    start = np.concatenate([[0], np.cumsum(sizes)])
+    bodies = [np.asarray(robot.sphere_bodies[a]) for a in arms]
+    out = [np.zeros((0, 2), int)]
+    for k in range(len(arms)):
+        for m in range(k + 1, len(arms)):
+            i, j = np.meshgrid(np.arange(sizes[k]), np.arange(sizes[m]), indexing="ij")
+            i, j = i.ravel(), j.ravel()
+            if allowed:
+                sel = np.array([frozenset((a, b)) not in allowed
+                                for a, b in zip(bodies[k][i], bodies[m][j])], bool)
+                i, j = i[sel], j[sel]
+            out.append(np.stack([i + start[k], j + start[m]], axis=1))
+    return np.concatenate(out)
+
+
+def _allowed_set(allowed) -> frozenset:
+    if allowed is None:
+        return frozenset()
+    if isinstance(allowed, (str, bytes)):
+        raise ValueError(f"allowed_collision must be link-name pairs, got {allowed!r}")
+    out = set()
+    for p in allowed:
+        pair = tuple(p) if isinstance(p, (tuple, list, set, frozenset)) else None
+        if pair is None or len(pair) not in (1, 2) or not all(isinstance(x, str) for x in pair):
+            raise ValueError(f"allowed_collision must hold pairs of link names, got {p!r}")
+        out.add(frozenset(pair))
+    return frozenset(out)
+
+
+def _self_pairs(robot, arm, chain: ArmChain, qs, allowed=None) -> np.ndarray:
+    """Self-collision pairs of the arm (or arms, in the combined chain): the robot's own
+    (``robot.self_pairs(arm)``, where it provides them; else :func:`default_self_pairs`),
+    or, with an allowed-collision matrix ``allowed`` (link pairs), those it does not
+    allow; between two planned arms every sphere pair the matrix does not allow. Pairs
+    from a matrix, or of several arms, that touch at the start or goal are dropped."""
+    arms = (arm,) if isinstance(arm, str) else tuple(arm)
     fn = getattr(robot, "self_pairs", None)
-    if fn is None:
-        return default_self_pairs(chain, qs)
-    return np.asarray(fn(arm), dtype=np.int32).reshape(-1, 2)
+    if len(arms) == 1 and allowed is None:
+        if fn is None:
+            return default_self_pairs(chain, qs)
+        return np.asarray(fn(arm if isinstance(arm, str) else arms[0]),
+                          dtype=np.int32).reshape(-1, 2)
+    own, from_matrix, k0 = [], [], 0
+    for a in arms:
+        if allowed is not None:
+            from_matrix.append(_acm_pairs(robot, a, allowed) + k0)
+        elif fn is not None:
+            own.append(np.asarray(fn(a), dtype=int).reshape(-1, 2) + k0)
+        else:  # no pairs of its own: those of links not in one or adjacent rigid groups
+            from_matrix.append(_acm_pairs(robot, a, frozenset()) + k0)
+        k0 += len(robot.chain(a).sphere_radii)
+    from_matrix.append(_cross_pairs(robot, arms, allowed or frozenset()))
+    # several arms: an arm's own pairs touching at the start or goal go too (the other
+    # arm's start is not the configuration its own pairs were chosen for)
+    return _drop_touching(np.concatenate(own + from_matrix), chain, qs)
+
+
+# --------------------------------------------------------------------------------------
+# Sphere pairs as a dense term (several arms: self and arm-arm collision)
+# --------------------------------------------------------------------------------------
+BIG = 1.0e3  # [m] the "distance" of a sphere pair not checked
+
+
+def pair_clearance(mask: jax.Array, x: tuple, radii: jax.Array) -> jax.Array:
+    """Signed clearance (..., S) [m] of each sphere to the spheres it is paired with in
+    ``mask`` (S, S) bool (symmetric): ``min_j ||c_s - c_j|| - r_s - r_j``; BIG for a
+    sphere in no pair. Dense over all S x S pairs (no gather or scatter: on a CPU about
+    10x faster than an index list of the same pairs)."""
+    dx = [x[k][..., :, None] - x[k][..., None, :] for k in range(3)]     # 3 x (..., S, S)
+    gap = sdf.safe_sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
+    gap = gap - radii[:, None] - radii[None, :]
+    return jnp.min(jnp.where(mask, gap, jnp.asarray(BIG, gap.dtype)), axis=-1)
+
+
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["weight", "mask", "cost"],
+                   meta_fields=[])
+@dataclasses.dataclass(frozen=True)
+class PairCollisionTerm:
+    """The obstacle functional (eq. 15) of sphere pairs of the moving chain, a cost term
+    (:func:`chompjax.functional.objective`): ``sum_t sum_s c(d_s) ||xdot_s|| dt`` [m^2]
+    with ``d_s`` from :func:`pair_clearance` (c of eq. 16 or 17). With several arms it
+    carries their self-collision and arm-arm pairs.
+
+    Attributes:
+      weight: its weight in U (plan_motion uses w_c, the obstacle term's).
+      mask: (S, S) bool, symmetric: the sphere pairs that may collide.
+      cost: :class:`chompjax.collision_sdf.CollisionCostParams` (eps, d_clear [m], form).
+    """
+
+    weight: Any
+    mask: jax.Array
+    cost: Any
+
+    def __call__(self, kin) -> jax.Array:
+        d = pair_clearance(self.mask, kin.centres, kin.radii)
+        return _functional.obstacle_integral(kin.centres, d, self.cost, kin.dt)
+
+
+def pair_mask(pairs: np.ndarray, n_spheres: int) -> np.ndarray:
+    """(S, S) bool, symmetric, of the index pairs (P, 2)."""
+    m = np.zeros((n_spheres, n_spheres), bool)
+    if len(pairs):
+        m[pairs[:, 0], pairs[:, 1]] = True
+        m[pairs[:, 1], pairs[:, 0]] = True
+    np.fill_diagonal(m, False)
+    return m
+
+
+@functools.partial(jax.jit, static_argnames=("factor",))
+def fine_pair_clearance(chain: ArmChain, mask: jax.Array, traj: jax.Array,
+                        factor: int = 10) -> jax.Array:
+    """Smallest :func:`pair_clearance` [m] along ``traj`` (S, T, m) at ``factor`` x the
+    resolution (the waypoints included), one start and offset at a time (memory of one
+    (T, S, S) block)."""
+    radii = chain.sphere_radii.astype(traj.dtype)
+
+    def clear(q):
+        c = sphere_centres(chain, q)
+        return jnp.min(pair_clearance(mask, (c[..., 0], c[..., 1], c[..., 2]), radii))
+
+    s = jnp.arange(factor, dtype=traj.dtype) / factor
+
+    def one(xs):
+        tr, si = xs
+        return clear(tr[:-1] + si * (tr[1:] - tr[:-1]))
+
+    n_s = traj.shape[0]
+    tr = jnp.repeat(traj, factor, axis=0)
+    per = jax.lax.map(one, (tr, jnp.tile(s, n_s))).reshape(n_s, factor)
+    last = jax.lax.map(clear, traj[:, -1:])
+    return jnp.minimum(jnp.min(per, axis=1), last)
 
 
 @functools.partial(jax.jit, static_argnames=("factor",))
 def fine_clearance(chain: ArmChain, scene: sdf.Scene, traj: jax.Array,
                    factor: int = 10) -> jax.Array:
-    """Smallest sphere clearance [m] along ``traj`` (..., T, m) resampled linearly at
-    ``factor`` x the resolution (the waypoints included)."""
+    """Smallest sphere clearance [m] to the scene along ``traj`` (..., T, m) resampled
+    linearly at ``factor`` x the resolution (the waypoints included)."""
     s = jnp.arange(factor, dtype=traj.dtype) / factor
     a, b = traj[..., :-1, None, :], traj[..., 1:, None, :]
     q = (a + s[:, None] * (b - a)).reshape(*traj.shape[:-2], -1, traj.shape[-1])
     q = jnp.concatenate([q, traj[..., -1:, :]], axis=-2)
     d = sdf.sphere_distance(scene, sphere_centres(chain, q), chain.sphere_radii)
     return jnp.min(d, axis=(-2, -1))
+
+
+@functools.partial(jax.jit, static_argnames=("factor",))
+def fine_problem_clearance(problem, traj: jax.Array, factor: int = 10) -> jax.Array:
+    """Smallest sphere clearance [m] along ``traj`` (S, T, m) at ``factor`` x the
+    resolution to everything the problem's spheres may hit (scene, fixed bodies, self
+    pairs: :func:`chompjax.functional.body_clearance`); one offset at a time, so memory
+    stays that of one pass over the waypoints."""
+    last = jnp.min(_functional.body_clearance(problem, traj[:, -1]), axis=-1)
+
+    def one(s):
+        q = traj[:, :-1] + s * (traj[:, 1:] - traj[:, :-1])
+        return jnp.min(_functional.body_clearance(problem, q), axis=(-2, -1))
+
+    per = jax.lax.map(one, jnp.arange(factor, dtype=traj.dtype) / factor)   # (factor, S)
+    return jnp.minimum(jnp.min(per, axis=0), last)
 
 
 @jax.jit
@@ -350,15 +601,19 @@ def _cast(tree, dtype):
         if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else x, tree)
 
 
-def _solve_rounds(problem, params, terms, xi0, chain, scene, batch: int):
+def _solve_rounds(problem, params, terms, xi0, batch: int, fine_problem, mask=None):
     """Solve the starts ``xi0`` (S, n, m) in vmapped rounds of ``batch`` until a round
-    has a start collision-free at 10x resolution; returns the batched results of the
-    rounds run (stacked), their fine clearances (float64) and the number of rounds."""
+    has a start collision-free at 10x resolution (against everything in ``fine_problem``,
+    the problem in float64, and the sphere pairs of ``mask``); returns the batched
+    results of the rounds run (stacked), their fine clearances (float64) and the number
+    of rounds."""
     out, fine = [], []
     for r0 in range(0, xi0.shape[0], batch):
         res = _solve_batch(problem, params, terms, xi0[r0 : r0 + batch])
         traj = jnp.asarray(res.trajectory, jnp.float64)
-        f = np.asarray(fine_clearance(chain, scene, traj))
+        f = np.asarray(fine_problem_clearance(fine_problem, traj))
+        if mask is not None:
+            f = np.minimum(f, np.asarray(fine_pair_clearance(fine_problem.chain, mask, traj)))
         out.append(res)
         fine.append(f)
         if np.any(np.asarray(res.collision_free) & (f > 0.0)):
@@ -375,10 +630,40 @@ def _select(free: np.ndarray, fine: np.ndarray, objective: np.ndarray,
     return int(np.argmax(clearance))
 
 
-def plan_motion(robot, arm: str, scene: sdf.Scene, q_start, q_goal, *, params=None,
+def _joint_positions(joint_positions) -> dict:
+    if joint_positions is None:
+        return {}
+    if not isinstance(joint_positions, Mapping):
+        raise ValueError(f"joint_positions must be a mapping joint name -> position, got "
+                         f"{type(joint_positions).__name__}")
+    out = {}
+    for k, v in joint_positions.items():
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            raise ValueError(f"joint_positions[{k!r}] must be a number, got {v!r}") from None
+        if not np.isfinite(x):
+            raise ValueError(f"joint_positions[{k!r}] must be finite, got {v!r}")
+        out[str(k)] = x
+    return out
+
+
+def robot_at(robot, joint_positions) -> Any:
+    """The robot with its joints outside every arm at ``joint_positions`` (name ->
+    position [rad or m]; arm joints in it are ignored): reloaded when a value differs
+    from ``robot.fixed_joints`` (or 0) (see :func:`chompjax.kinematics.with_fixed_joints`)."""
+    jp = _joint_positions(joint_positions)
+    arm_joints = {j for a in robot.arms for j in robot.joint_names(a)}
+    return _kinematics.with_fixed_joints(robot, {j: v for j, v in jp.items()
+                                                 if j not in arm_joints})
+
+
+def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
                 seeds: int = 16, key=None, terms: tuple = (), sigma: float = 0.6,
-                batch: int | None = 4, dtype=jnp.float32) -> MotionPlan:
-    """Plan a collision-free joint motion of one arm from ``q_start`` to ``q_goal``.
+                batch: int | None = 4, dtype=jnp.float32, allowed_collision=None,
+                joint_positions=None) -> MotionPlan:
+    """Plan a collision-free joint motion of one arm, or of several arms at once, from
+    ``q_start`` to ``q_goal``.
 
     Covariant CHOMP (eq. 2) on ``U = w_c F_obs + w_s F_smooth + sum_k w_k F_k`` (eq. 4 with
     F_obs of eq. 15 and the extra ``terms``), from up to ``seeds`` starts (see the module
@@ -387,12 +672,17 @@ def plan_motion(robot, arm: str, scene: sdf.Scene, q_start, q_goal, *, params=No
     MoveIt's CHOMP recovers; ``batch=None`` runs all starts in one call, the better choice
     on a GPU). Of the starts run, the best collision-free one is returned.
 
+    Several arms (``arm=("left", "right")``, MoveIt's ``both_arms`` group) are planned as
+    one chain (:func:`combined_chain`) over their concatenated joints, with every sphere
+    pair between two arms in the obstacle term (arm-arm collision) and in the check.
+
     Args:
       robot: a :class:`chompjax.kinematics.Robot` (:func:`chompjax.load_robot`).
-      arm: one of ``robot.arms``.
+      arm: one of ``robot.arms``, or a tuple of them.
       scene: obstacles in the robot's root frame (:func:`chompjax.make_scene`,
         :func:`chompjax.scene_from_moveit`).
-      q_start, q_goal: (m,) joint positions [rad] within the joint limits.
+      q_start, q_goal: (m,) joint positions [rad] within the joint limits (several arms:
+        the first arm's joints, then the next one's, as ``plan.joint_names``).
       params: :class:`chompjax.functional.ChompParams` (default :func:`default_params`);
         ``params.n`` waypoints one ``params.dt`` apart [s].
       seeds: number of starts (>= 1; 1 is plain CHOMP from the straight line).
@@ -403,18 +693,33 @@ def plan_motion(robot, arm: str, scene: sdf.Scene, q_start, q_goal, *, params=No
       dtype: floating type of the optimisation (float32: about 2.4x faster on a CPU than
         float64, same trajectories to ~1e-6 rad); clearances of the returned trajectories
         are recomputed in float64.
+      allowed_collision: link pairs allowed to touch (MoveIt's allowed-collision matrix,
+        :attr:`chompjax.moveit.MoveItScene.allowed_collision`): the self-collision pairs
+        are then every sphere pair of links neither in one rigid group, nor adjacent, nor
+        allowed (instead of ``robot.self_pairs``), less those touching at the start or goal.
+      joint_positions: joint name -> position [rad or m] (a MoveIt robot state,
+        :attr:`chompjax.moveit.MoveItScene.joint_positions`): the joints outside the
+        planned arms are set there (instead of ``robot.fixed_joints`` or 0; the robot is
+        reloaded when they change), and the arms not planned become obstacles at their
+        positions in it. The planned arms' joints in it are ignored.
 
     Returns:
       :class:`MotionPlan`.
 
     Raises:
       ValueError: unknown arm, q of the wrong shape, non-finite or outside the limits,
-        seeds < 1 or batch < 1, a scene that is not a Scene.
+        seeds < 1 or batch < 1, a scene that is not a Scene, malformed allowed pairs, an
+        unknown joint or a value outside its limits in ``joint_positions``.
     """
-    chain = robot.chain(arm)
-    names = robot.joint_names(arm)
-    qa = _check_q(robot, arm, q_start, "q_start")
-    qb = _check_q(robot, arm, q_goal, "q_goal")
+    arms = _arm_names(robot, arm)
+    if joint_positions is not None:
+        robot = robot_at(robot, joint_positions)
+    allowed = None if allowed_collision is None else _allowed_set(allowed_collision)
+    chain, names, _ = combined_chain(robot, arms)
+    label = arms[0] if len(arms) == 1 else arms
+    lo, hi = np.asarray(chain.lower), np.asarray(chain.upper)
+    qa = _check_q(names, lo, hi, q_start, "q_start", label)
+    qb = _check_q(names, lo, hi, q_goal, "q_goal", label)
     if not isinstance(scene, sdf.Scene):
         raise ValueError(f"scene must be a chompjax Scene (make_scene, scene_from_moveit), "
                          f"got {type(scene).__name__}")
@@ -427,23 +732,40 @@ def plan_motion(robot, arm: str, scene: sdf.Scene, q_start, q_goal, *, params=No
     params = default_params() if params is None else params
     key = jax.random.PRNGKey(0) if key is None else key
     padded = pad_scene(scene)
-    fc, fr = _fixed_spheres(robot, chain, (qa, qb))
-    problem = _cast(_functional.MotionProblem(
+    others = (None if joint_positions is None
+              else _other_arm_spheres(robot, arms, _joint_positions(joint_positions)))
+    fc, fr = _fixed_spheres(robot, chain, (qa, qb), others)
+    pairs = _self_pairs(robot, label, chain, (qa, qb), allowed)
+    terms = tuple(terms)
+    mask = None
+    if len(arms) > 1:
+        # several arms: their self and arm-arm pairs as one dense term (tens of thousands
+        # of pairs: an index list in the problem would be ~10x slower on a CPU)
+        mask = jnp.asarray(pair_mask(pairs, len(chain.sphere_radii)))
+        terms = terms + (_cast(PairCollisionTerm(params.w_c, mask, params.cost_params),
+                               dtype),)
+        pairs = np.zeros((0, 2), np.int32)
+    problem64 = _functional.MotionProblem(
         chain, padded, jnp.asarray(qa), jnp.asarray(qb),
         fixed_centres=jnp.asarray(fc), fixed_radii=jnp.asarray(fr),
-        self_pairs=jnp.asarray(_self_pairs(robot, arm, chain, (qa, qb)))), dtype)
+        self_pairs=jnp.asarray(pairs))
+    problem = _cast(problem64, dtype)
     xi0 = initial_trajectories(chain, padded, qa, qb, params.n, int(seeds), key, sigma=sigma,
                                margin=float(np.max(params.eps)))
-    res, fine, _ = _solve_rounds(problem, params, tuple(terms), xi0.astype(dtype), chain,
-                                 padded, int(seeds) if batch is None else int(batch))
+    res, fine, _ = _solve_rounds(problem, params, terms, xi0.astype(dtype),
+                                 int(seeds) if batch is None else int(batch), problem64, mask)
     free = np.asarray(res.collision_free)
     objective = np.asarray(res.objective)
     clear = np.asarray(res.min_clearance)
+    if mask is not None:  # the pairs' clearance at the waypoints
+        clear = np.minimum(clear, np.asarray(fine_pair_clearance(
+            chain, mask, jnp.asarray(res.trajectory, jnp.float64), factor=1)))
+        free = free & (clear > 0.0)
     i = _select(free, fine, objective, clear)
     traj = np.asarray(res.trajectory[i], dtype=np.float64)
     traj[0], traj[-1] = qa, qb  # exactly the given ends (not their float32 rounding)
     dt = float(params.dt)
-    viol, min_dur = velocity_violations(traj, dt, velocity_limits(robot, arm), names)
+    viol, min_dur = velocity_violations(traj, dt, velocity_limits(robot, arms), names)
     return MotionPlan(
         trajectory=traj,
         collision_free=bool(free[i] and fine[i] > 0.0),
@@ -460,4 +782,150 @@ def plan_motion(robot, arm: str, scene: sdf.Scene, q_start, q_goal, *, params=No
         velocity_violations=viol,
         min_duration=min_dur,
         results=res,
+        arms=arms,
     )
+
+
+# --------------------------------------------------------------------------------------
+# The independent check, for several arms and a robot state
+# --------------------------------------------------------------------------------------
+_CHECK_MODELS: dict = {}
+
+
+def _check_model(robot, scene: sdf.Scene):
+    from chompjax import verify as mv
+
+    key = (robot.mjcf_urdf, tuple(np.asarray(getattr(scene, f)).round(12).tobytes()
+                                  for f in sdf._SCENE_FIELDS))
+    if key not in _CHECK_MODELS:
+        import mujoco
+
+        if len(_CHECK_MODELS) > 16:
+            _CHECK_MODELS.clear()
+        spec = mujoco.MjSpec.from_string(robot.mjcf_urdf)
+        for i, geom in enumerate(mv.scene_geoms(scene)):
+            spec.worldbody.add_geom(name=f"{mv.SCENE_PREFIX}{i}", contype=1, conaffinity=1,
+                                    **geom)
+        model = spec.compile()
+        is_scene = np.array([model.geom(i).name.startswith(mv.SCENE_PREFIX)
+                             for i in range(model.ngeom)])
+        _CHECK_MODELS[key] = (model, is_scene)
+    return _CHECK_MODELS[key]
+
+
+ALWAYS_SAMPLES = 16
+
+
+def _always_touching(robot, model, arms: tuple, base: np.ndarray, adr: list) -> frozenset:
+    """Body-name pairs in contact at every one of ALWAYS_SAMPLES random configurations of
+    the arms (the rest at ``base``): MoveIt's "always in collision" rule (e.g. the PR2's
+    shoulder inside its torso's convex hull, as MuJoCo collides meshes)."""
+    import mujoco
+
+    lo = np.concatenate([robot.joint_limits(a)[0] for a in arms])
+    hi = np.concatenate([robot.joint_limits(a)[1] for a in arms])
+    lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
+    data = mujoco.MjData(model)
+    common = None
+    for q in np.random.default_rng(0).uniform(lo, hi, (ALWAYS_SAMPLES, len(lo))):
+        data.qpos[:] = base
+        data.qpos[adr] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        got = {frozenset((model.body(int(model.geom_bodyid[c.geom1])).name,
+                          model.body(int(model.geom_bodyid[c.geom2])).name))
+               for c in data.contact[: data.ncon] if c.dist < 0}
+        common = got if common is None else common & got
+    return frozenset(common or ())
+
+
+def _moved_by(model, joint_ids: set) -> list:
+    """Per body, the set of ``joint_ids`` on its path to the world."""
+    out = []
+    for b in range(model.nbody):
+        s, a = set(), b
+        while a > 0:
+            s |= {int(model.body_jntadr[a]) + k for k in range(model.body_jntnum[a])}
+            a = int(model.body_parentid[a])
+        out.append(frozenset(s & joint_ids))
+    return out
+
+
+def mujoco_check_motion(robot, arm, scene: sdf.Scene, traj, *, joint_positions=None,
+                        allowed_collision=None, factor: int = 10, self_collision: bool = True,
+                        tol: float = 0.0):
+    """MuJoCo collision check of a trajectory (T, m) [rad] of one arm or several
+    (``plan.joint_names`` order) on the URDF's own collision geometry, like
+    :func:`chompjax.verify.mujoco_check`, with the joints outside the arms at
+    ``joint_positions`` (then ``robot.fixed_joints``, then 0) and arm-arm contacts
+    counted as self contacts.
+
+    Args:
+      robot, arm: the robot and the planned arm name or tuple of names.
+      scene: the obstacles (the robot's root frame).
+      joint_positions: joint name -> position [rad or m] of the other joints.
+      allowed_collision: link pairs whose contacts do not count (an allowed-collision
+        matrix); contacts of bodies that no planned joint moves relative to each other,
+        or that touch at every one of ALWAYS_SAMPLES random arm configurations (MoveIt's
+        "always in collision"), never count.
+      factor: time-resolution multiple (10: nine samples between waypoints).
+      self_collision: also count contacts between robot bodies (not parent and child).
+      tol: a contact counts when it penetrates deeper than ``tol`` [m].
+
+    Returns:
+      :class:`chompjax.verify.MujocoCheck`.
+    """
+    import mujoco
+
+    from chompjax import verify as mv
+
+    arms = _arm_names(robot, arm)
+    names = [j for a in arms for j in robot.joint_names(a)]
+    qs = np.asarray(traj, dtype=np.float64)
+    if qs.ndim != 2 or qs.shape[1] != len(names):
+        raise ValueError(f"traj must have shape (T, {len(names)}) for arms {arms!r}, got "
+                         f"{qs.shape}")
+    model, is_scene = _check_model(robot, scene)
+    data = mujoco.MjData(model)
+    base = model.qpos0.copy()
+    for jn, v in {**robot.fixed_joints, **_joint_positions(joint_positions)}.items():
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
+        if j < 0:
+            raise ValueError(f"unknown joint {jn!r} in joint_positions")
+        base[model.jnt_qposadr[j]] = v
+    adr = [model.jnt_qposadr[model.joint(j).id] for j in names]
+    moved = _moved_by(model, {model.joint(j).id for j in names})
+    allowed = _allowed_set(allowed_collision) | _always_touching(robot, model, arms, base, adr)
+    qs = mv.resample(qs, factor) if factor > 1 else qs
+    n_scene = n_self = 0
+    deepest, first, bodies = 0.0, -1, set()
+    for k, q in enumerate(qs):
+        data.qpos[:] = base
+        data.qpos[adr] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        hit_scene = hit_self = False
+        for c in data.contact[: data.ncon]:
+            if c.dist >= -tol:
+                continue
+            s1, s2 = is_scene[c.geom1], is_scene[c.geom2]
+            if s1 and s2:
+                continue
+            b1, b2 = int(model.geom_bodyid[c.geom1]), int(model.geom_bodyid[c.geom2])
+            if s1 or s2:
+                hit_scene = True
+            elif (self_collision and moved[b1] != moved[b2]
+                  and frozenset((model.body(b1).name, model.body(b2).name)) not in allowed):
+                hit_self = True
+            else:
+                continue
+            deepest = max(deepest, -float(c.dist))
+            for g in (c.geom1, c.geom2):
+                if not is_scene[g]:
+                    bodies.add(model.body(model.geom_bodyid[g]).name)
+        n_scene += hit_scene
+        n_self += hit_self
+        if (hit_scene or hit_self) and first < 0:
+            first = k
+    return mv.MujocoCheck(n_scene == 0 and n_self == 0, n_scene, n_self, deepest, len(qs),
+                          first, tuple(sorted(bodies))[:8])

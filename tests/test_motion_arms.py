@@ -1,0 +1,98 @@
+"""plan_motion with a MoveIt robot state and allowed-collision matrix, and with both arms
+at once (one combined chain, arm-arm pairs in the cost and in the MuJoCo check)."""
+
+import numpy as np
+import pytest
+
+import chompjax
+from chompjax import motion
+
+ARMS = ("left", "right")
+# PR2 tool frame pointing down (tool x -> world -z)
+DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+# within-arm pairs MoveIt's PR2 SRDF leaves out (upper arm and forearm touch at a bent elbow)
+PR2_ALLOWED = [("l_forearm_link", "l_upper_arm_link"), ("r_forearm_link", "r_upper_arm_link")]
+
+
+@pytest.fixture(scope="module")
+def pr2():
+    return chompjax.load_robot("pr2")
+
+
+def test_combined_chain_is_both_arms(pr2):
+    chain, names, bodies = motion.combined_chain(pr2, ARMS)
+    assert names == pr2.joint_names("left") + pr2.joint_names("right")
+    assert len(bodies) == len(chain.sphere_radii) == sum(len(pr2.chain(a).sphere_radii)
+                                                          for a in ARMS)
+    rng = np.random.default_rng(0)
+    ql, qr = (np.clip(rng.normal(0, 1, 7), *pr2.joint_limits(a)) for a in ARMS)
+    got = np.asarray(chompjax.kinematics.sphere_centres(chain, np.r_[ql, qr]))
+    want = np.concatenate([np.asarray(pr2.spheres("left", ql)[0]),
+                           np.asarray(pr2.spheres("right", qr)[0])])
+    np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_robot_state_moves_the_torso(pr2):
+    moved = motion.robot_at(pr2, {"torso_lift_joint": 0.25, "l_shoulder_pan_joint": 1.0})
+    dz = np.asarray(moved.chain("left").base_pos) - np.asarray(pr2.chain("left").base_pos)
+    np.testing.assert_allclose(dz, [0, 0, 0.10], atol=1e-9)       # 0.15 -> 0.25 m
+    assert motion.robot_at(pr2, {"torso_lift_joint": 0.15}) is pr2  # nothing changes
+    with pytest.raises(ValueError, match=r"unknown joints \['elbow'\]"):
+        motion.robot_at(pr2, {"elbow": 0.1})
+    with pytest.raises(ValueError, match=r"torso_lift_joint = 0.9 is outside its limits"):
+        motion.robot_at(pr2, {"torso_lift_joint": 0.9})
+    with pytest.raises(ValueError, match=r"joint_positions\['x'\] must be a number"):
+        motion.robot_at(pr2, {"x": "up"})
+
+
+def test_allowed_collision_pairs(pr2):
+    chain = pr2.chain("left")
+    q = pr2.home("left")
+    bodies = np.asarray(pr2.sphere_bodies["left"])
+    allowed = frozenset({frozenset(("l_gripper_palm_link", "l_upper_arm_link"))})
+    pairs = motion._self_pairs(pr2, "left", chain, (q,), allowed)
+    got = {frozenset((bodies[i], bodies[j])) for i, j in pairs}
+    assert frozenset(("l_gripper_palm_link", "l_upper_arm_link")) not in got
+    assert frozenset(("l_gripper_palm_link", "l_shoulder_pan_link")) in got
+    with pytest.raises(ValueError, match="allowed_collision must hold pairs of link names"):
+        motion._allowed_set([("a", "b", "c")])
+
+
+def test_mujoco_check_counts_arm_arm_contact(pr2):
+    scene = chompjax.make_scene(spheres=[dict(centre=[5, 5, 5], radius=0.1)])
+    # both grippers at the same point in front of the robot: the hands collide
+    p = np.array([0.6, 0.0, 0.8])
+    q = np.r_[np.asarray(pr2.ik("left", p, DOWN).q), np.asarray(pr2.ik("right", p, DOWN).q)]
+    chk = motion.mujoco_check_motion(pr2, ARMS, scene, q[None], factor=1,
+                                     allowed_collision=PR2_ALLOWED)
+    assert not chk.collision_free and chk.self_samples == 1
+    assert any(b.startswith("l_") for b in chk.bodies) and any(b.startswith("r_")
+                                                              for b in chk.bodies)
+    with pytest.raises(ValueError, match=r"traj must have shape \(T, 14\)"):
+        motion.mujoco_check_motion(pr2, ARMS, scene, q[None, :7])
+
+
+def _both(robot, starts, goals, rot):
+    qa, qb = [], []
+    for arm in ARMS:
+        s = robot.ik(arm, np.asarray(starts[arm]), rot, n_seeds=32)
+        g = robot.ik(arm, np.asarray(goals[arm]), rot, q_seed=np.asarray(s.q), n_seeds=32)
+        assert bool(s.success) and bool(g.success), arm
+        qa.append(np.asarray(s.q))
+        qb.append(np.asarray(g.q))
+    return np.concatenate(qa), np.concatenate(qb)
+
+
+def test_plan_both_arms_of_pr2_round_a_box(pr2):
+    # both grippers move forward past a thin wall between them
+    qa, qb = _both(pr2, {"left": [0.45, 0.25, 0.72], "right": [0.45, -0.25, 0.72]},
+                   {"left": [0.70, 0.12, 0.72], "right": [0.70, -0.12, 0.72]}, DOWN)
+    scene = chompjax.make_scene(boxes=[dict(centre=[0.63, 0.0, 0.75],
+                                            half_extents=[0.11, 0.025, 0.2])])
+    plan = chompjax.plan_motion(pr2, ARMS, scene, qa, qb, seeds=4,
+                                params=motion.default_params(n=12, max_iters=40))
+    assert plan.trajectory.shape == (14, 14) and plan.arms == ARMS
+    assert plan.joint_names == pr2.joint_names("left") + pr2.joint_names("right")
+    chk = motion.mujoco_check_motion(pr2, ARMS, scene, plan.trajectory, factor=5,
+                                     allowed_collision=PR2_ALLOWED)
+    assert plan.collision_free and chk.collision_free, (plan.fine_clearance, chk)

@@ -7,7 +7,7 @@ collision meshes (scene and self contacts) and whose chompjax spheres clear the 
 whose straight joint line collides (MuJoCo, 10x resolution). Every problem is solved by
 :func:`chompjax.plan_motion` with 1 start (plain CHOMP from the straight line) and with 16
 starts; success means MuJoCo finds no scene or self contact on the returned trajectory at
-10x its waypoint resolution (``chompjax.motion_verify.mujoco_check``, independent of the
+10x its waypoint resolution (``chompjax.verify.mujoco_check``, independent of the
 planner's spheres). Time per problem is the wall time of ``plan_motion`` once compiled
 (compilation is timed separately on the first problem).
 
@@ -34,8 +34,8 @@ import chompjax  # noqa: E402,F401
 from chompjax import collision_sdf as sdf  # noqa: E402
 from chompjax import motion  # noqa: E402
 from chompjax.kinematics import load_robot, sphere_centres  # noqa: E402
-from chompjax.motion_verify import mujoco_check  # noqa: E402
 from chompjax.robots import robots_root  # noqa: E402
+from chompjax.verify import mujoco_check  # noqa: E402
 
 ARM = "arm"
 PANDA_ARMS = {ARM: ("panda_link0", "panda_hand_tcp")}

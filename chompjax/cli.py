@@ -217,7 +217,7 @@ def _cmd_motion(args) -> int:
                         ("\n".join(rows) + "\n").encode())
     rep = motion_report(plan, args, wall, report.library_versions())
     if args.verify:
-        from chompjax.motion_verify import mujoco_check
+        from chompjax.verify import mujoco_check
 
         chk = mujoco_check(robot, "arm", scene, plan.trajectory, factor=10)
         rep["mujoco_check"] = {k: (list(v) if isinstance(v, tuple) else v)

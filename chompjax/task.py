@@ -187,9 +187,10 @@ def key_pose_fallback(p_move, task: TaskParams) -> np.ndarray:
 
 #: the arm-arm grid's box: the other arm's spheres grown by the cost's reach (max(eps,
 #: d_clear)) plus ARM_ARM_RADIUS, cut to the part of the moving arm's straight-line sweep
-#: that comes that close plus ARM_ARM_REACH, grown by ARM_ARM_REACH [m]. Moving spheres larger than ARM_ARM_RADIUS (the PR2's shoulder and
-#: upper arm) see the grid's continuation outside the box; MuJoCo's check of every step
-#: (chompjax.verify) covers them.
+#: that comes that close plus ARM_ARM_REACH, grown by ARM_ARM_REACH [m]. Moving spheres
+#: larger than ARM_ARM_RADIUS (the PR2's shoulder and upper arm) see the grid's
+#: continuation outside the box; MuJoCo's check of every step (chompjax.verify) covers
+#: them.
 ARM_ARM_RADIUS = 0.05
 ARM_ARM_REACH = 0.10
 

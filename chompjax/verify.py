@@ -1,25 +1,40 @@
-"""Independent re-checks of a planned step (issue: every returned step is verified).
+"""Independent checks of planned trajectories: MuJoCo's collision detection on the URDF's
+own collision geometry (the meshes, as MuJoCo collides them: convex hulls, and the
+primitives exactly), not chompjax's spheres. One module serves the ring planner and
+:func:`chompjax.plan_motion`.
 
-* :func:`check_sdf_fine`: the trajectory resampled at 10x the time resolution (linear
-  in joint space between waypoints) against the exact cylinder SDF with the arm's
-  collision spheres.
-* :func:`check_mujoco`: MuJoCo's own collision detection between the robot's real
-  collision geometry (the URDF compiled by MuJoCo, both arms at their configurations)
-  and the cylinder, at every waypoint.
-* :func:`check_step_robot`: MuJoCo collision of the whole robot (both arms and the body)
-  against the cylinder and of each arm against the other, at 10x the time resolution,
-  start pose included; the least arm-arm distance. :func:`check_plan_robot` runs it over
-  every step of a plan and the start pose (``arm_collision_free`` per step).
+* :func:`mujoco_check`: one arm's joint trajectory in a scene of primitives, at ``factor``
+  x its time resolution, against the scene and (optionally) the robot's own links.
+* :class:`RobotCheck` / :func:`check_step_robot`: one step of the ring planner (one arm
+  moving, the other fixed): the moving arm's geoms against the cylinder, the robot's body
+  and the other arm, at 10x the time resolution; the least arm-arm distance.
+  :func:`check_plan_robot` runs it over every step of a plan and the start pose.
+* :func:`check_sdf_fine`: the arm's collision spheres against the exact cylinder SDF at
+  10x (the planner's own model, for comparison).
 
-MuJoCo collides a mesh geom as its convex hull. DAE collision meshes (which MuJoCo
-cannot load: Baxter's torso and pedestal) are not in the MuJoCo model and not checked.
+Where the time goes, and why the fast check is still independent: MuJoCo runs only where
+the sphere model comes near anything (:func:`near_samples`: within the spheres' measured
+coverage gap, plus, between waypoints, the largest motion of the sphere's surface over the
+interval). Only the geom pairs that
+can change during a step collide (moving arm against the rest, MuJoCo's
+contype/conaffinity), with no contact margin; the least arm-arm distance is measured by
+``mj_geomDistance`` on the few closest geom pairs. ``broad_phase=False`` checks every
+sample (the full 10x check; ``tests/test_verify.py`` shows both agree on the plans).
+
+MuJoCo collides a mesh geom as its convex hull, so links whose hulls overlap in every
+configuration (the PR2's shoulder in its torso's hull) would always be in contact: such
+moving-arm / body pairs, in contact at each of :data:`ALWAYS_SAMPLES` random arm
+configurations, are allowed (MoveIt's "always in collision" rule). DAE collision meshes
+(which MuJoCo cannot load: Baxter's torso and pedestal) are not in the model.
 """
 
 from __future__ import annotations
 
 import copy
 import functools
+from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -28,15 +43,174 @@ from chompjax import collision_sdf as sdf
 from chompjax.kinematics import sphere_centres
 
 ARMS = ("left", "right")
+#: the sphere model's coverage gap bound [m]: the largest measured distance of a link
+#: surface point outside its spheres is 4.3 mm (PR2), 2.6 mm (Baxter), 2.3 mm (Panda)
+#: (docs/sphere_coverage.md); MuJoCo checks where the spheres come this near (plus the
+#: interval's motion between waypoints)
+COVERAGE_GAP = 0.005
+#: random arm configurations of the "always in collision" rule
+ALWAYS_SAMPLES = 16
 
 
 def resample(traj: np.ndarray, factor: int = 10) -> np.ndarray:
     """Linear interpolation of a (T, m) trajectory at ``factor`` x the resolution."""
+    traj = np.asarray(traj, dtype=np.float64)
     t = np.arange(len(traj))
     tf = np.linspace(0, len(traj) - 1, (len(traj) - 1) * factor + 1)
     return np.stack([np.interp(tf, t, traj[:, j]) for j in range(traj.shape[1])], axis=1)
 
 
+SCENE_PREFIX = "chompjax_scene_"
+
+
+class MujocoCheck(NamedTuple):
+    """Result of :func:`mujoco_check`.
+
+    collision_free: no scene contact and (if checked) no self contact at any sample;
+    scene_samples, self_samples: how many samples have a scene / self contact;
+    deepest: the deepest penetration found [m] (0 when none); samples: number checked;
+    first_bad: index of the first colliding sample in the resampled trajectory (-1);
+    bodies: names of the robot bodies in contact (sorted, at most 8).
+    """
+
+    collision_free: bool
+    scene_samples: int
+    self_samples: int
+    deepest: float
+    samples: int
+    first_bad: int
+    bodies: tuple
+
+
+def _quat_z_to(axis: np.ndarray) -> list:
+    quat = np.zeros(4)
+    mujoco.mju_quatZ2Vec(quat, np.asarray(axis, float))
+    return list(quat)
+
+
+def _mat_quat(rot: np.ndarray) -> list:
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.asarray(rot, float).reshape(9))
+    return list(quat)
+
+
+def _scene_key(scene: sdf.Scene) -> tuple:
+    return tuple(np.asarray(getattr(scene, f)).round(12).tobytes() for f in sdf._SCENE_FIELDS)
+
+
+def scene_geoms(scene: sdf.Scene) -> list[dict]:
+    """The scene's primitives as MuJoCo geom attributes (type, size, pos, quat)."""
+    g = []
+    a = {f: np.asarray(getattr(scene, f)) for f in sdf._SCENE_FIELDS}
+    for c, r, h in zip(a["box_centres"], a["box_rotations"], a["box_half_extents"]):
+        g.append(dict(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(h), pos=list(c),
+                      quat=_mat_quat(r)))
+    for c, ax, r, h in zip(a["cylinder_centres"], a["cylinder_axes"], a["cylinder_radii"],
+                           a["cylinder_heights"]):
+        g.append(dict(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, 0.5 * h, 0], pos=list(c),
+                      quat=_quat_z_to(ax)))
+    for c, r in zip(a["sphere_centres"], a["sphere_radii"]):
+        g.append(dict(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0], pos=list(c)))
+    for p, n in zip(a["halfspace_points"], a["halfspace_normals"]):
+        g.append(dict(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1], pos=list(p),
+                      quat=_quat_z_to(n)))
+    return g
+
+
+def mujoco_check(robot, arm: str, scene: sdf.Scene, traj, *, factor: int = 10,
+                 self_collision: bool = True, tol: float = 0.0) -> MujocoCheck:
+    """MuJoCo collision check of arm trajectory ``traj`` (T, m) [rad] in ``scene``.
+
+    Args:
+      robot, arm: the :class:`chompjax.kinematics.Robot` and the moving arm (its other
+        joints stay at ``robot.fixed_joints`` or 0).
+      scene: the obstacles (world = the robot's root frame).
+      factor: time-resolution multiple of the check (10: nine samples between waypoints).
+      self_collision: also count contacts between robot bodies that are not parent and
+        child (MuJoCo's default filter), e.g. the hand against the shoulder, except
+        between bodies that the arm's joints do not move relative to each other (the two
+        fingers of a hand: their contact does not depend on the plan).
+      tol: a contact counts when it penetrates deeper than ``tol`` [m].
+    """
+    key = (robot.mjcf_urdf, _scene_key(scene))
+    model, is_scene = _cached_model(key, scene)
+    rigid = _rigid_pairs(model, robot.joint_names(arm))
+    data = mujoco.MjData(model)
+    base = np.zeros(model.nq)
+    for jn, v in robot.fixed_joints.items():
+        base[model.jnt_qposadr[model.joint(jn).id]] = v
+    adr = [model.jnt_qposadr[model.joint(j).id] for j in robot.joint_names(arm)]
+    qs = resample(np.asarray(traj), factor) if factor > 1 else np.asarray(traj, float)
+    n_scene = n_self = 0
+    deepest, first, bodies = 0.0, -1, set()
+    for k, q in enumerate(qs):
+        data.qpos[:] = base
+        data.qpos[adr] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        hit_scene = hit_self = False
+        for c in data.contact[: data.ncon]:
+            if c.dist >= -tol:
+                continue
+            s1, s2 = is_scene[c.geom1], is_scene[c.geom2]
+            if s1 and s2:
+                continue
+            if s1 or s2:
+                hit_scene = True
+            elif self_collision and (model.geom_bodyid[c.geom1],
+                                     model.geom_bodyid[c.geom2]) not in rigid:
+                hit_self = True
+            else:
+                continue
+            deepest = max(deepest, -float(c.dist))
+            for g in (c.geom1, c.geom2):
+                if not is_scene[g]:
+                    bodies.add(model.body(model.geom_bodyid[g]).name)
+        n_scene += hit_scene
+        n_self += hit_self
+        if (hit_scene or hit_self) and first < 0:
+            first = k
+    return MujocoCheck(n_scene == 0 and n_self == 0, n_scene, n_self, deepest, len(qs), first,
+                       tuple(sorted(bodies))[:8])
+
+
+def _rigid_pairs(model: mujoco.MjModel, arm_joints) -> set:
+    """Body pairs (both orders) whose relative pose no joint of the arm changes."""
+    arm = {model.joint(j).id for j in arm_joints}
+
+    def moved_by(b: int) -> frozenset:
+        out = set()
+        while b > 0:
+            out |= {model.body_jntadr[b] + k for k in range(model.body_jntnum[b])} & arm
+            b = int(model.body_parentid[b])
+        return frozenset(out)
+
+    sets = [moved_by(b) for b in range(model.nbody)]
+    return {(a, b) for a in range(model.nbody) for b in range(model.nbody)
+            if sets[a] == sets[b]}
+
+
+_MODELS: dict = {}
+
+
+def _cached_model(key: tuple, scene: sdf.Scene):
+    if key not in _MODELS:
+        if len(_MODELS) > 32:
+            _MODELS.clear()
+        spec = mujoco.MjSpec.from_string(key[0])
+        for i, geom in enumerate(scene_geoms(scene)):
+            spec.worldbody.add_geom(name=f"{SCENE_PREFIX}{i}", contype=1, conaffinity=1,
+                                    **geom)
+        model = spec.compile()
+        is_scene = np.array([model.geom(i).name.startswith(SCENE_PREFIX)
+                             for i in range(model.ngeom)])
+        _MODELS[key] = (model, is_scene)
+    return _MODELS[key]
+
+
+# --------------------------------------------------------------------------------------
+# The ring planner's steps: one arm moving, the other fixed
+# --------------------------------------------------------------------------------------
 def check_sdf_fine(robot, arm: str, scene, traj: np.ndarray, factor: int = 10) -> tuple:
     """(collision-free, min clearance [m]) of the arm's spheres at 10x resolution."""
     q = jnp.asarray(resample(np.asarray(traj), factor))
@@ -61,34 +235,6 @@ def _mj_scene(mjcf_urdf: str, centre: tuple, axis: tuple, radius: float, height:
     return model, gid
 
 
-def check_mujoco(robot, cylinder, arm: str, traj: np.ndarray, q_other: np.ndarray,
-                 stride: int = 1) -> tuple:
-    """(collision-free, number of colliding waypoints) by MuJoCo's collision detection
-    between the robot's collision geometry and the cylinder."""
-    other = "right" if arm == "left" else "left"
-    model, gid = _mj_scene(robot.mjcf_urdf, tuple(cylinder.centre), tuple(cylinder.axis),
-                           float(cylinder.radius), float(cylinder.height))
-    data = mujoco.MjData(model)
-    adr = {}
-    for a in (arm, other):
-        adr[a] = [model.jnt_qposadr[model.joint(j).id] for j in robot.joint_names(a)]
-    base = np.zeros(model.nq)
-    for jn, v in robot.fixed_joints.items():
-        base[model.jnt_qposadr[model.joint(jn).id]] = v
-    base[adr[other]] = q_other
-    bad = 0
-    for q in np.asarray(traj)[::stride]:
-        data.qpos[:] = base
-        data.qpos[adr[arm]] = q
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        for c in data.contact[: data.ncon]:
-            if (c.geom1 == gid or c.geom2 == gid) and c.dist < 0.0:
-                bad += 1
-                break
-    return bad == 0, bad
-
-
 def _arm_bodies(model: mujoco.MjModel, robot, arm: str) -> set:
     """Bodies moving with the arm: the subtree of its first joint's body."""
     first = int(model.jnt_bodyid[model.joint(robot.joint_names(arm)[0]).id])
@@ -102,116 +248,271 @@ def _arm_bodies(model: mujoco.MjModel, robot, arm: str) -> set:
     return out
 
 
-@functools.lru_cache(maxsize=8)
-def _mj_robot_scene(mjcf_urdf: str, centre: tuple, axis: tuple, radius: float,
-                    height: float, margin: float):
-    """The robot and cylinder model (a copy) with every geom's contact margin set."""
-    model, gid = _mj_scene(mjcf_urdf, centre, axis, radius, height)
-    model = copy.copy(model)
-    model.geom_margin[:] = margin
-    return model, gid
+def _moving_model(model: mujoco.MjModel, geom_side: np.ndarray, moving: int):
+    """A copy of ``model`` in which only the moving arm's geoms collide with the rest
+    (contype/conaffinity bits), with no contact margin."""
+    m = copy.copy(model)
+    mov = geom_side == moving
+    m.geom_contype[:] = np.where(mov, 2, 1)
+    m.geom_conaffinity[:] = np.where(mov, 1, 2)
+    m.geom_margin[:] = 0.0
+    return m
 
 
 class RobotCheck:
     """MuJoCo collision queries of a robot with a cylinder (the whole robot's collision
-    geometry as MuJoCo compiles the URDF). ``margin`` [m]: arm-arm distances up to this
-    are measured (larger ones are reported as ``margin``)."""
+    geometry as MuJoCo compiles the URDF). ``margin`` [m]: :meth:`contacts` measures
+    distances up to this (larger ones are not reported)."""
 
     def __init__(self, robot, cylinder, margin: float = 0.05):
         self.robot = robot
         self.margin = float(margin)
-        self.model, self.gid = _mj_robot_scene(
+        base, self.gid = _mj_scene(
             robot.mjcf_urdf, tuple(np.asarray(cylinder.centre, float)),
             tuple(np.asarray(cylinder.axis, float)), float(cylinder.radius),
-            float(cylinder.height), self.margin)
+            float(cylinder.height))
+        self.model = copy.copy(base)
+        self.model.geom_margin[:] = self.margin
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.side = np.full(m.nbody, -1)                         # -1 body, 0 left, 1 right
         for k, a in enumerate(ARMS):
             self.side[list(_arm_bodies(m, robot, a))] = k
+        gside = self.side[m.geom_bodyid]
+        gside[self.gid] = -2                                     # the cylinder
+        self.moving = {a: _moving_model(base, gside, k) for k, a in enumerate(ARMS)}
+        self.moving_data = {a: mujoco.MjData(self.moving[a]) for a in ARMS}
         self.adr = {a: [m.jnt_qposadr[m.joint(j).id] for j in robot.joint_names(a)]
                     for a in ARMS}
         self.base = np.zeros(m.nq)
         for jn, v in robot.fixed_joints.items():
             self.base[m.jnt_qposadr[m.joint(jn).id]] = v
+        self.geoms = {k: np.flatnonzero(gside == k) for k in (0, 1)}
+        self.allowed = {a: self._always_touching(a) for a in ARMS}
 
-    def contacts(self, q_left, q_right) -> list:
-        """Contacts within the margin at one configuration: list of (kind, body 1,
-        body 2, signed distance [m]); kind "arm-arm", "scene" (robot vs cylinder) or
-        "arm-body"."""
-        m, d = self.model, self.data
-        d.qpos[:] = self.base
-        d.qpos[self.adr["left"]] = q_left
-        d.qpos[self.adr["right"]] = q_right
-        mujoco.mj_kinematics(m, d)
+    def _pose(self, model, data, q_left, q_right) -> None:
+        data.qpos[:] = self.base
+        data.qpos[self.adr["left"]] = q_left
+        data.qpos[self.adr["right"]] = q_right
+        mujoco.mj_kinematics(model, data)
+
+    def _kind(self, g1: int, g2: int):
+        m = self.model
+        b1, b2 = int(m.geom_bodyid[g1]), int(m.geom_bodyid[g2])
+        if self.gid in (g1, g2):
+            return "scene", b1, b2
+        if {self.side[b1], self.side[b2]} == {0, 1}:
+            return "arm-arm", b1, b2
+        if -1 in (self.side[b1], self.side[b2]) and self.side[b1] != self.side[b2]:
+            return "arm-body", b1, b2
+        return None, b1, b2
+
+    def contacts(self, q_left, q_right, moving: str | None = None) -> list:
+        """Contacts at one configuration: list of (kind, body 1, body 2, signed distance
+        [m]); kind "arm-arm", "scene" (robot vs cylinder) or "arm-body". ``moving=None``:
+        every pair within the margin; an arm name: only that arm's geoms against the rest,
+        penetrating contacts only, allowed pairs left out."""
+        m = self.model if moving is None else self.moving[moving]
+        d = self.data if moving is None else self.moving_data[moving]
+        self._pose(m, d, q_left, q_right)
         mujoco.mj_collision(m, d)
+        allowed = self.allowed.get(moving, set()) if moving else set()
         out = []
         for c in d.contact[: d.ncon]:
-            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
-            if self.gid in (c.geom1, c.geom2):
-                kind = "scene"
-            elif {self.side[b1], self.side[b2]} == {0, 1}:
-                kind = "arm-arm"
-            elif -1 in (self.side[b1], self.side[b2]) and self.side[b1] != self.side[b2]:
-                kind = "arm-body"
-            else:
+            kind, b1, b2 = self._kind(c.geom1, c.geom2)
+            if kind is None or (kind == "arm-body" and frozenset((b1, b2)) in allowed):
                 continue
-            out.append((kind, m.body(b1).name, m.body(b2).name, float(c.dist)))
+            out.append((kind, self.model.body(b1).name, self.model.body(b2).name,
+                        float(c.dist)))
         return out
+
+    def _always_touching(self, arm: str) -> set:
+        """Moving-arm / body pairs in contact at each of ALWAYS_SAMPLES random
+        configurations of ``arm`` within its limits (the other arm at its home pose)."""
+        chain = self.robot.chain(arm)
+        lo, hi = np.asarray(chain.lower, float), np.asarray(chain.upper, float)
+        lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
+        rng = np.random.default_rng(0)
+        other = "right" if arm == "left" else "left"
+        q_o = np.asarray(self.robot.home(other), float)
+        m, d = self.moving[arm], self.moving_data[arm]
+        pairs = None
+        for _ in range(ALWAYS_SAMPLES):
+            q = rng.uniform(lo, hi)
+            ql, qr = (q, q_o) if arm == "left" else (q_o, q)
+            self._pose(m, d, ql, qr)
+            mujoco.mj_collision(m, d)
+            now = set()
+            for c in d.contact[: d.ncon]:
+                kind, b1, b2 = self._kind(c.geom1, c.geom2)
+                if kind == "arm-body":
+                    now.add(frozenset((b1, b2)))
+            pairs = now if pairs is None else pairs & now
+        return pairs or set()
+
+    def arm_arm_distance(self, q_left, q_right, moving: str, pairs: int = 6) -> tuple:
+        """(distance [m], body 1, body 2) of the closest of the ``pairs`` arm-arm geom
+        pairs whose MuJoCo bounding spheres are nearest (``mj_geomDistance``, up to the
+        margin; the margin itself when all are farther)."""
+        m, d = self.moving[moving], self.moving_data[moving]
+        self._pose(m, d, q_left, q_right)
+        ga, gb = self.geoms[0], self.geoms[1]
+        gap = (np.linalg.norm(d.geom_xpos[ga][:, None] - d.geom_xpos[gb][None], axis=-1)
+               - m.geom_rbound[ga][:, None] - m.geom_rbound[gb][None])
+        best = (self.margin, None, None)
+        for i, j in zip(*np.unravel_index(np.argsort(gap, axis=None)[:pairs], gap.shape)):
+            dist = mujoco.mj_geomDistance(m, d, int(ga[i]), int(gb[j]), self.margin, None)
+            if dist < best[0]:
+                best = (float(dist), m.body(m.geom_bodyid[ga[i]]).name,
+                        m.body(m.geom_bodyid[gb[j]]).name)
+        return best
+
+
+@jax.jit
+def _sphere_near(chain, chain_o, scene, traj, q_other):
+    """Per waypoint and moving sphere (T, S): the least clearance [m] to the scene and
+    to the other arm's spheres (exact sphere-sphere distances), and the one to the other
+    arm alone; per interval and sphere (T - 1, S): the largest motion [m] of a point of
+    the sphere's surface (centre displacement + radius x summed joint change)."""
+    c, r = sphere_centres(chain, traj), chain.sphere_radii
+    co, ro = sphere_centres(chain_o, q_other), chain_o.sphere_radii
+    d_arm = jax.lax.map(
+        lambda ct: jnp.min(jnp.linalg.norm(ct[:, None] - co, axis=-1) - ro, axis=-1) - r, c)
+    d = jnp.minimum(sdf.sphere_distance(scene, c, r), d_arm)
+    dq = jnp.sum(jnp.abs(traj[1:] - traj[:-1]), axis=-1)
+    return d, d_arm, jnp.linalg.norm(c[1:] - c[:-1], axis=-1) + r * dq[:, None]
+
+
+def near_samples(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.ndarray,
+                 scene: sdf.Scene, factor: int = 10) -> tuple:
+    """Which samples of ``traj`` (T, m) resampled at ``factor`` x MuJoCo must check:
+    (indices, the per-waypoint sphere clearance to the other arm [m]). A waypoint where
+    a sphere comes within COVERAGE_GAP of the scene or the other arm, and the samples of
+    an interval where a sphere comes within COVERAGE_GAP plus twice its surface's motion
+    over the interval at either end. Elsewhere every link surface point is farther than
+    the coverage gap from everything, so no contact is possible."""
+    other = "right" if arm == "left" else "left"
+    robot = check.robot
+    d, d_arm, move = (np.asarray(v) for v in _sphere_near(
+        robot.chain(arm), robot.chain(other), scene, jnp.asarray(traj, float),
+        jnp.asarray(q_other, float)))
+    near_w = np.any(d < COVERAGE_GAP, axis=1)
+    near_i = np.any(np.minimum(d[:-1], d[1:]) < COVERAGE_GAP + 2.0 * move, axis=1)
+    keep = np.zeros((len(traj) - 1) * factor + 1, bool)
+    keep[::factor] = near_w
+    for k in np.flatnonzero(near_i):
+        keep[k * factor:(k + 1) * factor + 1] = True
+    return np.flatnonzero(keep), d_arm.min(axis=1)
 
 
 def check_step_robot(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.ndarray,
-                     factor: int = 10, depth_tol: float = 1e-3) -> dict:
+                     factor: int = 10, depth_tol: float = 1e-3, broad_phase: bool = True,
+                     scene: sdf.Scene | None = None) -> dict:
     """MuJoCo check of one step at ``factor`` x the time resolution, its first waypoint
-    (the step's start pose) included.
+    (the step's start pose) included: the moving arm against the cylinder, the body and
+    the other arm.
+
+    ``broad_phase``: only the samples of :func:`near_samples` (then ``scene``, the
+    planner's sphere scene, is required); False: every sample.
 
     Returns a dict: ``arm_collision_free`` (no arm-arm contact deeper than ``depth_tol``
-    [m]), ``scene_collision_free`` (no robot-cylinder contact deeper than it),
-    ``min_arm_arm_distance`` [m] (signed, at most the check's margin), ``worst_arm_arm``
-    (the bodies and distance of the deepest arm-arm contact, or None), ``n_arm_contacts``
-    and ``n_scene_contacts`` (samples with such contacts), ``samples``.
+    [m]), ``scene_collision_free`` (no moving-arm contact with the cylinder or the body
+    deeper than it), ``min_arm_arm_distance`` [m] (signed, at most the check's margin),
+    ``worst_arm_arm`` (the bodies and distance of the closest arm-arm pair, or None),
+    ``n_arm_contacts`` and ``n_scene_contacts`` (samples with such contacts), ``samples``
+    (of the resampled trajectory), ``checked`` (how many of them MuJoCo collided).
     """
-    qs = resample(np.asarray(traj, float), factor)
-    least, worst, n_arm, n_scene = check.margin, None, 0, 0
-    for q in qs:
-        ql, qr = (q, q_other) if arm == "left" else (q_other, q)
+    traj = np.asarray(traj, float)
+    qs = resample(traj, factor) if len(traj) > 1 else traj
+    idx, d_arm = np.arange(len(qs)), None
+    if broad_phase and len(traj) > 1:
+        if scene is None:
+            raise ValueError("check_step_robot: broad_phase=True needs the sphere scene")
+        idx, d_arm = near_samples(check, arm, traj, q_other, scene, factor)
+    pose = (lambda q: (q, q_other)) if arm == "left" else (lambda q: (q_other, q))
+    worst, n_arm, n_scene = None, 0, 0
+    for q in qs[idx]:
         hit_arm = hit_scene = False
-        for kind, b1, b2, dist in check.contacts(ql, qr):
+        for kind, b1, b2, dist in check.contacts(*pose(q), moving=arm):
             if kind == "arm-arm":
-                if dist < least:
-                    least, worst = dist, (b1, b2, dist)
+                if worst is None or dist < worst[2]:
+                    worst = (b1, b2, dist)
                 hit_arm |= dist < -depth_tol
-            elif kind == "scene":
+            else:
                 hit_scene |= dist < -depth_tol
         n_arm += hit_arm
         n_scene += hit_scene
+    if worst is None:
+        # no contact: the distance of the closest pairs at the waypoints nearest the other arm
+        ks = np.arange(len(traj)) if d_arm is None else np.argsort(d_arm)[:3]
+        found = [check.arm_arm_distance(*pose(traj[k]), moving=arm) for k in ks]
+        dist, b1, b2 = min(found, key=lambda f: f[0])
+        worst = None if b1 is None else (b1, b2, dist)
+    least = check.margin if worst is None else min(worst[2], check.margin)
     return {"arm_collision_free": n_arm == 0, "scene_collision_free": n_scene == 0,
             "min_arm_arm_distance": float(least), "worst_arm_arm": worst,
             "n_arm_contacts": int(n_arm), "n_scene_contacts": int(n_scene),
-            "samples": int(len(qs))}
+            "samples": int(len(qs)), "checked": int(len(idx))}
 
 
-def check_plan_robot(plan, factor: int = 10, depth_tol: float = 1e-3) -> list:
-    """:func:`check_step_robot` for the start pose (step 0) and every step of an
-    :class:`chompjax.task.AssemblyPlan`: list of dicts with ``step`` and ``arm``."""
-    check = RobotCheck(plan.robot, plan.scenario.cylinder)
+def check_start(check: RobotCheck, q_left, q_right, depth_tol: float = 1e-3) -> dict:
+    """The start pose: every geom pair of the robot and the cylinder (arm-arm, robot
+    against the cylinder, arms against the body outside the allowed pairs), in the
+    :func:`check_step_robot` dict."""
+    cs = check.contacts(q_left, q_right)
+    allowed = check.allowed["left"] | check.allowed["right"]
+    arm = [c for c in cs if c[0] == "arm-arm"]
+    scene = [c for c in cs if c[0] == "scene" or (
+        c[0] == "arm-body" and frozenset((check.model.body(c[1]).id, check.model.body(c[2]).id))
+        not in allowed)]
+    worst = min(arm, key=lambda c: c[3])[1:] if arm else None
+    free_arm = not any(c[3] < -depth_tol for c in arm)
+    free_scene = not any(c[3] < -depth_tol for c in scene)
+    return {"arm_collision_free": free_arm, "scene_collision_free": free_scene,
+            "min_arm_arm_distance": float(worst[2]) if worst else check.margin,
+            "worst_arm_arm": worst, "n_arm_contacts": int(not free_arm),
+            "n_scene_contacts": int(not free_scene), "samples": 1, "checked": 1}
+
+
+def _sphere_scene(cylinder) -> sdf.Scene:
+    return sdf.Scene.from_cylinder(cylinder.centre, cylinder.axis, cylinder.radius,
+                                   cylinder.height)
+
+
+def check_plan_robot(plan, factor: int = 10, depth_tol: float = 1e-3,
+                     broad_phase: bool = True) -> list:
+    """:func:`check_start` for the start pose (step 0) and :func:`check_step_robot` for
+    every step of an :class:`chompjax.task.AssemblyPlan`: list of dicts with ``step`` and
+    ``arm``."""
+    cyl = plan.scenario.cylinder
+    check, scene = RobotCheck(plan.robot, cyl), _sphere_scene(cyl)
     q = {a: np.asarray(plan.q_init[a], float) for a in ARMS}
-    out = [{"step": 0, "arm": "both",
-            **check_step_robot(check, "left", q["left"][None], q["right"], 1, depth_tol)}]
+    out = [{"step": 0, "arm": "both", **check_start(check, q["left"], q["right"], depth_tol)}]
     for st in plan.steps:
         other = "right" if st.arm == "left" else "left"
-        res = check_step_robot(check, st.arm, st.trajectory, q[other], factor, depth_tol)
+        res = check_step_robot(check, st.arm, st.trajectory, q[other], factor, depth_tol,
+                               broad_phase, scene)
         out.append({"step": st.index, "arm": st.arm, **res})
         q[st.arm] = np.asarray(st.trajectory[-1], float)
     return out
 
 
+@functools.lru_cache(maxsize=4)
+def _robot_check(robot, cylinder) -> RobotCheck:
+    return RobotCheck(robot, cylinder)
+
+
 def verifier(planner, arm: str, traj: np.ndarray, q_other: np.ndarray) -> tuple:
     """Both checks for :meth:`chompjax.task.Planner.plan` (``verify=`` argument): the
-    spheres against the exact cylinder SDF at 10x, and MuJoCo's collision of the whole
-    robot against the cylinder and of the two arms against each other at 10x: (spheres
+    spheres against the exact cylinder SDF at 10x, and MuJoCo's check of the moving arm
+    against the cylinder, the body and the other arm at 10x (:func:`check_step_robot`;
+    a single configuration, the start pose, gets :func:`check_start`): (spheres
     collision-free, MuJoCo collision-free, the MuJoCo check's dict)."""
     ok_sdf, _ = check_sdf_fine(planner.robot, arm, planner.scene, traj)
-    check = RobotCheck(planner.robot, planner.cyl)
-    res = check_step_robot(check, arm, traj, q_other)
+    check = _robot_check(planner.robot, planner.cyl)
+    if len(traj) == 1:
+        ql, qr = (traj[0], q_other) if arm == "left" else (q_other, traj[0])
+        res = check_start(check, ql, qr)
+    else:
+        res = check_step_robot(check, arm, traj, q_other, scene=planner.scene)
     return ok_sdf, res["scene_collision_free"] and res["arm_collision_free"], res

@@ -12,8 +12,8 @@ import pytest
 import chompjax
 from chompjax import collision_sdf as sdf
 from chompjax import motion
-from chompjax.motion_verify import mujoco_check
 from chompjax.robots import robots_root
+from chompjax.verify import mujoco_check
 
 ARMS = {"arm": ("panda_link0", "panda_hand_tcp")}
 URDF = os.path.join(robots_root(), "panda_description", "urdf", "panda.urdf")

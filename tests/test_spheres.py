@@ -257,11 +257,12 @@ def test_arm_arm_penetration_detected(pr2_planner):
     assert {deepest[1][:2], deepest[2][:2]} == {"l_", "r_"}
     # a step whose first waypoint (its start pose) touches: detected, named
     traj = np.stack([touching[0], apart[0]])
-    res = verify.check_step_robot(check, "left", traj, touching[1])
+    res = verify.check_step_robot(check, "left", traj, touching[1], scene=pl.scene)
     assert not res["arm_collision_free"] and res["n_arm_contacts"] >= 1
     assert res["min_arm_arm_distance"] < -5e-3 and "finger" in res["worst_arm_arm"][0]
     assert res["samples"] == 11
-    ok = verify.check_step_robot(check, "left", np.stack([apart[0], apart[0]]), apart[1])
+    ok = verify.check_step_robot(check, "left", np.stack([apart[0], apart[0]]), apart[1],
+                                 scene=pl.scene)
     assert ok["arm_collision_free"] and ok["min_arm_arm_distance"] > 5e-3
 
 

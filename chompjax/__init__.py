@@ -27,10 +27,11 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
     read-only home).
 
     Not turned on by ``import chompjax``: a library should not change global JAX state.
-    The test suite runs without it too. (With jax/jaxlib 0.10.2 a full pytest run crashed,
-    SIGSEGV at the same test, both with a fresh cache, in ``deserialize_executable``, and
-    without one, in ``backend_compile_and_load``: the cache was not the cause; dropping
-    the compiled programs after each test module, ``tests/conftest.py``, avoids it.)
+    The test suite turns it on in a fresh folder of its own. (With jax/jaxlib 0.10.2 a
+    full pytest run crashed, SIGSEGV at the same test, both with a fresh cache, in
+    ``deserialize_executable``, and without one, in ``backend_compile_and_load``: the
+    cache was not the cause; dropping the compiled programs after each test module,
+    ``tests/conftest.py``, avoids it.)
     """
     env = os.environ.get("CHOMPJAX_CACHE_DIR")
     if env == "" or jax.config.jax_compilation_cache_dir:

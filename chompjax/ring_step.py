@@ -40,8 +40,8 @@ def _empty(*shape, dtype=jnp.float64):
     data_fields=["chain", "scene", "q_start", "q_goal", "ring", "other_in", "other_out",
                  "cyl_rot", "cyl_origin", "cyl_radius", "cyl_height", "strand_axis",
                  "strand_sign", "ring_state", "other_centres", "other_radii", "self_pairs",
-                 "other_grid"],
-    meta_fields=["moving_is_left"],
+                 "other_grid", "moving_is_left"],
+    meta_fields=[],
 )
 @dataclasses.dataclass(frozen=True)
 class StepProblem:
@@ -64,7 +64,8 @@ class StepProblem:
       other_grid: the fixed arm's spheres as a distance field
         (:class:`chompjax.distance_grid.DistanceGrid`) or None; the planner's arm-arm
         term (other_centres then empty).
-      moving_is_left: static; the moving arm is the left one.
+      moving_is_left: the moving arm is the left one (bool; data, so that one
+        compiled solver serves both arms).
     """
 
     chain: ArmChain
@@ -133,7 +134,10 @@ def grasp_points(problem: StepProblem, q: jax.Array) -> tuple[jax.Array, jax.Arr
 def _deformation(problem, g_in, g_out):
     o_in = jnp.broadcast_to(problem.other_in, g_in.shape)
     o_out = jnp.broadcast_to(problem.other_out, g_out.shape)
-    args = (g_in, g_out, o_in, o_out) if problem.moving_is_left else (o_in, o_out, g_in, g_out)
+    # the moving arm's side is data (one compiled solver serves both arms): select
+    left = jnp.asarray(problem.moving_is_left)
+    args = (jnp.where(left, g_in, o_in), jnp.where(left, g_out, o_out),
+            jnp.where(left, o_in, g_in), jnp.where(left, o_out, g_out))
     return re.ring_deformation(*args, problem.ring, problem.cyl_radius, problem.cyl_height,
                                state=problem.ring_state)
 

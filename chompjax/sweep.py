@@ -124,11 +124,12 @@ def stack_problems(problems: list) -> StepProblem:
     return dataclasses.replace(first, **stacked)
 
 
-@functools.lru_cache(maxsize=4)
-def batched_solver(moving_is_left: bool):
+@functools.lru_cache(maxsize=1)
+def batched_solver():
     """The jitted ``vmap(solve_step)`` with the member fields batched (see
-    :func:`batched_solve`); has ``.lower`` for ahead-of-time compilation."""
-    axes = StepProblem(moving_is_left=moving_is_left,
+    :func:`batched_solve`; one program for both arms); has ``.lower`` for ahead-of-time
+    compilation."""
+    axes = StepProblem(moving_is_left=None,
                        **{n: (0 if n in MEMBER_FIELDS else None) for n in _DATA_FIELDS})
     return jax.jit(jax.vmap(solve_step, in_axes=(axes, 0)))
 
@@ -136,7 +137,7 @@ def batched_solver(moving_is_left: bool):
 def batched_solve(problem: StepProblem, params: ChompParams):
     """Solve one step for a batch of members in one jitted, vmapped call: ``problem``
     from :func:`stack_problems`, every leaf of ``params`` with the batch axis first."""
-    return batched_solver(problem.moving_is_left)(problem, params)
+    return batched_solver()(problem, params)
 
 
 def _shard(tree, batched=None):

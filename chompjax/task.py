@@ -577,8 +577,10 @@ class Planner:
                               "out_front": bool(ring_state.out_front)}
             ring_state = self.advance_ring_state(ring_state, q)
             plan.steps.append(rec)
+            pose = ("fall-back (Alg. 1 lines 20-21)" if fb
+                    else f"D={D:.3f} alpha={np.degrees(al):.0f}deg")
             say(f"step {i}: {arm:5s} -> key pose {np.round(P, 3).tolist()} "
-                f"D={D:.3f} alpha={np.degrees(al):.0f}deg iters={int(res['iterations'])} "
+                f"{pose} iters={int(res['iterations'])} "
                 f"x_d={float(res['max_deformation']) * 1e3:.1f}mm "
                 f"clearance={float(res['min_clearance']) * 1e3:.1f}mm "
                 f"({rec.time_s:.1f}s){'  caught' if rec.caught_after else ''}"

@@ -1,20 +1,24 @@
 """Shared fixtures: real robots and a canonical PR2 step around a cylinder."""
 
 import os
+import tempfile
 
-# no persistent compilation cache in the suite, nor in the CLI runs it starts (they
-# inherit this): each test starts from compiled code of its own run only
-os.environ["CHOMPJAX_CACHE_DIR"] = ""
+# a persistent compilation cache of this run only, shared with the CLI runs it starts
+# (they inherit the variable): a program dropped by _fresh_jax_caches below, or compiled
+# in a subprocess, is loaded instead of compiled again
+os.environ["CHOMPJAX_CACHE_DIR"] = tempfile.mkdtemp(prefix="chompjax-test-xla-")
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import chompjax  # noqa: F401  (enables float64)
+import chompjax  # (enables float64)
 from chompjax import collision_sdf as sdf
 from chompjax import ring_energy as re
 from chompjax.kinematics import load_robot
 from chompjax.ring_step import StepProblem
+
+chompjax.enable_compilation_cache()
 
 # gripper pointing down: tool x -> world -z, tool z (the held strand) -> world x
 DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])

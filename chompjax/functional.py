@@ -532,6 +532,104 @@ def min_clearance(problem: MotionProblem, xi: jax.Array) -> jax.Array:
     return jnp.min(body_clearance(problem, q))
 
 
+class _Setup(NamedTuple):
+    bands: jax.Array
+    opt: Any
+    grad_scale: Any
+    vg: Any
+
+
+def _setup(problem: MotionProblem, params: ChompParams, terms: tuple) -> _Setup:
+    """The metric's bands, the eq. 2 update chain and U's value-and-gradient of a solve."""
+    bands = metric_bands(params.n, params.smoothness, problem.q_start.dtype)
+
+    def value(xi):
+        c = objective(problem, params, xi, terms)
+        return c.objective, c.min_clearance
+
+    # the metric A carries 1/dt (1/dt^3 for acceleration): fold it in so that eta is
+    # independent of the time step
+    grad_scale = params.dt if params.smoothness == "velocity" else params.dt**3
+    return _Setup(bands, chomp_optimizer(params, bands), grad_scale,
+                  jax.value_and_grad(value, has_aux=True))
+
+
+def _iteration(problem: MotionProblem, params: ChompParams, su: _Setup, s: _State) -> _State:
+    """One iteration of eq. 2 (with the backtracking variant's accept / reject)."""
+    backtrack = params.optimizer == "backtrack"
+    # the step multiplier scales the gradient (eq. 2 is linear in it), so the max_step
+    # safeguard sees the step actually taken
+    upd, opt_state = su.opt.update(s.step * s.g * su.grad_scale, s.opt_state, s.xi)
+    clipped = opt_state[-1].bound
+    xi = project_joint_limits(s.xi + upd, problem.chain.lower, problem.chain.upper, su.bands)
+    (u, clear), g = su.vg(xi)
+    free_was, free = s.clear > 0.0, clear > 0.0
+    reject = backtrack & free_was & (~free | (u > s.u))
+    it = s.it + 1
+    converged = ((~reject & (jnp.abs(u - s.u) <= params.rel_tol * jnp.abs(s.u)) & free)
+                 | (reject & (s.step <= 1.0 / STEP_RANGE))) & (it >= params.min_iters)
+    keep = lambda new, old: jnp.where(reject, old, new)
+    better = ~reject & free & (u < s.best_u)
+    # halve after a rejected step; double after an accepted, unclipped one taken from a
+    # collision-free iterate, up to STEP_RANGE (a step-length search along eq. 2)
+    grow = ~reject & free_was & ~clipped
+    step = jnp.clip(jnp.where(reject, 0.5 * s.step, jnp.where(grow, 2.0 * s.step, s.step)),
+                    1.0 / STEP_RANGE, STEP_RANGE)
+    return _State(keep(xi, s.xi), keep(u, s.u), keep(clear, s.clear), keep(g, s.g),
+                  step.astype(s.step.dtype), opt_state, it,
+                  jnp.where(better, xi, s.best_xi), jnp.where(better, u, s.best_u),
+                  s.found | free, converged | (it >= params.max_iters), converged,
+                  s.clipped + clipped.astype(jnp.int32))
+
+
+def solve_init(problem: MotionProblem, params: ChompParams, terms: tuple = (),
+               xi_init: jax.Array | None = None) -> _State:
+    """The state of a :func:`solve` before its first iteration (from the straight line or
+    ``xi_init``); with :func:`solve_continue` and :func:`solve_result` a solve can run in
+    pieces (a batched sweep drops the members that are done between pieces)."""
+    q0, q1 = problem.q_start, problem.q_goal
+    xi0 = straight_line(q0, q1, params.n) if xi_init is None else xi_init.astype(q0.dtype)
+    su = _setup(problem, params, terms)
+    (u0, clear0), g0 = su.vg(xi0)
+    free0 = clear0 > 0.0
+    inf = jnp.asarray(jnp.inf, xi0.dtype)
+    false = jnp.asarray(False)
+    return _State(xi0, u0, clear0, g0, jnp.asarray(1.0, xi0.dtype), su.opt.init(xi0),
+                  jnp.asarray(0), xi0, jnp.where(free0, u0, inf), free0, false, false,
+                  jnp.asarray(0))
+
+
+def solve_continue(problem: MotionProblem, params: ChompParams, terms: tuple, state: _State,
+                   iters: int | None = None) -> _State:
+    """Iterate eq. 2 from ``state`` until the solve is done, or for at most ``iters`` more
+    iterations (static; None: until done)."""
+    su = _setup(problem, params, terms)
+    stop = None if iters is None else state.it + iters
+    cond = (lambda s: ~s.done) if stop is None else (lambda s: ~s.done & (s.it < stop))
+    return jax.lax.while_loop(cond, lambda s: _iteration(problem, params, su, s), state)
+
+
+def solve_result(problem: MotionProblem, params: ChompParams, terms: tuple,
+                 state: _State) -> MotionResult:
+    """The :class:`MotionResult` of a solve's state: the best collision-free iterate (the
+    last one if none was collision-free) and its costs."""
+    q0, q1 = problem.q_start, problem.q_goal
+    xi = jnp.where(state.found, state.best_xi, state.xi)
+    costs = objective(problem, params, xi, terms)
+    return MotionResult(
+        trajectory=full_trajectory(xi, q0, q1),
+        objective=costs.objective,
+        obstacle_cost=costs.obstacle,
+        smoothness_cost=costs.smoothness,
+        term_costs=costs.terms,
+        iterations=state.it,
+        converged=state.converged,
+        clipped_fraction=state.clipped / jnp.maximum(state.it, 1),
+        collision_free=costs.min_clearance > 0.0,
+        min_clearance=costs.min_clearance,
+    )
+
+
 @jax.jit
 def solve(problem: MotionProblem, params: ChompParams, terms: tuple = (),
           xi_init: jax.Array | None = None) -> MotionResult:
@@ -553,66 +651,6 @@ def solve(problem: MotionProblem, params: ChompParams, terms: tuple = (),
     ``1/eta``). It has also converged when no step of 1/STEP_RANGE of the eq. 2 step is
     admissible (a minimum of U on the boundary of the collision-free set).
     """
-    n = params.n
-    q0, q1 = problem.q_start, problem.q_goal
-    xi0 = straight_line(q0, q1, n) if xi_init is None else xi_init.astype(q0.dtype)
-    bands = metric_bands(n, params.smoothness, xi0.dtype)
-    opt = chomp_optimizer(params, bands)
-    # the metric A carries 1/dt (1/dt^3 for acceleration): fold it in so that eta is
-    # independent of the time step
-    grad_scale = params.dt if params.smoothness == "velocity" else params.dt**3
-    backtrack = params.optimizer == "backtrack"
-
-    def value(xi):
-        c = objective(problem, params, xi, terms)
-        return c.objective, c.min_clearance
-
-    vg = jax.value_and_grad(value, has_aux=True)
-
-    def body(s: _State):
-        # the step multiplier scales the gradient (eq. 2 is linear in it), so the
-        # max_step safeguard sees the step actually taken
-        upd, opt_state = opt.update(s.step * s.g * grad_scale, s.opt_state, s.xi)
-        clipped = opt_state[-1].bound
-        xi = project_joint_limits(s.xi + upd, problem.chain.lower, problem.chain.upper, bands)
-        (u, clear), g = vg(xi)
-        free_was, free = s.clear > 0.0, clear > 0.0
-        reject = backtrack & free_was & (~free | (u > s.u))
-        it = s.it + 1
-        converged = ((~reject & (jnp.abs(u - s.u) <= params.rel_tol * jnp.abs(s.u)) & free)
-                     | (reject & (s.step <= 1.0 / STEP_RANGE))) & (it >= params.min_iters)
-        keep = lambda new, old: jnp.where(reject, old, new)
-        better = ~reject & free & (u < s.best_u)
-        # halve after a rejected step; double after an accepted, unclipped one taken from
-        # a collision-free iterate, up to STEP_RANGE (a step-length search along eq. 2)
-        grow = ~reject & free_was & ~clipped
-        step = jnp.clip(jnp.where(reject, 0.5 * s.step, jnp.where(grow, 2.0 * s.step, s.step)),
-                        1.0 / STEP_RANGE, STEP_RANGE)
-        return _State(keep(xi, s.xi), keep(u, s.u), keep(clear, s.clear), keep(g, s.g),
-                      step.astype(s.step.dtype), opt_state, it,
-                      jnp.where(better, xi, s.best_xi), jnp.where(better, u, s.best_u),
-                      s.found | free, converged | (it >= params.max_iters), converged,
-                      s.clipped + clipped.astype(jnp.int32))
-
-    (u0, clear0), g0 = vg(xi0)
-    free0 = clear0 > 0.0
-    inf = jnp.asarray(jnp.inf, xi0.dtype)
-    false = jnp.asarray(False)
-    s0 = _State(xi0, u0, clear0, g0, jnp.asarray(1.0, xi0.dtype), opt.init(xi0),
-                jnp.asarray(0), xi0, jnp.where(free0, u0, inf), free0, false, false,
-                jnp.asarray(0))
-    s = jax.lax.while_loop(lambda s: ~s.done, body, s0)
-    xi = jnp.where(s.found, s.best_xi, s.xi)
-    costs = objective(problem, params, xi, terms)
-    return MotionResult(
-        trajectory=full_trajectory(xi, q0, q1),
-        objective=costs.objective,
-        obstacle_cost=costs.obstacle,
-        smoothness_cost=costs.smoothness,
-        term_costs=costs.terms,
-        iterations=s.it,
-        converged=s.converged,
-        clipped_fraction=s.clipped / jnp.maximum(s.it, 1),
-        collision_free=costs.min_clearance > 0.0,
-        min_clearance=costs.min_clearance,
-    )
+    state = solve_init(problem, params, terms, xi_init)
+    return solve_result(problem, params, terms,
+                        solve_continue(problem, params, terms, state))

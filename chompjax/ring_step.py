@@ -284,6 +284,12 @@ def solve_step(problem: StepProblem, params: ChompParams,
     evaluated once afterwards (also when ``w_e = 0``, for the report).
     """
     r = fn.solve(motion_problem(problem), params, step_terms(problem, params), xi_init)
+    return step_result(problem, params, r)
+
+
+def step_result(problem: StepProblem, params: ChompParams, r: fn.MotionResult) -> StepResult:
+    """The :class:`StepResult` of the core's result ``r``: F_energy and the largest x_d of
+    its trajectory evaluated once (also when ``w_e = 0``, for the report)."""
     f_energy, xd = _energy_and_max_deformation(problem, params, r.trajectory)
     return StepResult(
         trajectory=r.trajectory,

@@ -36,10 +36,11 @@ import numpy as np
 
 from chompjax import collision_sdf as sdf
 from chompjax import findings as fd
+from chompjax import functional as fn
 from chompjax import ring_energy as re
 from chompjax.functional import ChompParams
 from chompjax.kinematics import grasp_frame
-from chompjax.ring_step import StepProblem, solve_step
+from chompjax.ring_step import StepProblem, motion_problem, solve_step, step_result, step_terms
 from chompjax.scenario import Scenario
 from chompjax.task import (
     ARMS,
@@ -102,7 +103,7 @@ def _stack(trees: list):
 #: batch instead of a batched matmul of B copies)
 MEMBER_FIELDS = ("q_start", "q_goal", "other_in", "other_out", "other_centres", "other_radii",
                  "ring_state", "other_grid")
-_DATA_FIELDS = tuple(f.name for f in dataclasses.fields(StepProblem) if f.name != "moving_is_left")
+_DATA_FIELDS = tuple(f.name for f in dataclasses.fields(StepProblem))
 
 
 def stack_problems(problems: list) -> StepProblem:
@@ -129,15 +130,76 @@ def batched_solver():
     """The jitted ``vmap(solve_step)`` with the member fields batched (see
     :func:`batched_solve`; one program for both arms); has ``.lower`` for ahead-of-time
     compilation."""
-    axes = StepProblem(moving_is_left=None,
-                       **{n: (0 if n in MEMBER_FIELDS else None) for n in _DATA_FIELDS})
+    axes = StepProblem(**{n: (0 if n in MEMBER_FIELDS else None) for n in _DATA_FIELDS})
     return jax.jit(jax.vmap(solve_step, in_axes=(axes, 0)))
 
 
-def batched_solve(problem: StepProblem, params: ChompParams):
-    """Solve one step for a batch of members in one jitted, vmapped call: ``problem``
-    from :func:`stack_problems`, every leaf of ``params`` with the batch axis first."""
-    return batched_solver()(problem, params)
+#: iterations of one piece of a compacted batched solve (:func:`batched_solve`)
+CHUNK = 16
+
+
+@functools.lru_cache(maxsize=1)
+def _batched_parts():
+    """Jitted, vmapped (init, continue CHUNK iterations, result) of the step solve."""
+    axes = StepProblem(**{n: (0 if n in MEMBER_FIELDS else None) for n in _DATA_FIELDS})
+
+    def init(p, prm):
+        return fn.solve_init(motion_problem(p), prm, step_terms(p, prm))
+
+    def cont(p, prm, s):
+        return fn.solve_continue(motion_problem(p), prm, step_terms(p, prm), s, CHUNK)
+
+    def fin(p, prm, s):
+        return step_result(p, prm, fn.solve_result(motion_problem(p), prm,
+                                                   step_terms(p, prm), s))
+
+    vm = lambda f, extra: jax.jit(jax.vmap(f, in_axes=(axes, 0) + (0,) * extra))
+    return vm(init, 0), vm(cont, 1), vm(fin, 1)
+
+
+def _take_members(problem: StepProblem, idx) -> StepProblem:
+    return dataclasses.replace(problem, **{
+        n: jax.tree_util.tree_map(lambda x: x[idx], getattr(problem, n))
+        for n in MEMBER_FIELDS})
+
+
+def bucket_sizes(batch: int) -> tuple:
+    """The batch sizes a compacted solve of ``batch`` members runs at (B and B/3 rounded
+    up): one compiled program each (each compile of the vmapped loop takes ~10 s here)."""
+    return tuple(sorted({batch, -(-batch // 3)}, reverse=True))
+
+
+def batched_solve(problem: StepProblem, params: ChompParams, compact: bool | None = None):
+    """Solve one step for a batch of members in jitted, vmapped calls: ``problem`` from
+    :func:`stack_problems`, every leaf of ``params`` with the batch axis first.
+
+    ``compact`` (default: on a single device): the solve runs in pieces of CHUNK
+    iterations, and each piece only for the members not yet done, gathered into the
+    smallest of :func:`bucket_sizes` that holds them (a converged member stops costing;
+    the results are those of one uninterrupted solve). Off: one
+    ``jit(vmap(solve_step))`` call (:func:`batched_solver`), in which every member
+    iterates until the last is done."""
+    if compact is None:
+        compact = jax.device_count() == 1
+    if not compact:
+        return batched_solver()(problem, params)
+    init, cont, fin = _batched_parts()
+    state = init(problem, params)
+    sizes = bucket_sizes(int(state.it.shape[0]))
+    while True:
+        act = np.flatnonzero(~np.asarray(state.done))
+        if act.size == 0:
+            break
+        size = min(z for z in sizes if z >= act.size)
+        if size == sizes[0] and act.size == size:
+            state = cont(problem, params, state)
+            continue
+        idx = np.concatenate([act, np.full(size - act.size, act[-1])])
+        take = lambda t: jax.tree_util.tree_map(lambda x: x[idx], t)
+        part = cont(_take_members(problem, idx), take(params), take(state))
+        state = jax.tree_util.tree_map(lambda full, new: full.at[act].set(new[:act.size]),
+                                       state, part)
+    return fin(problem, params, state)
 
 
 def _shard(tree, batched=None):

@@ -72,7 +72,8 @@ def test_batched_step_equals_single_solves():
     from chompjax.ring_step import solve_step
     from chompjax.task import Planner
 
-    sc = with_planner(load_scenario("pr2-paper"), n=30, max_iters=20)
+    # more iterations than one piece of the compacted solve (sweep.CHUNK)
+    sc = with_planner(load_scenario("pr2-paper"), n=30, max_iters=2 * sweep.CHUNK + 5)
     pl = Planner(sc)
     q = pl.start_configuration()
     P, q_goal, *_ = pl.key_pose_search("left", q)[0]
@@ -84,12 +85,16 @@ def test_batched_step_equals_single_solves():
     params = [dataclasses.replace(sc.planner, w_e=w) for w in (0.0, 1e-3, 3e-3)]
     # members differ in their weights and (as in a sweep's runs) in their start
     probs = [dataclasses.replace(prob, q_start=prob.q_start + d) for d in (0.0, 0.01, -0.01)]
-    batch = sweep.batched_solve(sweep.stack_problems(probs), sweep._stack(params))
+    stacked, params_b = sweep.stack_problems(probs), sweep._stack(params)
+    # compacted: solved in pieces of CHUNK iterations, the members that are done dropped
+    batch = sweep.batched_solve(stacked, params_b, compact=True)
     for b, p in enumerate(params):
         single = solve_step(probs[b], p)
         np.testing.assert_allclose(np.asarray(batch.trajectory[b]),
                                    np.asarray(single.trajectory), atol=1e-9)
         assert int(batch.iterations[b]) == int(single.iterations)
+    assert len(set(np.asarray(batch.iterations).tolist())) > 1   # some were dropped early
+    assert sweep.bucket_sizes(18) == (18, 6) and sweep.bucket_sizes(1) == (1,)
     assert jax.device_count() >= 1
     # only the member fields may differ: another scene in one member is refused
     other = dataclasses.replace(prob, cyl_radius=prob.cyl_radius + 0.01)

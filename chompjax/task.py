@@ -213,6 +213,18 @@ def _near_boxes(chain, chain_o, q_start, q_goal, q_other, near):
 
 
 @jax.jit
+def _arm_arm_clearance(chain, chain_o, q, q_other):
+    """Least sphere-sphere clearance (...,) [m] of ``chain`` at q (..., m) to ``chain_o``
+    at q_other (m,)."""
+    co, ro = sphere_centres(chain_o, q_other), chain_o.sphere_radii
+    c = sphere_centres(chain, q)
+    flat = c.reshape(-1, *c.shape[-2:])
+    d = jax.lax.map(lambda ct: jnp.min(jnp.linalg.norm(ct[:, None] - co, axis=-1)
+                                       - ro - chain.sphere_radii[:, None]), flat)
+    return d.reshape(c.shape[:-2])
+
+
+@jax.jit
 def _arm_clearance(chain, scene, q):
     """Smallest sphere clearance (...,) [m] of an arm at q (..., m) to a scene."""
     return sdf.sphere_distance(scene, sphere_centres(chain, q), chain.sphere_radii).min(axis=-1)
@@ -353,7 +365,9 @@ class Planner:
 
     def arm_arm_clearance(self, arm: str, q, q_other) -> np.ndarray:
         """Least sphere clearance (...,) [m] between the two arms, batched over q."""
-        return self.arm_arm_distances(arm, q, q_other).min(axis=(-2, -1))
+        other = "right" if arm == "left" else "left"
+        return np.asarray(_arm_arm_clearance(self.robot.chain(arm), self.robot.chain(other),
+                                             jnp.asarray(q), jnp.asarray(q_other)))
 
     def solve_ik(self, arm: str, p_cyl, seed, local: bool = False
                  ) -> tuple[np.ndarray, np.ndarray]:

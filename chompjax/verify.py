@@ -14,9 +14,9 @@ primitives exactly), not chompjax's spheres. One module serves the ring planner 
 
 Where the time goes, and why the fast check is still independent: MuJoCo runs only where
 the sphere model comes near anything (:func:`near_samples`: within the spheres' measured
-coverage gap, plus, between waypoints, the largest motion of the sphere's surface over the
-interval). Only the geom pairs that
-can change during a step collide (moving arm against the rest, MuJoCo's
+coverage gap with a safety factor, plus, between waypoints, the largest motion of the
+sphere's surface over the interval). Only the geom pairs that can change during a step
+collide (moving arm against the rest, MuJoCo's
 contype/conaffinity), with no contact margin; the least arm-arm distance is measured by
 ``mj_geomDistance`` on the few closest geom pairs. ``broad_phase=False`` checks every
 sample (the full 10x check; ``tests/test_verify.py`` shows both agree on the plans).
@@ -43,11 +43,14 @@ from chompjax import collision_sdf as sdf
 from chompjax.kinematics import sphere_centres
 
 ARMS = ("left", "right")
-#: the sphere model's coverage gap bound [m]: the largest measured distance of a link
-#: surface point outside its spheres is 4.3 mm (PR2), 2.6 mm (Baxter), 2.3 mm (Panda)
-#: (docs/sphere_coverage.md); MuJoCo checks where the spheres come this near (plus the
-#: interval's motion between waypoints)
+#: the sphere model's coverage gap [m] where a body has no coverage report: the largest
+#: measured distance of a link surface point outside its spheres is 4.3 mm (PR2), 2.6 mm
+#: (Baxter), 2.3 mm (Panda) (docs/sphere_coverage.md)
 COVERAGE_GAP = 0.005
+#: a sphere's gap bound is GAP_FACTOR x its body's measured largest gap (8000 samples, a
+#: sample estimate of the maximum) + GAP_MARGIN [m]; MuJoCo checks where a sphere comes this
+#: near (plus its surface's motion between waypoints)
+GAP_FACTOR, GAP_MARGIN = 1.5, 5e-4
 #: random arm configurations of the "always in collision" rule
 ALWAYS_SAMPLES = 16
 
@@ -289,6 +292,7 @@ class RobotCheck:
             self.base[m.jnt_qposadr[m.joint(jn).id]] = v
         self.geoms = {k: np.flatnonzero(gside == k) for k in (0, 1)}
         self.allowed = {a: self._always_touching(a) for a in ARMS}
+        self.codes = {a: self._codes(a) for a in ARMS}
 
     def _pose(self, model, data, q_left, q_right) -> None:
         data.qpos[:] = self.base
@@ -325,6 +329,34 @@ class RobotCheck:
             out.append((kind, self.model.body(b1).name, self.model.body(b2).name,
                         float(c.dist)))
         return out
+
+    def _codes(self, arm: str) -> np.ndarray:
+        """(ngeom, ngeom) int8 kind of a contact of ``arm`` moving: 0 not counted (allowed
+        or not a checked pair), 1 scene or arm-body, 2 arm-arm."""
+        m = self.model
+        out = np.zeros((m.ngeom, m.ngeom), np.int8)
+        for g1 in range(m.ngeom):
+            for g2 in range(m.ngeom):
+                kind, b1, b2 = self._kind(g1, g2)
+                if kind == "arm-arm":
+                    out[g1, g2] = 2
+                elif kind == "scene" or (kind == "arm-body"
+                                         and frozenset((b1, b2)) not in self.allowed[arm]):
+                    out[g1, g2] = 1
+        return out
+
+    def penetrations(self, q_left, q_right, moving: str) -> tuple:
+        """The moving arm's counted contacts at one configuration, as arrays: kind codes
+        (1 scene or body, 2 arm-arm), signed distances [m], geom pairs (k, 2)."""
+        m, d = self.moving[moving], self.moving_data[moving]
+        self._pose(m, d, q_left, q_right)
+        mujoco.mj_collision(m, d)
+        if d.ncon == 0:
+            return np.zeros(0, np.int8), np.zeros(0), np.zeros((0, 2), int)
+        g = d.contact.geom
+        code = self.codes[moving][g[:, 0], g[:, 1]]
+        keep = code > 0
+        return code[keep], d.contact.dist[keep], g[keep]
 
     def _always_touching(self, arm: str) -> set:
         """Moving-arm / body pairs in contact at each of ALWAYS_SAMPLES random
@@ -369,35 +401,73 @@ class RobotCheck:
 
 
 @jax.jit
-def _sphere_near(chain, chain_o, scene, traj, q_other):
-    """Per waypoint and moving sphere (T, S): the least clearance [m] to the scene and
-    to the other arm's spheres (exact sphere-sphere distances), and the one to the other
-    arm alone; per interval and sphere (T - 1, S): the largest motion [m] of a point of
-    the sphere's surface (centre displacement + radius x summed joint change)."""
+def _moving_spheres(chain, scene, traj):
+    """Sphere centres (T, S, 3) [m] of ``chain`` along ``traj``, their clearance to the
+    scene (T, S) [m] and, per interval (T - 1, S), the largest motion [m] of a point of
+    each sphere's surface (centre displacement + radius x summed joint change)."""
     c, r = sphere_centres(chain, traj), chain.sphere_radii
-    co, ro = sphere_centres(chain_o, q_other), chain_o.sphere_radii
-    d_arm = jax.lax.map(
-        lambda ct: jnp.min(jnp.linalg.norm(ct[:, None] - co, axis=-1) - ro, axis=-1) - r, c)
-    d = jnp.minimum(sdf.sphere_distance(scene, c, r), d_arm)
     dq = jnp.sum(jnp.abs(traj[1:] - traj[:-1]), axis=-1)
-    return d, d_arm, jnp.linalg.norm(c[1:] - c[:-1], axis=-1) + r * dq[:, None]
+    return (c, sdf.sphere_distance(scene, c, r),
+            jnp.linalg.norm(c[1:] - c[:-1], axis=-1) + r * dq[:, None])
+
+
+@jax.jit
+def _pair_clearance(c, r, co, ro):
+    """Least sphere-sphere clearance (T, S) [m] of spheres ``c`` (T, S, 3), ``r`` (S,) to
+    fixed spheres ``co`` (F, 3), ``ro`` (F,)."""
+    return jax.lax.map(
+        lambda ct: jnp.min(jnp.linalg.norm(ct[:, None] - co, axis=-1) - ro, axis=-1) - r, c)
+
+
+def _near_fixed(c: np.ndarray, reach: float, co: np.ndarray, ro: np.ndarray) -> tuple:
+    """The fixed spheres within ``reach`` [m] of the box of centres ``c`` (farther ones
+    cannot be within reach of any), padded to a multiple of 16 by far-away spheres (few
+    compiled shapes)."""
+    lo, hi = c.reshape(-1, 3).min(0) - reach, c.reshape(-1, 3).max(0) + reach
+    out = np.linalg.norm(np.maximum(lo - co, 0) + np.maximum(co - hi, 0), axis=-1) - ro
+    keep = np.flatnonzero(out < 0.0)
+    pad = (-len(keep)) % 16 or (16 if not len(keep) else 0)
+    far = np.full((pad, 3), 1e6)
+    return np.vstack([co[keep], far]), np.concatenate([ro[keep], np.zeros(pad)])
+
+
+def sphere_gaps(robot, arm: str) -> np.ndarray:
+    """Per sphere of the arm (S,) [m]: how far its body's surface may lie outside the
+    spheres, GAP_FACTOR x the body's measured largest gap + GAP_MARGIN (COVERAGE_GAP for
+    a body without a coverage report)."""
+    bodies = robot.sphere_bodies.get(arm, ())
+    n = len(robot.chain(arm).sphere_radii)
+    if len(bodies) != n:
+        return np.full(n, COVERAGE_GAP)
+    rep = lambda b: robot.coverage.get(b, {}).get("max_gap")
+    return np.array([COVERAGE_GAP if rep(b) is None else GAP_FACTOR * rep(b) + GAP_MARGIN
+                     for b in bodies])
 
 
 def near_samples(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.ndarray,
                  scene: sdf.Scene, factor: int = 10) -> tuple:
     """Which samples of ``traj`` (T, m) resampled at ``factor`` x MuJoCo must check:
     (indices, the per-waypoint sphere clearance to the other arm [m]). A waypoint where
-    a sphere comes within COVERAGE_GAP of the scene or the other arm, and the samples of
-    an interval where a sphere comes within COVERAGE_GAP plus twice its surface's motion
-    over the interval at either end. Elsewhere every link surface point is farther than
-    the coverage gap from everything, so no contact is possible."""
+    a sphere comes within its gap bound (:func:`sphere_gaps`) of the scene or the other
+    arm, and the samples of an interval where a sphere comes within its gap bound plus
+    twice its surface's motion over the interval at either end. Elsewhere every link
+    surface point is farther than the coverage gap from everything, so no contact is
+    possible."""
     other = "right" if arm == "left" else "left"
     robot = check.robot
-    d, d_arm, move = (np.asarray(v) for v in _sphere_near(
-        robot.chain(arm), robot.chain(other), scene, jnp.asarray(traj, float),
-        jnp.asarray(q_other, float)))
-    near_w = np.any(d < COVERAGE_GAP, axis=1)
-    near_i = np.any(np.minimum(d[:-1], d[1:]) < COVERAGE_GAP + 2.0 * move, axis=1)
+    chain, chain_o = robot.chain(arm), robot.chain(other)
+    c, d_scene, move = (np.asarray(v) for v in _moving_spheres(
+        chain, scene, jnp.asarray(traj, float)))
+    r = np.asarray(chain.sphere_radii)
+    co = np.asarray(sphere_centres(chain_o, jnp.asarray(q_other, float)))
+    reach = float(r.max() + COVERAGE_GAP * GAP_FACTOR + 2.0 * move.max() + 0.05)
+    cf, rf = _near_fixed(c, reach, co, np.asarray(chain_o.sphere_radii))
+    d_arm = np.asarray(_pair_clearance(jnp.asarray(c), chain.sphere_radii, jnp.asarray(cf),
+                                       jnp.asarray(rf)))
+    d = np.minimum(d_scene, d_arm)
+    gap = sphere_gaps(robot, arm)
+    near_w = np.any(d < gap, axis=1)
+    near_i = np.any(np.minimum(d[:-1], d[1:]) < gap + 2.0 * move, axis=1)
     keep = np.zeros((len(traj) - 1) * factor + 1, bool)
     keep[::factor] = near_w
     for k in np.flatnonzero(near_i):
@@ -431,17 +501,18 @@ def check_step_robot(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.
         idx, d_arm = near_samples(check, arm, traj, q_other, scene, factor)
     pose = (lambda q: (q, q_other)) if arm == "left" else (lambda q: (q_other, q))
     worst, n_arm, n_scene = None, 0, 0
+    body = lambda g: check.model.body(check.model.geom_bodyid[g]).name
     for q in qs[idx]:
-        hit_arm = hit_scene = False
-        for kind, b1, b2, dist in check.contacts(*pose(q), moving=arm):
-            if kind == "arm-arm":
-                if worst is None or dist < worst[2]:
-                    worst = (b1, b2, dist)
-                hit_arm |= dist < -depth_tol
-            else:
-                hit_scene |= dist < -depth_tol
-        n_arm += hit_arm
-        n_scene += hit_scene
+        code, dist, geom = check.penetrations(*pose(q), moving=arm)
+        if not code.size:
+            continue
+        arm_arm = code == 2
+        if arm_arm.any():
+            k = np.flatnonzero(arm_arm)[np.argmin(dist[arm_arm])]
+            if worst is None or dist[k] < worst[2]:
+                worst = (body(geom[k, 0]), body(geom[k, 1]), float(dist[k]))
+        n_arm += bool(np.any(dist[arm_arm] < -depth_tol))
+        n_scene += bool(np.any(dist[~arm_arm] < -depth_tol))
     if worst is None:
         # no contact: the distance of the closest pairs at the waypoints nearest the other arm
         ks = np.arange(len(traj)) if d_arm is None else np.argsort(d_arm)[:3]

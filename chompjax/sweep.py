@@ -134,8 +134,9 @@ def batched_solver():
     return jax.jit(jax.vmap(solve_step, in_axes=(axes, 0)))
 
 
-#: iterations of one piece of a compacted batched solve (:func:`batched_solve`)
-CHUNK = 16
+#: iterations of one piece of a compacted batched solve (:func:`batched_solve`), and the
+#: least batch that is compacted by default
+CHUNK, COMPACT_MIN = 16, 8
 
 
 @functools.lru_cache(maxsize=1)
@@ -173,14 +174,16 @@ def batched_solve(problem: StepProblem, params: ChompParams, compact: bool | Non
     """Solve one step for a batch of members in jitted, vmapped calls: ``problem`` from
     :func:`stack_problems`, every leaf of ``params`` with the batch axis first.
 
-    ``compact`` (default: on a single device): the solve runs in pieces of CHUNK
+    ``compact`` (default: on a single device and for COMPACT_MIN members or more; fewer
+    do not repay the extra compiled programs): the solve runs in pieces of CHUNK
     iterations, and each piece only for the members not yet done, gathered into the
     smallest of :func:`bucket_sizes` that holds them (a converged member stops costing;
     the results are those of one uninterrupted solve). Off: one
     ``jit(vmap(solve_step))`` call (:func:`batched_solver`), in which every member
     iterates until the last is done."""
     if compact is None:
-        compact = jax.device_count() == 1
+        batch = int(jax.tree_util.tree_leaves(problem.q_start)[0].shape[0])
+        compact = jax.device_count() == 1 and batch >= COMPACT_MIN
     if not compact:
         return batched_solver()(problem, params)
     init, cont, fin = _batched_parts()

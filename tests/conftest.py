@@ -6,7 +6,10 @@ import tempfile
 # a persistent compilation cache of this run only, shared with the CLI runs it starts
 # (they inherit the variable): a program dropped by _fresh_jax_caches below, or compiled
 # in a subprocess, is loaded instead of compiled again
-os.environ["CHOMPJAX_CACHE_DIR"] = tempfile.mkdtemp(prefix="chompjax-test-xla-")
+# (made once by the first process that loads this file; pytest-xdist's workers inherit it)
+if not os.environ.get("CHOMPJAX_TEST_CACHE_DIR"):
+    os.environ["CHOMPJAX_TEST_CACHE_DIR"] = tempfile.mkdtemp(prefix="chompjax-test-xla-")
+os.environ["CHOMPJAX_CACHE_DIR"] = os.environ["CHOMPJAX_TEST_CACHE_DIR"]
 
 import jax.numpy as jnp
 import numpy as np

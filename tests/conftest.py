@@ -112,3 +112,12 @@ def _fresh_jax_caches():
     import jax
 
     jax.clear_caches()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Each test module is a pytest-xdist group of its own unless it names one (the
+    modules sharing the pr2-paper plan name "pr2_plan"): module fixtures are computed once."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))

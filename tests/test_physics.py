@@ -15,6 +15,9 @@ import chompjax  # noqa: F401
 from chompjax import physics
 from chompjax import ring_energy as re
 
+# the tests sharing the session's pr2-paper plan run on one pytest-xdist worker
+pytestmark = pytest.mark.xdist_group("pr2_plan")
+
 SPEED = 5.0       # replay speed of the checks that do not judge the insertion (CI time)
 REAL_TIME = 1.0   # the insertion is judged at the plan's own speed, as a robot executes it
 SETTLE = 0.5

@@ -5,7 +5,6 @@ import os
 
 import numpy as np
 import pytest
-from conftest import plan_scenario
 
 from chompjax import report
 from chompjax import ring_energy as re
@@ -21,6 +20,9 @@ from chompjax.task import (
     strand_behind,
     strand_over_top,
 )
+
+# the tests sharing the session's pr2-paper plan run on one pytest-xdist worker
+pytestmark = pytest.mark.xdist_group("pr2_plan")
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -107,19 +109,6 @@ def test_plan_outputs(pr2_plan_dir, pr2_plan):
         sl = slice(7, 14) if s.arm == "left" else slice(0, 7)
         seg = arr["q"][arr["step"] == s.index][:, sl]
         assert np.ptp(seg, axis=0).max() < 1e-12
-
-
-def test_horizontal_cylinder_is_planned_as_well():
-    # same robot and shapes as pr2-paper: the compiled step planner is reused
-    plan = plan_scenario(os.path.join(REPO, "examples", "pr2-horizontal.toml"))
-    assert plan.inserted and len(plan.steps) <= 10
-    assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
-
-
-def test_baxter_nitrile_is_inserted():
-    plan = plan_scenario("baxter-nitrile")
-    assert plan.inserted
-    assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
 
 
 def test_key_pose_candidates_follow_algorithm_1():

@@ -10,6 +10,9 @@ from conftest import CYL_H, CYL_R, CYL_TOP, CYL_X, DOWN
 from chompjax import collision_sdf as sdf
 from chompjax import verify
 
+# the tests sharing the session's pr2-paper plan run on one pytest-xdist worker
+pytestmark = pytest.mark.xdist_group("pr2_plan")
+
 CENTRE = (CYL_X, 0.0, CYL_TOP - CYL_H / 2)
 
 

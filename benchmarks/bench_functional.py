@@ -161,6 +161,28 @@ def breakdown(problem, params, xi):
     return out
 
 
+def arm_arm_problems(robot, problem):
+    """The canonical step with the right arm (at the step's right grasp) as fixed bodies:
+    as the planner's distance grid (``task.Planner._other_arm_spheres``), and as all its
+    spheres for exact sphere-sphere pairs."""
+    from conftest import CYL_TOP, DOWN
+
+    from chompjax import distance_grid as dg
+    from chompjax import task
+    from chompjax.kinematics import sphere_centres
+
+    qr = np.asarray(robot.ik("right", np.array([0.58, -0.09, CYL_TOP - 0.03]), DOWN,
+                             n_seeds=32).q)
+    chain_o = robot.chain("right")
+    lo, hi, flo, fhi, co = task._near_boxes(problem.chain, chain_o, problem.q_start,
+                                           problem.q_goal, jnp.asarray(qr), 0.17)
+    blo, bhi = dg.covering_box(lo, hi, flo, fhi, 0.07, task.ARM_ARM_REACH)
+    grid = dg.sphere_union_grid(co, chain_o.sphere_radii, blo, bhi)
+    exact = dataclasses.replace(problem, other_centres=sphere_centres(chain_o, jnp.asarray(qr)),
+                                other_radii=chain_o.sphere_radii)
+    return dataclasses.replace(problem, other_grid=grid), exact
+
+
 def fmt_ms(s):
     return f"{s * 1e3:.3g}"
 
@@ -195,6 +217,15 @@ def main(argv=None):
                       measure_first=True, min_time=1.0, max_repeats=200)
         res[key] = t
         log(f"  {key}: {fmt_ms(t.median)} ms (compile+first {t.first:.2f} s)")
+    # the arm-arm term: the right arm's spheres as the planner's distance grid, and (for
+    # the ratio) as exact sphere-sphere pairs with all of them
+    grid_p, exact_p = arm_arm_problems(robot, problem)
+    arm = {}
+    for key, pr in (("chompjax (all terms + arm-arm grid)", grid_p),
+                    ("chompjax (all terms + arm-arm exact pairs, all spheres)", exact_p)):
+        arm[key] = time_call(lambda pr=pr: jax.block_until_ready(iteration(pr, params, xi)),
+                             warmup=2, measure_first=True, min_time=1.0, max_repeats=100)
+        log(f"  {key}: {fmt_ms(arm[key].median)} ms")
     xj, uj, cj = iteration(problem, params, xi)
     xj0, uj0, _ = iteration_no_energy(problem, params, xi)
 
@@ -281,7 +312,13 @@ def main(argv=None):
     frac64, frac32 = fl / t_cj / r64, fl / t_cj / r32
     t_lin = [float(r[3]) for r in scale_rows]
     linear = all(v <= 1.5 for v in t_lin)
+    t_grid = arm["chompjax (all terms + arm-arm grid)"].median
+    t_exact = arm["chompjax (all terms + arm-arm exact pairs, all spheres)"].median
     targets = [
+        ["one iteration, all terms including arm-arm (grid) <= 4 ms", f"{fmt_ms(t_grid)} ms",
+         "met" if t_grid <= 4e-3 else "NOT met"],
+        ["arm-arm grid vs exact pairs with all spheres", f"{t_exact / t_grid:.1f}x faster",
+         "-"],
         [f">= {TARGET_NUMPY:g}x the NumPy oracle (all terms)", f"{r_np:.1f}x",
          "met" if r_np >= TARGET_NUMPY else "NOT met"],
         [f">= {TARGET_NUMPY:g}x the NumPy oracle (no energy, both)", f"{r_np0:.1f}x",
@@ -307,6 +344,10 @@ def main(argv=None):
         "energy term.",
         markdown_table(["Implementation", "Time/iter [ms]", "Min [ms]", "Repeats",
                         "chompjax speed-up", "Notes"], table),
+        "**The arm-arm term** (the right arm fixed beside the step; same iteration)",
+        markdown_table(["Implementation", "Time/iter [ms]", "Min [ms]", "Repeats"],
+                       [[k, fmt_ms(t.median), fmt_ms(t.min), t.repeats]
+                        for k, t in arm.items()]),
         "**Agreement after one iteration from the straight line**",
         markdown_table(["Against chompjax", "Objective", "Trajectory"], checks),
         "**Where the chompjax time goes** (each piece jitted separately, same n)",

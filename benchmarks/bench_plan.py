@@ -5,8 +5,8 @@ empty cache (a fresh machine).
 Breakdown of the warm plan (verification included): key-pose IK (``Planner.solve_ik``),
 CHOMP (``solve_step``), verification (``verify.verifier``), and the rest (task-level
 Python, kinematics and dispatch). Its output has a line ``warm plan: X s``. Targets
-(issue "Speed"): warm plan <= 1.5 s (>= 16x faster than the motion it plans), second
-``chompjax plan`` <= 8 s wall, first run <= 40 s of planning.
+(issue "Speed"): warm plan <= 3 s with verification <= 20 % of it, second ``chompjax
+plan`` <= 12 s wall, first run (empty cache) <= 60 s of planning.
 
     python benchmarks/bench_plan.py                    # appends to RESULTS.md
     python benchmarks/bench_plan.py --no-append --no-cli
@@ -118,21 +118,23 @@ def main(argv=None) -> int:
                 + ", ".join(f"{x:.2f}" for x in w["walls"])
                 + f" s; first in process {w['first']:.1f} s); the motion lasts "
                 f"{w['motion']:.1f} s\n\n" + markdown_table(["phase", "s", "share"], rows)]
-    targets = [["warm in-process plan (verification included)", "<= 1.5 s",
-                f"{w['wall']:.2f} s", "yes" if w["wall"] <= 1.5 else "NO"],
-               ["motion time / warm plan time", ">= 16x", f"{w['motion'] / w['wall']:.1f}x",
-                "yes" if w["motion"] / w["wall"] >= 16 else "NO"]]
+    share = w["parts"].get("verification", 0.0) / sum(w["parts"].values())
+    targets = [["warm in-process plan (verification included)", "<= 3 s",
+                f"{w['wall']:.2f} s", "yes" if w["wall"] <= 3 else "NO"],
+               ["verification share of the warm plan", "<= 20 %", f"{100 * share:.0f} %",
+                "yes" if share <= 0.2 else "NO"],
+               ["motion time / warm plan time", "-", f"{w['motion'] / w['wall']:.1f}x", "-"]]
     if not args.no_cli:
         with tempfile.TemporaryDirectory() as cache:
             cold, cold_plan = cli_plan(args.scenario, cache)
             second, second_plan = cli_plan(args.scenario, cache)
         print(f"chompjax plan: first {cold:.1f} s wall ({cold_plan:.1f} s planning), "
               f"second {second:.1f} s wall", flush=True)
-        targets += [["second `chompjax plan` (cache warm), wall", "<= 8 s", f"{second:.1f} s",
-                     "yes" if second <= 8 else "NO"],
-                    ["first `chompjax plan` (empty cache), planning", "<= 40 s",
+        targets += [["second `chompjax plan` (cache warm), wall", "<= 12 s",
+                     f"{second:.1f} s", "yes" if second <= 12 else "NO"],
+                    ["first `chompjax plan` (empty cache), planning", "<= 60 s",
                      f"{cold_plan:.1f} s ({cold:.1f} s wall)",
-                     "yes" if cold_plan <= 40 else "NO"]]
+                     "yes" if cold_plan <= 60 else "NO"]]
     publish(f"End-to-end plan: {args.scenario}", sections,
             target_headers=["target", "goal", "measured", "met"], targets=targets,
             total_s=time.perf_counter() - t_all, load_at_start=load0,

@@ -11,10 +11,13 @@ spheres. Outside the grid's box the value is continued by ``phi(clamp(p)) + |p -
 clamp(p)|``; the box is chosen to contain every point where eq. 16 / 17 can be non-zero
 for the moving arm (:func:`covering_box`).
 
-Trilinear interpolation of a sphere's distance over-estimates it by at most
-``|h|^2 / (8 rho)`` (h the cell diagonal, rho the distance to the sphere's centre);
-``tests/test_distance_grid.py`` measures the error against the exact sphere-sphere
-distance on the pr2-paper plan's steps.
+Trilinear interpolation of a sphere's distance over-estimates it by at most about
+``|h|^2 / (8 rho)`` (h the cell diagonal, rho the distance to the sphere's centre); where
+several spheres meet it under-estimates. ``tests/test_distance_grid.py`` measures the
+error against the exact sphere-union distance near the PR2 gripper: p99 0.15 h, max below
+0.5 h for clearances of -5 mm to 5 cm (h = 7.8 mm there; on pr2-paper's first step the
+planner's box gives h = 11.5 mm: p99 1.4 mm, max 2.4 mm). The spheres themselves reach up
+to 7 mm beyond the links (docs/sphere_coverage.md), and every step is checked in MuJoCo.
 """
 
 from __future__ import annotations

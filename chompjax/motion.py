@@ -789,28 +789,10 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
 # --------------------------------------------------------------------------------------
 # The independent check, for several arms and a robot state
 # --------------------------------------------------------------------------------------
-_CHECK_MODELS: dict = {}
-
-
 def _check_model(robot, scene: sdf.Scene):
-    from chompjax import verify as mv
+    from chompjax import verify
 
-    key = (robot.mjcf_urdf, tuple(np.asarray(getattr(scene, f)).round(12).tobytes()
-                                  for f in sdf._SCENE_FIELDS))
-    if key not in _CHECK_MODELS:
-        import mujoco
-
-        if len(_CHECK_MODELS) > 16:
-            _CHECK_MODELS.clear()
-        spec = mujoco.MjSpec.from_string(robot.mjcf_urdf)
-        for i, geom in enumerate(mv.scene_geoms(scene)):
-            spec.worldbody.add_geom(name=f"{mv.SCENE_PREFIX}{i}", contype=1, conaffinity=1,
-                                    **geom)
-        model = spec.compile()
-        is_scene = np.array([model.geom(i).name.startswith(mv.SCENE_PREFIX)
-                             for i in range(model.ngeom)])
-        _CHECK_MODELS[key] = (model, is_scene)
-    return _CHECK_MODELS[key]
+    return verify.collision_model(robot, scene)
 
 
 ALWAYS_SAMPLES = 16

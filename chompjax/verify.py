@@ -135,8 +135,7 @@ def mujoco_check(robot, arm: str, scene: sdf.Scene, traj, *, factor: int = 10,
         fingers of a hand: their contact does not depend on the plan).
       tol: a contact counts when it penetrates deeper than ``tol`` [m].
     """
-    key = (robot.mjcf_urdf, _scene_key(scene))
-    model, is_scene = _cached_model(key, scene)
+    model, is_scene = collision_model(robot, scene)
     rigid = _rigid_pairs(model, robot.joint_names(arm))
     data = mujoco.MjData(model)
     base = np.zeros(model.nq)
@@ -194,6 +193,12 @@ def _rigid_pairs(model: mujoco.MjModel, arm_joints) -> set:
 
 
 _MODELS: dict = {}
+
+
+def collision_model(robot, scene: sdf.Scene) -> tuple:
+    """The robot's URDF compiled by MuJoCo with the scene's primitives added (cached per
+    robot and scene): (model, per-geom bool "is a scene geom")."""
+    return _cached_model((robot.mjcf_urdf, _scene_key(scene)), scene)
 
 
 def _cached_model(key: tuple, scene: sdf.Scene):

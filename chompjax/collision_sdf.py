@@ -551,6 +551,16 @@ def sphere_pair_distance(ca: Any, ra: Any, cb: Any, rb: Any) -> jax.Array:
 # ---------------------------------------------------------------------------
 
 
+def sphere_set_clearance(c: jax.Array, r: jax.Array, co: jax.Array, ro: jax.Array) -> jax.Array:
+    """Least sphere-sphere clearance (..., S) [m] of spheres ``c`` (..., S, 3), ``r``
+    (S,) to the fixed spheres ``co`` (F, 3), ``ro`` (F,): ``min_f |c - c_f| - r_f - r``,
+    one leading index at a time (memory S x F)."""
+    flat = c.reshape(-1, *c.shape[-2:])
+    d = jax.lax.map(
+        lambda ct: jnp.min(jnp.linalg.norm(ct[:, None] - co, axis=-1) - ro, axis=-1) - r, flat)
+    return d.reshape(c.shape[:-1])
+
+
 def collision_cost_original(d: jax.Array, eps: Any) -> jax.Array:
     """Original CHOMP workspace cost c(d), paper eq. 16 (Zucker et al. 2013).
 

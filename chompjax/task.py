@@ -216,12 +216,9 @@ def _near_boxes(chain, chain_o, q_start, q_goal, q_other, near):
 def _arm_arm_clearance(chain, chain_o, q, q_other):
     """Least sphere-sphere clearance (...,) [m] of ``chain`` at q (..., m) to ``chain_o``
     at q_other (m,)."""
-    co, ro = sphere_centres(chain_o, q_other), chain_o.sphere_radii
-    c = sphere_centres(chain, q)
-    flat = c.reshape(-1, *c.shape[-2:])
-    d = jax.lax.map(lambda ct: jnp.min(jnp.linalg.norm(ct[:, None] - co, axis=-1)
-                                       - ro - chain.sphere_radii[:, None]), flat)
-    return d.reshape(c.shape[:-2])
+    return sdf.sphere_set_clearance(sphere_centres(chain, q), chain.sphere_radii,
+                                    sphere_centres(chain_o, q_other),
+                                    chain_o.sphere_radii).min(axis=-1)
 
 
 @jax.jit

@@ -416,12 +416,7 @@ def _moving_spheres(chain, scene, traj):
             jnp.linalg.norm(c[1:] - c[:-1], axis=-1) + r * dq[:, None])
 
 
-@jax.jit
-def _pair_clearance(c, r, co, ro):
-    """Least sphere-sphere clearance (T, S) [m] of spheres ``c`` (T, S, 3), ``r`` (S,) to
-    fixed spheres ``co`` (F, 3), ``ro`` (F,)."""
-    return jax.lax.map(
-        lambda ct: jnp.min(jnp.linalg.norm(ct[:, None] - co, axis=-1) - ro, axis=-1) - r, c)
+_set_clearance = jax.jit(sdf.sphere_set_clearance)
 
 
 def _near_fixed(c: np.ndarray, reach: float, co: np.ndarray, ro: np.ndarray) -> tuple:
@@ -467,8 +462,8 @@ def near_samples(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.ndar
     co = np.asarray(sphere_centres(chain_o, jnp.asarray(q_other, float)))
     reach = float(r.max() + COVERAGE_GAP * GAP_FACTOR + 2.0 * move.max() + 0.05)
     cf, rf = _near_fixed(c, reach, co, np.asarray(chain_o.sphere_radii))
-    d_arm = np.asarray(_pair_clearance(jnp.asarray(c), chain.sphere_radii, jnp.asarray(cf),
-                                       jnp.asarray(rf)))
+    d_arm = np.asarray(_set_clearance(jnp.asarray(c), chain.sphere_radii, jnp.asarray(cf),
+                                      jnp.asarray(rf)))
     d = np.minimum(d_scene, d_arm)
     gap = sphere_gaps(robot, arm)
     near_w = np.any(d < gap, axis=1)

@@ -59,6 +59,12 @@ STRETCH_TOL_ABS = 0.010
 STRETCH_TOL_REL = 0.15
 #: taut = the simulated perimeter exceeds its rest length by this strain
 TAUT_STRAIN = 0.01
+#: contact margin of each geom [m]. A flex ring rests on a geom at the sum of the two
+#: margins (MuJoCo's flex contacts ignore ``gap``; measured: 0.4 mm with 0.2 mm each, 0 with
+#: none), so the flex's collision radius is the tube radius less 2 MARGIN (``build_model``)
+MARGIN = 2e-4
+#: the grip fades over this time at the release [s] (``simulate``); 0 = let go at once
+RELEASE_S = 0.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -134,6 +140,8 @@ class RingModel:
     vert_qadr: np.ndarray  # (n_vert, 3) qpos addresses
     vert_dadr: np.ndarray
     vert_pos0: np.ndarray  # (n_vert, 3) model positions
+    contact_radius: float  # the tube radius MuJoCo collides [m] (t/2 unless refined)
+    friction: float
 
 
 def _f(x) -> str:
@@ -167,71 +175,71 @@ def _strand(a, b, length, bulge, k):
     return centre + r * (np.cos(angs)[:, None] * e + np.sin(angs)[:, None] * bulge)
 
 
-def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int | None = None,
-                dt: float | None = None, bending: bool = True):
-    """The MuJoCo model of the cylinder, the ring and the gripper mocap bodies.
+def contact_attrs(dt: float, friction: float = FRICTION) -> str:
+    """The MuJoCo contact attributes shared by the cylinder, the base and the ring: Coulomb
+    ``friction`` (sliding, torsional, rolling), a ``solref`` time constant of 2 dt (stiff but
+    stable at dt), ``solimp`` 0.95-0.99 and a ``MARGIN`` (0.2 mm) margin per geom."""
+    if not (np.isfinite(friction) and friction >= 0):
+        raise ValueError(f"friction must be >= 0 and finite, got {friction!r}")
+    return (f'friction="{friction:.6g} 0.005 0.0001" solref="{2 * dt:.6g} 1" '
+            f'solimp="0.95 0.99 0.001" margin="{MARGIN:.6g}"')
 
-    Returns a :class:`RingModel` (mocap bodies at the vertices' model positions; move the
-    vertices with :func:`set_ring_shape`)."""
-    import mujoco
 
-    ring = _check_ring(ring)
-    d_ring, t = float(ring.d_ring), float(ring.thickness)
-    g_w = float(ring.g_w)
-    L0c = math.pi * (d_ring + t)
-    A0 = 0.25 * math.pi * t * t
-    k = float(re.ring_stiffness(ring))
+def option_xml(dt: float, gravity) -> str:
+    """The replay's ``<option>``: dt, implicitfast, Newton, gravity [m/s^2], an elliptic
+    friction cone (the capstan check, ``replay_checks.capstan_check``, measured: at mu 0.6
+    over theta = pi the slip ratio is 9.5 % below e^(mu theta) with it, 17 % with MuJoCo's
+    default pyramidal cone; at mu 0.3 both within 5 %)."""
+    return (f'<option timestep="{dt:.6g}" integrator="implicitfast" solver="Newton" '
+            f'cone="elliptic" gravity="{_f(gravity)}" iterations="50" ls_iterations="20"/>')
+
+
+def element_count(ring: re.Ring, n_elements: int | None = None) -> tuple[int, float]:
+    """The ring's number of flex elements N and its contact (tube) radius [m].
+
+    By default N = min(48, the most MuJoCo accepts at the tube radius t/2: spacing >=
+    1.2 t + 0.4 mm). A larger ``n_elements`` (the refinement check) shrinks the contact
+    radius to what that spacing allows; :func:`build_model` then grows the cylinder by the
+    difference, so the centre line still touches it at t/2 from its surface."""
+    t = float(ring.thickness)
+    L0c = math.pi * (float(ring.d_ring) + t)
     n_max = int(L0c / (1.2 * t + 4e-4))
     N = min(MAX_ELEMENTS, n_max) if n_elements is None else int(n_elements)
     if N < 8:
-        raise ValueError(f"ring {ring.name!r} too thick for its size: {n_max} elements "
-                         f"(thickness {t} m, perimeter {L0c} m)")
-    s_e = L0c / N
-    n_hold = max(2, int(round(g_w / s_e)) + 1)
-    if (N - 2 * n_hold) % 2:
-        N -= 1
-        s_e = L0c / N
-    if N - 2 * n_hold < 4:
-        raise ValueError(f"gripper width {g_w} m too large for ring {ring.name!r}")
-    mass = ring.density * A0 * L0c
-    m_v = float(mass) / N
-    k_e = N * k
-    if dt is None:  # environment notes: dt <~ 0.4 sqrt(vertex mass / edge stiffness)
-        dt = min(1e-4, 0.4 * math.sqrt(MASS_SCALE * m_v / k_e))
-        dt = float(f"{dt:.2g}")
-    g = np.asarray(gravity, float) / MASS_SCALE
-    tc = 2 * dt
-    L = 4 * max(R, d_ring, h, 0.2)
-    geom_contact = (f'friction="{FRICTION} 0.005 0.0001" solref="{tc:.6g} 1" '
-                    'solimp="0.95 0.99 0.001" margin="0.0002"')
+        raise ValueError(f"ring {ring.name!r}: {N} elements (thickness {t} m, perimeter "
+                         f"{L0c} m); at least 8 are needed")
+    r_c = min(0.5 * t, 0.5 * (L0c / N - 4e-4) / 1.2)
+    if r_c < 0.1 * t:
+        raise ValueError(f"ring {ring.name!r}: {N} elements leave a contact radius of "
+                         f"{r_c * 1e3:.2f} mm, below a tenth of the thickness; use fewer")
+    return N, r_c
 
-    def xml(mocaps: str, eqs: str) -> str:
-        return f"""<mujoco model="chompjax-ring">
-  <option timestep="{dt:.6g}" integrator="implicitfast" solver="Newton" gravity="{_f(g)}"
-          iterations="50" ls_iterations="20"/>
+
+def default_timestep(vertex_mass: float, edge_stiffness: float) -> float:
+    """dt = min(1e-4, 0.4 sqrt(MASS_SCALE m_v / k_e)) [s], rounded to two digits (the
+    stability rule of the environment notes)."""
+    dt = min(1e-4, 0.4 * math.sqrt(MASS_SCALE * vertex_mass / edge_stiffness))
+    return float(f"{dt:.2g}")
+
+
+def _scene_xml(dt, gravity, R, h, grow, contact, body: str, equality: str) -> str:
+    """Cylinder (radius R + grow, top at z = grow) on a base plane, plus ``body``."""
+    L = 4 * max(R, h, 0.2)
+    return f"""<mujoco model="chompjax-ring">
+  {option_xml(dt, gravity)}
   <worldbody>
-    <geom name="base" type="plane" pos="0 0 {-h:.9g}" size="{L:.6g} {L:.6g} 0.01"
-          {geom_contact}/>
-    <geom name="cylinder" type="cylinder" pos="0 0 {-h / 2:.9g}" size="{R:.9g} {h / 2:.9g}"
-          {geom_contact}/>
-    <flexcomp name="ring" type="circle" dim="1" count="{N + 1} 1 1" spacing="{s_e:.9g} 1 1"
-              radius="{t / 2:.9g}" mass="{MASS_SCALE * mass:.9g}" pos="0 0 {2 * h + 1:.6g}">
-      <edge stiffness="{k_e:.9g}" damping="{0.02 * k_e * dt:.6g}"/>
-      <contact condim="3" {geom_contact} selfcollide="none"/>
-    </flexcomp>
-{mocaps}  </worldbody>
+    <geom name="base" type="plane" pos="0 0 {-h - grow:.9g}" size="{L:.6g} {L:.6g} 0.01"
+          {contact}/>
+    <geom name="cylinder" type="cylinder" pos="0 0 {-h / 2:.9g}"
+          size="{R + grow:.9g} {h / 2 + grow:.9g}" {contact}/>
+{body}  </worldbody>
   <equality>
-{eqs}  </equality>
+{equality}  </equality>
 </mujoco>"""
 
-    m0 = mujoco.MjModel.from_xml_string(xml("", ""))
-    d0 = mujoco.MjData(m0)
-    mujoco.mj_kinematics(m0, d0)
-    ids = [mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_BODY, f"ring_{i}") for i in range(N)]
-    pos0 = d0.xpos[ids].copy()
-    hold_l = np.arange(n_hold)
-    start_r = n_hold + (N - 2 * n_hold) // 2
-    hold_r = np.arange(start_r, start_r + n_hold)
+
+def _grip_xml(pos0, hold_l, hold_r, tc) -> tuple[str, str]:
+    """Mocap bodies at the held vertices and the ``connect`` equalities tying them."""
     mocaps, eqs = [], []
     for side, idx in (("l", hold_l), ("r", hold_r)):
         for j, v in enumerate(idx):
@@ -240,35 +248,101 @@ def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int |
                           'group="1"/></body>\n')
             eqs.append(f'    <connect name="grip_{side}{j}" body1="ring_{v}" body2="hold_{side}{j}"'
                        f' anchor="0 0 0" solref="{tc:.6g} 1" solimp="0.99 0.9999 0.001"/>\n')
-    spec = mujoco.MjSpec.from_string(xml("".join(mocaps), "".join(eqs)))
-    k_b = 0.0
-    if bending:
-        # a 1D flex has no bending stiffness: the slack strands would collapse onto each other
-        # like a string. Second-neighbour tendons that act only in compression (below their
-        # rest chord) resist folding; k_b matches the beam energy EI theta^2 / (2 s) of a bend
-        # theta* = 1 rad at one vertex (chord shortening s theta^2 / 4).
-        EI = float(ring.youngs_modulus) * math.pi * t**4 / 64
-        k_b = 16 * EI / s_e**3 / BEND_MATCH_RAD**2
-        for i in range(N):
-            spec.body(f"ring_{i}").add_site(name=f"v{i}", size=[t / 4, 0, 0], group=3)
-        for i in range(N):
-            j = (i + 2) % N
-            chord = float(np.linalg.norm(pos0[j] - pos0[i]))
-            td = spec.add_tendon(name=f"bend{i}", stiffness=k_b, springlength=[chord, 10.0],
-                                 damping=0.02 * k_b * dt)
-            td.wrap_site(f"v{i}")
-            td.wrap_site(f"v{j}")
+    return "".join(mocaps), "".join(eqs)
+
+
+def _add_bending(spec, ring: re.Ring, pos0, s_e: float, dt: float) -> float:
+    """Second-neighbour tendons acting only in compression (below their rest chord): a 1D
+    flex has no bending stiffness and the slack strands would fold like a string. k_b
+    matches the beam energy EI theta^2 / (2 s) of a bend theta* = 1 rad at one vertex
+    (chord shortening s theta^2 / 4). Returns k_b [N/m]."""
+    t = float(ring.thickness)
+    EI = float(ring.youngs_modulus) * math.pi * t**4 / 64
+    k_b = 16 * EI / s_e**3 / BEND_MATCH_RAD**2
+    N = len(pos0)
+    for i in range(N):
+        spec.body(f"ring_{i}").add_site(name=f"v{i}", size=[t / 4, 0, 0], group=3)
+    for i in range(N):
+        j = (i + 2) % N
+        chord = float(np.linalg.norm(pos0[j] - pos0[i]))
+        td = spec.add_tendon(name=f"bend{i}", stiffness=k_b, springlength=[chord, 10.0],
+                             damping=0.02 * k_b * dt)
+        td.wrap_site(f"v{i}")
+        td.wrap_site(f"v{j}")
+    return k_b
+
+
+def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int | None = None,
+                dt: float | None = None, bending: bool = True, friction: float = FRICTION):
+    """The MuJoCo model of the cylinder, the ring and the gripper mocap bodies.
+
+    Args:
+        ring: the ring (sizes [m], E [Pa], density [kg/m^3]).
+        R, h: cylinder radius and height [m]; gravity: (3,) [m/s^2] in the cylinder frame.
+        n_elements: flex elements (default :func:`element_count`).
+        dt: time step [s] (default :func:`default_timestep`).
+        bending: add the bending tendons (:func:`_add_bending`).
+        friction: Coulomb friction of the ring on the cylinder and the base.
+
+    Returns a :class:`RingModel` (mocap bodies at the vertices' model positions; move the
+    vertices with :func:`set_ring_shape`)."""
+    import mujoco
+
+    ring = _check_ring(ring)
+    d_ring, t, g_w = float(ring.d_ring), float(ring.thickness), float(ring.g_w)
+    L0c = math.pi * (d_ring + t)
+    N, r_c = element_count(ring, n_elements)
+    n_hold = max(2, int(round(g_w / (L0c / N))) + 1)
+    if (N - 2 * n_hold) % 2:
+        N -= 1
+    s_e = L0c / N
+    if N - 2 * n_hold < 4:
+        raise ValueError(f"gripper width {g_w} m too large for ring {ring.name!r}")
+    mass = float(ring.density) * 0.25 * math.pi * t * t * L0c
+    m_v, k_e = mass / N, N * float(re.ring_stiffness(ring))
+    dt = default_timestep(m_v, k_e) if dt is None else float(dt)
+    if not dt > 0:
+        raise ValueError(f"dt must be positive, got {dt!r}")
+    g = np.asarray(gravity, float) / MASS_SCALE
+    tc = 2 * dt
+    contact = contact_attrs(dt, friction)
+    grow = 0.5 * t - r_c           # the cylinder is grown by what the tube radius lost
+    flex = f"""    <flexcomp name="ring" type="circle" dim="1" count="{N + 1} 1 1"
+              spacing="{s_e:.9g} 1 1" radius="{r_c - 2 * MARGIN:.9g}" mass="{MASS_SCALE * mass:.9g}"
+              pos="0 0 {2 * h + 1:.6g}">
+      <edge stiffness="{k_e:.9g}" damping="{0.02 * k_e * dt:.6g}"/>
+      <contact condim="3" {contact} selfcollide="none"/>
+    </flexcomp>
+"""
+    m0 = mujoco.MjModel.from_xml_string(_scene_xml(dt, g, R, h, grow, contact, flex, ""))
+    d0 = mujoco.MjData(m0)
+    mujoco.mj_kinematics(m0, d0)
+    ids = [mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_BODY, f"ring_{i}") for i in range(N)]
+    pos0 = d0.xpos[ids].copy()
+    hold_l = np.arange(n_hold)
+    start_r = n_hold + (N - 2 * n_hold) // 2
+    hold_r = np.arange(start_r, start_r + n_hold)
+    mocaps, eqs = _grip_xml(pos0, hold_l, hold_r, tc)
+    spec = mujoco.MjSpec.from_string(_scene_xml(dt, g, R, h, grow, contact, flex + mocaps, eqs))
+    k_b = _add_bending(spec, ring, pos0, s_e, dt) if bending else 0.0
     m = spec.compile()
-    d = mujoco.MjData(m)
-    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"ring_{i}") for i in range(N)]
+    qadr, dadr = _vertex_addresses(m, N)
+    return RingModel(m, mujoco.MjData(m), N, hold_l, hold_r, L0c, k_e, m_v, dt, k_b,
+                     mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cylinder"), qadr, dadr,
+                     pos0, r_c, friction)
+
+
+def _vertex_addresses(m, N: int, name: str = "ring"):
+    """qpos and dof addresses (N, 3) of the flex vertices' slide joints (axes x, y, z)."""
+    import mujoco
+
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{name}_{i}") for i in range(N)]
     qadr = np.array([[m.jnt_qposadr[m.body_jntadr[b] + a] for a in range(3)] for b in ids])
     dadr = np.array([[m.jnt_dofadr[m.body_jntadr[b] + a] for a in range(3)] for b in ids])
     axes = np.array([m.jnt_axis[m.body_jntadr[ids[0]] + a] for a in range(3)])
     if not np.allclose(axes, np.eye(3)):
         raise RuntimeError("unexpected flex vertex joint axes")
-    return RingModel(m, d, N, hold_l, hold_r, L0c, k_e, m_v, dt, k_b,
-                     mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cylinder"), qadr, dadr,
-                     pos0)
+    return qadr, dadr
 
 
 def _hold_targets(rm: RingModel, gl_in, gl_out, gr_in, gr_out):
@@ -357,7 +431,7 @@ def winding_number(p: np.ndarray) -> int:
 
 
 # --------------------------------------------------------------------------------------------
-# simulation
+# simulation: start, drive, release, settle
 # --------------------------------------------------------------------------------------------
 
 
@@ -369,90 +443,145 @@ def _interp(t, tq, arr):
     return (1 - w) * arr[i] + w * arr[i + 1]
 
 
-def simulate(rm: RingModel, arr: dict, *, speed: float = 1.0, settle_s: float = 1.0,
-             gravity=(0.0, 0.0, -9.81), cylinder: tuple | None = None) -> dict:
-    """Drive the grippers along the plan (played ``speed`` x faster), release, settle.
+def ring_cylinder_contacts(rm: RingModel) -> tuple[int, float]:
+    """Number of ring-cylinder contacts and the deepest penetration of the ring's tube into
+    the cylinder [m] (0 if none), read from MuJoCo's contact list."""
+    d = rm.data
+    n = d.ncon
+    if n == 0:
+        return 0, 0.0
+    g = np.stack([d.contact.geom1[:n], d.contact.geom2[:n]])
+    on = np.any(g == rm.cyl_geom, axis=0)
+    if not on.any():
+        return 0, 0.0
+    return int(on.sum()), float(max(0.0, -np.min(d.contact.dist[:n][on])))
 
-    Returns per-plan-sample records and the final state."""
+
+class _Recorder:
+    """Per-sample records of a replay (positions, perimeter, slip, contacts, speeds)."""
+
+    KEYS = ("t_sim", "perimeter", "slip", "contacts", "penetration", "speed", "phase", "pos")
+
+    def __init__(self, rm: RingModel):
+        self.rm = rm
+        self.rec = {k: [] for k in self.KEYS}
+
+    def __call__(self, phase: str, slip) -> bool:
+        """Record the current state; True if the ring has left the scene (non-finite or
+        more than 2 m from the cylinder: it flew off)."""
+        rm, d = self.rm, self.rm.data
+        p = d.flexvert_xpos.copy()
+        vel = d.qvel[rm.vert_dadr].reshape(-1, 3)
+        n, pen = ring_cylinder_contacts(rm)
+        for k, v in zip(self.KEYS, (float(d.time), _perimeter(p), slip, n, pen,
+                                    float(np.linalg.norm(vel, axis=1).max()), phase, p)):
+            self.rec[k].append(v)
+        return not np.all(np.isfinite(p)) or np.abs(p).max() > 2.0
+
+
+def _start(rm: RingModel, pts, gravity, cylinder) -> None:
+    """The ring in its start shape (:func:`initial_shape`), the grippers on it."""
+    import mujoco
+
+    first = [p[0] for p in pts]
+    set_ring_shape(rm, initial_shape(rm, *first, gravity, cylinder))
+    rm.data.mocap_pos[:] = _hold_targets(rm, *first)
+    mujoco.mj_forward(rm.model, rm.data)
+
+
+def _drive(rm: RingModel, t, pts, speed: float, record: _Recorder) -> bool:
+    """Move the grippers along the plan (linear between samples, ``speed`` x faster),
+    recording at every plan sample. Returns True if the ring flew off."""
     import mujoco
 
     m, d = rm.model, rm.data
+    held = np.concatenate([rm.hold_left, rm.hold_right])
+    for ts in t / speed:
+        while d.time + 1e-12 < ts:
+            d.mocap_pos[:] = _hold_targets(rm, *(_interp(t, d.time * speed, p) for p in pts))
+            mujoco.mj_step(m, d)
+        targ = _hold_targets(rm, *(_interp(t, d.time * speed, p) for p in pts))
+        d.mocap_pos[:] = targ
+        if record("hold", float(np.linalg.norm(d.flexvert_xpos[held] - targ, axis=1).max())):
+            return True
+    return False
+
+
+def _release(rm: RingModel, release_s: float, record: _Recorder) -> bool:
+    """Let go of the ring. With ``release_s`` > 0 the grip fades over that time, as a real
+    gripper opens (the grip constraints' solref time constant grows geometrically 1000x),
+    then the constraints are switched off (``eq_active = 0``). Returns True if it flew."""
+    import mujoco
+
+    m, d = rm.model, rm.data
+    n = int(round(release_s / rm.dt))
+    tc0 = m.eq_solref[:, 0].copy()
+    every = max(1, int(round(0.01 / rm.dt)))
+    flew = False
+    for i in range(n):
+        m.eq_solref[:, 0] = tc0 * 1000.0 ** ((i + 1) / n)
+        mujoco.mj_step(m, d)
+        if (i + 1) % every == 0 and record("release", None):
+            flew = True
+            break
+    d.eq_active[:] = 0
+    m.eq_solref[:, 0] = tc0
+    return flew
+
+
+def _settle(rm: RingModel, settle_s: float, record: _Recorder) -> bool:
+    """Simulate ``settle_s`` without the grippers, recording every 10 ms. True if it flew."""
+    import mujoco
+
+    every = max(1, int(round(0.01 / rm.dt)))
+    for i in range(int(round(settle_s / rm.dt))):
+        mujoco.mj_step(rm.model, rm.data)
+        if (i + 1) % every == 0 and record("settle", None):
+            return True
+    return False
+
+
+def simulate(rm: RingModel, arr: dict, *, speed: float = 1.0, settle_s: float = 1.0,
+             gravity=(0.0, 0.0, -9.81), cylinder: tuple | None = None,
+             release_s: float = RELEASE_S) -> dict:
+    """Drive the grippers along the plan (played ``speed`` x faster), release over
+    ``release_s`` [s], settle for ``settle_s`` [s].
+
+    Returns the records (per plan sample while held, every 10 ms after), the final state,
+    and whether the ring flew off."""
+    d = rm.data
     t = np.asarray(arr["t"], float) - float(arr["t"][0])
     pts = [np.asarray(arr[k], float) for k in ("gl_in", "gl_out", "gr_in", "gr_out")]
-    set_ring_shape(rm, initial_shape(rm, *(p[0] for p in pts), gravity, cylinder))
-    d.mocap_pos[:] = _hold_targets(rm, *(p[0] for p in pts))
-    mujoco.mj_forward(m, d)
-    held = np.concatenate([rm.hold_left, rm.hold_right])
-    n_hold = len(rm.hold_left)
-    T_drive = float(t[-1]) / speed
-    rec = {"t_sim": [], "perimeter": [], "slip": [], "contacts": [], "phase": [], "pos": []}
-    sample_times = list(t / speed)
-    j = 0
-    flew = False
+    _start(rm, pts, gravity, cylinder)
+    record = _Recorder(rm)
     wall0 = time.perf_counter()
-
-    def n_contacts():
-        c = 0
-        for i in range(d.ncon):
-            if rm.cyl_geom in (d.contact.geom1[i], d.contact.geom2[i]):
-                c += 1
-        return c
-
-    def record(phase, slip):
-        p = d.flexvert_xpos.copy()
-        rec["t_sim"].append(float(d.time))
-        rec["perimeter"].append(_perimeter(p))
-        rec["slip"].append(slip)
-        rec["contacts"].append(n_contacts())
-        rec["phase"].append(phase)
-        rec["pos"].append(p)
-        return p
-
-    # drive
-    while j < len(sample_times):
-        tp = float(d.time) * speed
-        targ = _hold_targets(rm, *(_interp(t, tp, p) for p in pts))
-        d.mocap_pos[:] = targ
-        if d.time + 1e-12 >= sample_times[j]:
-            slip = np.linalg.norm(d.flexvert_xpos[held] - targ, axis=1)
-            p = record("hold", float(slip.max()))
-            j += 1
-            if not np.all(np.isfinite(p)) or np.abs(p).max() > 2.0:
-                flew = True
-                break
-            if j >= len(sample_times):
-                break
-        mujoco.mj_step(m, d)
+    flew = _drive(rm, t, pts, speed, record)
     t_release = float(d.time)
-    d.eq_active[:] = 0
-    n_settle = int(round(settle_s / rm.dt))
-    rec_every = max(1, int(round(0.01 / rm.dt)))
-    for i in range(n_settle if not flew else 0):
-        mujoco.mj_step(m, d)
-        if (i + 1) % rec_every == 0:
-            p = record("settle", None)
-            if not np.all(np.isfinite(p)) or np.abs(p).max() > 2.0:
-                flew = True
-                break
+    flew = flew or _release(rm, release_s, record) or _settle(rm, settle_s, record)
     wall = time.perf_counter() - wall0
     vel = d.qvel[rm.vert_dadr].reshape(-1, 3)
+    rec = record.rec
+    after = np.asarray(rec["phase"]) != "hold"
     return {
-        **{k: np.asarray(v) if k != "slip" else v for k, v in rec.items()},
+        **{k: (np.asarray(v) if k != "slip" else v) for k, v in rec.items()},
         "final": d.flexvert_xpos.copy(),
         "final_speed": float(np.linalg.norm(vel, axis=1).max()) if np.all(
             np.isfinite(vel)) else float("inf"),
+        "release_max_speed": float(np.max(np.asarray(rec["speed"])[after])) if after.any()
+        else None,
+        "max_penetration": float(np.max(rec["penetration"])),
         "t_release": t_release,
-        "T_drive": T_drive,
-        "flew": flew,
+        "T_drive": float(t[-1]) / speed,
+        "flew": bool(flew),
         "wall_s": wall,
         "sim_s": float(d.time),
-        "n_hold": n_hold,
-        "final_contacts": n_contacts(),
+        "n_hold": len(rm.hold_left),
+        "final_contacts": ring_cylinder_contacts(rm)[0],
     }
 
 
 # --------------------------------------------------------------------------------------------
-# validation
+# validation: inputs, simulation, measures, report
 # --------------------------------------------------------------------------------------------
 
 
@@ -481,8 +610,130 @@ def plan_ring_state(arr: dict) -> re.RingState:
     return re.RingState(in_caught=jnp.asarray(caught), out_front=jnp.asarray(front))
 
 
+@dataclasses.dataclass(frozen=True)
+class ReplayInputs:
+    """What a replay needs from a plan folder: the trajectory arrays, report, scenario, the
+    replayed ring, the cylinder (R, h [m]), gravity in its frame, the speed and settling."""
+
+    folder: str
+    arr: dict
+    rep: dict
+    sc: object
+    ring: re.Ring
+    R: float
+    h: float
+    gravity: np.ndarray
+    speed: float
+    settle_s: float
+
+    @property
+    def other_ring(self) -> bool:
+        """True when the replayed ring is not the one the plan was made for."""
+        return self.ring.name != self.sc.ring.name
+
+
+def replay_inputs(folder, ring=None, realtime_factor=None, max_sim_seconds=None,
+                  settle_s: float = 1.0) -> ReplayInputs:
+    """Load and check a plan folder for :func:`validate` (see there for the arguments)."""
+    from chompjax.report import load_plan_scenario
+
+    folder = os.fspath(folder)
+    arr, rep, sc = load_plan_scenario(folder, (
+        "gl_in", "gl_out", "gr_in", "gr_out", "cylinder_frame", "cylinder_radius",
+        "cylinder_height", "step", "x_d"))
+    rg = resolve_ring(ring, sc.ring)
+    R, h = float(arr["cylinder_radius"]), float(arr["cylinder_height"])
+    if not (R > 0 and h > 0):
+        raise ValueError(f"{folder!r}: cylinder radius/height must be positive ({R}, {h})")
+    gravity = np.asarray(arr["cylinder_frame"], float).T @ np.array([0.0, 0.0, -9.81])
+    t = np.asarray(arr["t"], float)
+    T_plan = float(t[-1] - t[0])
+    speed = 1.0 if realtime_factor is None else float(realtime_factor)
+    if not speed > 0:
+        raise ValueError(f"realtime_factor must be positive, got {realtime_factor!r}")
+    if max_sim_seconds is not None:
+        if not max_sim_seconds > 0:
+            raise ValueError(f"max_sim_seconds must be positive, got {max_sim_seconds!r}")
+        settle_s = min(settle_s, 0.4 * float(max_sim_seconds))
+        budget = float(max_sim_seconds) - settle_s
+        if T_plan / speed > budget:
+            speed = T_plan / budget
+    return ReplayInputs(folder, arr, rep, sc, rg, R, h, gravity, speed, settle_s)
+
+
+def stretch_measures(inp: ReplayInputs, rest_perimeter: float, sim: dict) -> dict:
+    """Per held sample: simulated stretch and strain, the planner's x_d for this ring (eq. 9
+    with the plan's ring state), the error, tautness and tolerance; and per plan step."""
+    import jax.numpy as jnp
+
+    pts = [jnp.asarray(inp.arr[k]) for k in ("gl_in", "gl_out", "gr_in", "gr_out")]
+    x_pred = np.asarray(re.ring_deformation(*pts, inp.ring, inp.R, inp.h,
+                                            state=plan_ring_state(inp.arr)), float)
+    n = int((sim["phase"] == "hold").sum())
+    per = np.asarray(sim["perimeter"])
+    stretch, strain = per - rest_perimeter, per / rest_perimeter - 1
+    xs = x_pred[:n]
+    # a slack ring (x_d < 0) is not compressed: the physical prediction is max(x_d, 0)
+    err = stretch[:n] - np.maximum(xs, 0.0)
+    taut = (strain[:n] > TAUT_STRAIN) | (xs > TAUT_STRAIN * rest_perimeter)
+    tol = STRETCH_TOL_ABS + STRETCH_TOL_REL * np.abs(xs)
+    m = dict(n=n, stretch=stretch, strain=strain, xs=xs, err=err, taut=taut, tol=tol,
+             bad=taut & (np.abs(err) > tol), steps=np.asarray(inp.arr["step"])[:n],
+             t_plan=np.asarray(inp.arr["t"], float)[:n])
+    m["per_step"] = [_step_measures(m, sim, s) for s in np.unique(inp.arr["step"])
+                     if (m["steps"] == s).any()]
+    return m
+
+
+def _step_measures(m: dict, sim: dict, s) -> dict:
+    mk = m["steps"] == s
+    tk, err, tol = m["taut"][mk], m["err"][mk], m["tol"][mk]
+    n = m["n"]
+    return {
+        "step": int(s),
+        "max_strain": float(m["strain"][:n][mk].max()),
+        "max_stretch_m": float(m["stretch"][:n][mk].max()),
+        "max_x_d_pred_m": float(m["xs"][mk].max()),
+        "taut_samples": int(tk.sum()),
+        "max_abs_error_taut_m": float(np.abs(err[tk]).max()) if tk.any() else None,
+        "mean_error_taut_m": float(err[tk].mean()) if tk.any() else None,
+        "samples_over_tolerance": int(m["bad"][mk].sum()),
+        "within_tolerance": bool(not m["bad"][mk].any()),
+        "max_excess_over_tolerance_m": (float((np.abs(err) - tol)[tk].max())
+                                        if tk.any() else None),
+        "max_slip_m": float(max(np.asarray(sim["slip"][:n], float)[mk])),
+        "max_contacts": int(np.asarray(sim["contacts"][:n])[mk].max()),
+    }
+
+
+def insertion_criteria(sim: dict, h: float, rest_perimeter: float) -> dict:
+    """The ring is inserted when, after settling, it winds once round the axis, lies below
+    the top face and above the bottom (z in (-h, 0) [m]) and did not fly off."""
+    final = sim["final"]
+    finite = bool(np.all(np.isfinite(final)))
+    wind = winding_number(final) if finite else 0
+    z = final[:, 2] if finite else np.array([np.inf])
+    below_top, above_bottom = bool(np.all(z < 0)), bool(np.all(z > -h))
+    per = float(np.asarray(sim["perimeter"])[-1])
+    return {
+        "inserted": bool(finite and not sim["flew"] and abs(wind) == 1 and below_top
+                         and above_bottom),
+        "winding_number": wind,
+        "all_below_top": below_top,
+        "all_above_bottom": above_bottom,
+        "flew_off": bool(sim["flew"]),
+        "final_z_range_m": [float(np.min(z)), float(np.max(z))],
+        "final_max_vertex_speed_m_s": sim["final_speed"],
+        "release_max_vertex_speed_m_s": sim["release_max_speed"],
+        "max_penetration_m": sim["max_penetration"],
+        "final_perimeter_m": per,
+        "final_strain": per / rest_perimeter - 1,
+    }
+
+
 def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, write=True,
-             settle_s: float = 1.0, n_elements: int | None = None, plot: bool = True,
+             settle_s: float = 1.0, n_elements: int | None = None, timestep: float | None = None,
+             friction: float = FRICTION, release_s: float = RELEASE_S, plot: bool = True,
              _debug: dict | None = None) -> dict:
     """Replay the plan in ``folder`` with an elastic ring in MuJoCo and measure it.
 
@@ -497,6 +748,10 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
         write: write ``validation.json`` and ``validation.png`` into the folder (with a ring
             other than the plan's: ``validation-<ring>.json`` / ``.png``).
         settle_s: simulated seconds after the release.
+        n_elements, timestep: the ring's flex elements and the time step [s] (defaults:
+            :func:`element_count`, :func:`default_timestep`); the refinement check
+            (:func:`refinement_check`) doubles one or halves the other.
+        friction: ring-cylinder Coulomb friction; release_s: how long the grip fades [s].
 
     Returns:
         the ``validation.json`` dictionary.
@@ -505,119 +760,58 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
         FileNotFoundError: no plan in ``folder`` / ring file missing.
         ValueError: not a plan, or a ring with non-positive size, modulus or density.
     """
-    import jax.numpy as jnp
-
-    from chompjax.report import atomic_write, load_plan_scenario
-
-    folder = os.fspath(folder)
-    arr, rep, sc = load_plan_scenario(folder, (
-        "gl_in", "gl_out", "gr_in", "gr_out", "cylinder_frame", "cylinder_radius",
-        "cylinder_height", "step", "x_d"))
-    plan_ring = sc.ring
-    rg = resolve_ring(ring, plan_ring)
-    replay = ring is not None and rg.name != plan_ring.name
-    R = float(arr["cylinder_radius"])
-    h = float(arr["cylinder_height"])
-    if not (R > 0 and h > 0):
-        raise ValueError(f"{folder!r}: cylinder radius/height must be positive ({R}, {h})")
-    F = np.asarray(arr["cylinder_frame"], float)
-    gravity = F.T @ np.array([0.0, 0.0, -9.81])  # world -z in the cylinder frame
-
-    t = np.asarray(arr["t"], float)
-    T_plan = float(t[-1] - t[0])
-    speed = 1.0 if realtime_factor is None else float(realtime_factor)
-    if not speed > 0:
-        raise ValueError(f"realtime_factor must be positive, got {realtime_factor!r}")
-    if max_sim_seconds is not None:
-        if not max_sim_seconds > 0:
-            raise ValueError(f"max_sim_seconds must be positive, got {max_sim_seconds!r}")
-        settle_s = min(settle_s, 0.4 * float(max_sim_seconds))
-        budget = float(max_sim_seconds) - settle_s
-        if T_plan / speed > budget:
-            speed = T_plan / budget
-
-    rm = build_model(rg, R, h, gravity, n_elements=n_elements)
-    sim = simulate(rm, arr, speed=speed, settle_s=settle_s, gravity=gravity,
-                   cylinder=(R, h, 0.5 * float(rg.thickness)))
+    inp = replay_inputs(folder, ring, realtime_factor, max_sim_seconds, settle_s)
+    if not (np.isfinite(release_s) and release_s >= 0):
+        raise ValueError(f"release_s must be >= 0, got {release_s!r}")
+    rm = build_model(inp.ring, inp.R, inp.h, inp.gravity, n_elements=n_elements, dt=timestep,
+                     friction=friction)
+    sim = simulate(rm, inp.arr, speed=inp.speed, settle_s=inp.settle_s, gravity=inp.gravity,
+                   cylinder=(inp.R, inp.h, 0.5 * float(inp.ring.thickness)),
+                   release_s=release_s)
     if _debug is not None:
         _debug.update(sim=sim, rm=rm)
+    out = _report(inp, rm, sim, stretch_measures(inp, rm.rest_perimeter, sim), release_s)
+    if write:
+        _write(inp, out, plot)
+    return out
 
-    # predicted deformation for this ring (eq. 9); planner's own x_d for its ring
-    pts = [jnp.asarray(arr[k]) for k in ("gl_in", "gl_out", "gr_in", "gr_out")]
-    x_pred = np.asarray(re.ring_deformation(*pts, rg, R, h, state=plan_ring_state(arr)),
-                        float)
+
+def _write(inp: ReplayInputs, out: dict, plot: bool) -> None:
+    from chompjax.report import atomic_write
+
+    suffix = "" if not inp.other_ring else "-" + "".join(
+        c if c.isalnum() or c in "-_" else "_" for c in inp.ring.name)
+    atomic_write(os.path.join(inp.folder, f"validation{suffix}.json"),
+                 json.dumps(out, indent=1).encode())
+    if plot:
+        atomic_write(os.path.join(inp.folder, f"validation{suffix}.png"), _plot(out))
+
+
+def _report(inp: ReplayInputs, rm: RingModel, sim: dict, m: dict, release_s: float) -> dict:
+    """The ``validation.json`` dictionary from the stages' results."""
+    n, rg, L0c = m["n"], inp.ring, rm.rest_perimeter
+    crit = insertion_criteria(sim, inp.h, L0c)
+    slip = np.asarray(sim["slip"][:n], float)
+    taut, err, bad = m["taut"], m["err"], m["bad"]
     hold = sim["phase"] == "hold"
-    n_rec = int(hold.sum())
-    per = sim["perimeter"]
-    L0c = rm.rest_perimeter
-    stretch = per - L0c  # simulated elongation of the centre line [m]
-    strain = per / L0c - 1
-    steps = np.asarray(arr["step"])[:n_rec]
-    xs = x_pred[:n_rec]
-    # a slack ring (x_d < 0) is not compressed: the physical prediction is max(x_d, 0)
-    err = stretch[:n_rec] - np.maximum(xs, 0.0)
-    taut = (strain[:n_rec] > TAUT_STRAIN) | (xs > TAUT_STRAIN * L0c)
-    tol = STRETCH_TOL_ABS + STRETCH_TOL_REL * np.abs(xs)
-    bad = taut & (np.abs(err) > tol)
-    t_plan = t[:n_rec]
-
-    per_step = []
-    for s in np.unique(np.asarray(arr["step"])):
-        mk = steps == s
-        if not mk.any():
-            continue
-        tk = taut[mk]
-        per_step.append({
-            "step": int(s),
-            "max_strain": float(strain[:n_rec][mk].max()),
-            "max_stretch_m": float(stretch[:n_rec][mk].max()),
-            "max_x_d_pred_m": float(xs[mk].max()),
-            "taut_samples": int(tk.sum()),
-            "max_abs_error_taut_m": float(np.abs(err[mk][tk]).max()) if tk.any() else None,
-            "mean_error_taut_m": float(err[mk][tk].mean()) if tk.any() else None,
-            "samples_over_tolerance": int(bad[mk].sum()),
-            "within_tolerance": bool(not bad[mk].any()),
-            "max_excess_over_tolerance_m": (float((np.abs(err[mk]) - tol[mk])[tk].max())
-                                            if tk.any() else None),
-            "max_slip_m": float(max(np.asarray(sim["slip"][:n_rec], float)[mk])),
-            "max_contacts": int(np.asarray(sim["contacts"][:n_rec])[mk].max()),
-        })
-
-    final = sim["final"]
-    finite = bool(np.all(np.isfinite(final)))
-    wind = winding_number(final) if finite else 0
-    z = final[:, 2] if finite else np.array([np.inf])
-    below_top = bool(np.all(z < 0))
-    above_bottom = bool(np.all(z > -h))
-    inserted = finite and not sim["flew"] and abs(wind) == 1 and below_top and above_bottom
-    slip = np.asarray(sim["slip"][:n_rec], float)
-    slip_limit = max(float(rg.g_w), 0.01)
-    out = {
-        "plan": os.path.abspath(folder),
-        "scenario": sc.name,
-        "planner_inserted": bool(rep.get("inserted", False)),
-        "inserted_physics": bool(inserted),
-        "criteria": {
-            "winding_number": wind,
-            "all_below_top": below_top,
-            "all_above_bottom": above_bottom,
-            "flew_off": bool(sim["flew"]),
-            "final_z_range_m": [float(np.min(z)), float(np.max(z))],
-            "final_max_vertex_speed_m_s": sim["final_speed"],
-            "final_perimeter_m": float(per[-1]),
-            "final_strain": float(strain[-1]),
-        },
+    per = np.asarray(sim["perimeter"])
+    return {
+        "plan": os.path.abspath(inp.folder),
+        "scenario": inp.sc.name,
+        "planner_inserted": bool(inp.rep.get("inserted", False)),
+        "inserted_physics": crit.pop("inserted"),
+        "criteria": crit,
         "ring": {
-            "name": rg.name, "replay_of_plan_ring": plan_ring.name if replay else None,
+            "name": rg.name, "replay_of_plan_ring": inp.sc.ring.name if inp.other_ring else None,
             "d_ring_m": float(rg.d_ring), "thickness_m": float(rg.thickness),
             "youngs_modulus_pa": float(rg.youngs_modulus), "density_kg_m3": float(rg.density),
             "g_w_m": float(rg.g_w), "stiffness_n_per_m": float(re.ring_stiffness(rg)),
             "rest_length_planner_m": float(re.rest_length(rg)),
             "rest_perimeter_centre_line_m": L0c,
         },
-        "max_strain": float(strain.max()),
-        "max_strain_while_held": float(strain[:n_rec].max()),
-        "per_step": per_step,
+        "max_strain": float(m["strain"].max()),
+        "max_strain_while_held": float(m["strain"][:n].max()),
+        "per_step": m["per_step"],
         "stretch_model": {
             "simulated_stretch": "centre-line perimeter - pi (d_ring + t)",
             "predicted": "x_d of eq. 9 (ring_deformation) for this ring with the plan's "
@@ -628,59 +822,82 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
             "max_abs_error_taut_m": float(np.abs(err[taut]).max()) if taut.any() else None,
             "mean_error_taut_m": float(err[taut].mean()) if taut.any() else None,
             "within_tolerance": bool(not bad.any()),
-            "exceeded_at_plan_s": _runs(bad, t_plan),
+            "exceeded_at_plan_s": _runs(bad, m["t_plan"]),
             "exceeded_max_m": float(np.abs(err[bad]).max()) if bad.any() else None,
         },
         "contact": {
-            "max_contacts_while_held": int(np.asarray(sim["contacts"][:n_rec]).max()),
+            "max_contacts_while_held": int(np.asarray(sim["contacts"][:n]).max()),
             "contacts_final": int(sim["final_contacts"]),
             "in_contact_final": bool(sim["final_contacts"] > 0),
         },
         "grip": {
             "held_vertices_per_gripper": sim["n_hold"],
             "max_slip_m": float(slip.max()) if len(slip) else None,
-            "slip_limit_m": slip_limit,
-            "slipped": bool(len(slip) and slip.max() > slip_limit),
+            "slip_limit_m": max(float(rg.g_w), 0.01),
+            "slipped": bool(len(slip) and slip.max() > max(float(rg.g_w), 0.01)),
         },
-        "simulation": {
-            "engine": "MuJoCo C engine " + _mj_version(),
-            "timestep_s": rm.dt, "integrator": "implicitfast", "solver": "Newton",
-            "n_elements": rm.n_vert, "edge_stiffness_n_per_m": rm.edge_stiffness,
-            "vertex_mass_kg": rm.vertex_mass,
-            "bending": "second-neighbour compression-only tendons, k_b = 16 EI / (s^3 "
-                       f"theta*^2), theta* = {BEND_MATCH_RAD} rad" if rm.bend_stiffness else None,
-            "bend_stiffness_n_per_m": rm.bend_stiffness, "mass_scale": MASS_SCALE,
-            "gravity_scale": 1 / MASS_SCALE, "friction": FRICTION,
-            "contact_solref_timeconst_s": 2 * rm.dt, "contact_solimp": [0.95, 0.99, 0.001],
-            "grip_solimp": [0.99, 0.9999, 0.001], "margin_m": 2e-4,
-            "base_plane_at_z_m": -h,
-            "realtime_factor": speed, "plan_duration_s": T_plan,
-            "drive_sim_s": sim["t_release"], "settle_sim_s": sim["sim_s"] - sim["t_release"],
-            "sim_s": sim["sim_s"], "wall_s": sim["wall_s"],
-            "sim_s_per_wall_s": sim["sim_s"] / max(sim["wall_s"], 1e-9),
-        },
+        "simulation": _numerics(inp, rm, sim, release_s),
         "series": {
-            "t_plan_s": [float(v) for v in t_plan],
-            "step": [int(v) for v in steps],
-            "perimeter_m": [float(v) for v in per[:n_rec]],
-            "stretch_sim_m": [float(v) for v in stretch[:n_rec]],
-            "x_d_pred_m": [float(v) for v in xs],
-            "x_d_plan_m": [float(v) for v in np.asarray(arr["x_d"], float)[:n_rec]],
+            "t_plan_s": [float(v) for v in m["t_plan"]],
+            "step": [int(v) for v in m["steps"]],
+            "perimeter_m": [float(v) for v in per[:n]],
+            "stretch_sim_m": [float(v) for v in m["stretch"][:n]],
+            "x_d_pred_m": [float(v) for v in m["xs"]],
+            "x_d_plan_m": [float(v) for v in np.asarray(inp.arr["x_d"], float)[:n]],
             "taut": [bool(v) for v in taut],
-            "tolerance_m": [float(v) for v in tol],
+            "tolerance_m": [float(v) for v in m["tol"]],
             "slip_m": [float(v) for v in slip],
-            "settle_t_sim_s": [float(v) for v in sim["t_sim"][~hold]],
+            "settle_t_sim_s": [float(v) for v in np.asarray(sim["t_sim"])[~hold]],
             "settle_perimeter_m": [float(v) for v in per[~hold]],
         },
     }
-    if write:
-        suffix = "" if not replay else "-" + "".join(
-            c if c.isalnum() or c in "-_" else "_" for c in rg.name)
-        atomic_write(os.path.join(folder, f"validation{suffix}.json"),
-                     json.dumps(out, indent=1).encode())
-        if plot:
-            atomic_write(os.path.join(folder, f"validation{suffix}.png"), _plot(out))
-    return out
+
+
+def _numerics(inp: ReplayInputs, rm: RingModel, sim: dict, release_s: float) -> dict:
+    t = np.asarray(inp.arr["t"], float)
+    return {
+        "engine": "MuJoCo C engine " + _mj_version(),
+        "timestep_s": rm.dt, "integrator": "implicitfast", "solver": "Newton",
+        "n_elements": rm.n_vert, "contact_radius_m": rm.contact_radius,
+        "edge_stiffness_n_per_m": rm.edge_stiffness, "vertex_mass_kg": rm.vertex_mass,
+        "bending": "second-neighbour compression-only tendons, k_b = 16 EI / (s^3 "
+                   f"theta*^2), theta* = {BEND_MATCH_RAD} rad" if rm.bend_stiffness else None,
+        "bend_stiffness_n_per_m": rm.bend_stiffness, "mass_scale": MASS_SCALE,
+        "gravity_scale": 1 / MASS_SCALE, "friction": rm.friction,
+        "contact_solref_timeconst_s": 2 * rm.dt, "contact_solimp": [0.95, 0.99, 0.001],
+        "grip_solimp": [0.99, 0.9999, 0.001], "margin_m": MARGIN, "release_s": release_s,
+        "base_plane_at_z_m": -inp.h,
+        "realtime_factor": inp.speed, "plan_duration_s": float(t[-1] - t[0]),
+        "drive_sim_s": sim["t_release"], "settle_sim_s": sim["sim_s"] - sim["t_release"],
+        "sim_s": sim["sim_s"], "wall_s": sim["wall_s"],
+        "sim_s_per_wall_s": sim["sim_s"] / max(sim["wall_s"], 1e-9),
+    }
+
+
+def refinement_check(folder, ring=None, *, strain_tol: float = 0.02, **kw) -> dict:
+    """Replay a plan at its default numerics, at half the time step and with twice the
+    ring's vertices (the standard a simulated verdict must meet) and compare.
+
+    Returns ``{"runs": {name: {inserted, max_strain_while_held, max_strain, dt, N, wall_s}},
+    "verdict_holds": bool, "strain_holds": bool}``: the verdict is the same in all three and
+    the max strain while held within ``strain_tol`` (2 points) of the default's."""
+    base = validate(folder, ring, write=False, **kw)
+    dt, N = base["simulation"]["timestep_s"], base["simulation"]["n_elements"]
+    runs = {"default": base,
+            "half_dt": validate(folder, ring, write=False, timestep=dt / 2, **kw),
+            "twice_vertices": validate(folder, ring, write=False, n_elements=2 * N, **kw)}
+    s0 = base["max_strain_while_held"]
+    return {
+        "runs": {k: {"inserted": v["inserted_physics"],
+                     "max_strain_while_held": v["max_strain_while_held"],
+                     "max_strain": v["max_strain"],
+                     "dt_s": v["simulation"]["timestep_s"],
+                     "n_elements": v["simulation"]["n_elements"],
+                     "wall_s": v["simulation"]["wall_s"]} for k, v in runs.items()},
+        "verdict_holds": len({v["inserted_physics"] for v in runs.values()}) == 1,
+        "strain_holds": all(abs(v["max_strain_while_held"] - s0) <= strain_tol
+                            for v in runs.values()),
+    }
 
 
 def _mj_version() -> str:

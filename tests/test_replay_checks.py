@@ -1,0 +1,87 @@
+"""The physics replay against analytic references (chompjax.replay_checks): the taut loop,
+the capstan equation, a ring released round the cylinder; and the refined numerics (twice
+the vertices: smaller contact radius on a grown cylinder) giving the same answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from chompjax import physics
+from chompjax import replay_checks as rc
+from chompjax import ring_energy as re
+
+
+def test_convex_hull_perimeter_analytic():
+    # a disk alone: 2 pi R; a disk and a far point: two tangents and the arc between
+    assert rc.convex_hull_perimeter(np.zeros((1, 2)), 0.05) == pytest.approx(
+        2 * math.pi * 0.05, rel=1e-6)
+    d, R = 0.2, 0.05
+    ref = 2 * math.sqrt(d * d - R * R) + R * (2 * math.pi - 2 * math.acos(R / d))
+    assert rc.convex_hull_perimeter(np.array([[d, 0.0]]), R) == pytest.approx(ref, rel=1e-6)
+
+
+@pytest.mark.parametrize("ring, R", [("pr2-paper", 0.05), ("nitrile", 0.025)])
+def test_taut_loop(ring, R):
+    """A ring held taut round the cylinder settles to the taut-loop perimeter (2 mm)."""
+    r = rc.taut_loop_check(ring, R)
+    print(r)
+    assert r["strain"] > 0.03                      # taut, not slack
+    assert abs(r["winding_number"]) == 1
+    assert abs(r["error_m"]) < 0.002
+
+
+def test_taut_loop_twice_the_vertices():
+    ring = re.RINGS["pr2-paper"]
+    N, _ = physics.element_count(ring)
+    r = rc.taut_loop_check(ring, 0.05, n_elements=2 * N)
+    print(r)
+    assert r["n_elements"] >= 2 * N - 1
+    assert abs(r["error_m"]) < 0.002
+
+
+@pytest.mark.parametrize("mu", [0.3, 0.6])
+def test_capstan(mu):
+    """A strand wrapped pi round the cylinder slips at T_B / T_A = e^(mu theta) (10 %)."""
+    r = rc.capstan_check(mu, math.pi)
+    print(r)
+    assert r["ratio"] is not None, "never slipped"
+    assert abs(r["rel_error"]) < 0.10
+
+
+def test_capstan_frictionless_slips_at_once():
+    r = rc.capstan_check(0.0, math.pi)
+    assert r["ratio"] is not None and r["ratio"] < 1.1
+
+
+def test_release_stays_on():
+    """A ring 3 % stretched round the cylinder, let go, stays on it, at the analytic strain
+    (the centre line rests at R + t/2: the contact margin is compensated)."""
+    r = rc.release_check("pr2-paper", 0.05, strain=0.03)
+    print(r)
+    assert r["stays_on"] and not r["flew_off"]
+    assert r["final_speed_m_s"] < 0.05
+    assert r["final_strain"] == pytest.approx(0.03, abs=0.004)
+
+
+def test_release_above_the_top_is_not_on():
+    r = rc.release_check("pr2-paper", 0.05, strain=0.03, z=0.005)
+    assert not r["stays_on"]
+
+
+def test_refined_model_keeps_the_centre_line_contact():
+    """Twice the vertices: MuJoCo needs a thinner tube, and the cylinder grows by what the
+    tube lost, so the centre line still meets it at R + t/2."""
+    ring = re.RINGS["nitrile"]
+    N, r0 = physics.element_count(ring)
+    assert r0 == pytest.approx(0.5 * float(ring.thickness))
+    rm = physics.build_model(ring, 0.025, 0.15, (0, 0, -9.81), n_elements=2 * N)
+    t = float(ring.thickness)
+    assert rm.contact_radius < 0.5 * t
+    grown = rm.model.geom_size[rm.cyl_geom][0]
+    assert grown == pytest.approx(0.025 + 0.5 * t - rm.contact_radius)
+    assert rm.model.flex_radius[0] == pytest.approx(rm.contact_radius - 2 * physics.MARGIN)
+    with pytest.raises(ValueError, match="contact radius"):
+        physics.element_count(ring, 40 * N)
+    with pytest.raises(ValueError, match="friction"):
+        physics.contact_attrs(1e-4, -0.1)

@@ -563,6 +563,7 @@ def simulate(rm: RingModel, arr: dict, *, speed: float = 1.0, settle_s: float = 
     rec = record.rec
     after = np.asarray(rec["phase"]) != "hold"
     return {
+        "strand_strain": strand_strains(rm, rec["pos"]),
         **{k: (np.asarray(v) if k != "slip" else v) for k, v in rec.items()},
         "final": d.flexvert_xpos.copy(),
         "final_speed": float(np.linalg.norm(vel, axis=1).max()) if np.all(
@@ -661,6 +662,21 @@ def replay_inputs(folder, ring=None, realtime_factor=None, max_sim_seconds=None,
     return ReplayInputs(folder, arr, rep, sc, rg, R, h, gravity, speed, settle_s)
 
 
+def strand_strains(rm: RingModel, pos: np.ndarray) -> np.ndarray:
+    """Strain of each free strand between the grippers, (T, 2) [-]: s_out (from the left
+    gripper's last held vertex to the right's first) and s_in (from the right's last to
+    the left's first), each over its rest length. The grippers hold the ring, so the two
+    strands do not share length: the more stretched one is what the ring suffers."""
+    pos = np.asarray(pos)
+    N, a, b = rm.n_vert, int(rm.hold_left[-1]), int(rm.hold_right[0])
+    c, d = int(rm.hold_right[-1]), int(rm.hold_left[0]) + N
+    p = np.concatenate([pos, pos], axis=1)
+    seg = np.linalg.norm(np.diff(p, axis=1), axis=-1)
+    s_e = rm.rest_perimeter / N
+    return np.stack([seg[:, a:b].sum(1) / ((b - a) * s_e),
+                     seg[:, c:d].sum(1) / ((d - c) * s_e)], 1) - 1.0
+
+
 def stretch_measures(inp: ReplayInputs, rest_perimeter: float, sim: dict) -> dict:
     """Per held sample: simulated stretch and strain, the planner's x_d for this ring (eq. 9
     with the plan's ring state), the error, tautness and tolerance; and per plan step."""
@@ -668,7 +684,8 @@ def stretch_measures(inp: ReplayInputs, rest_perimeter: float, sim: dict) -> dic
 
     pts = [jnp.asarray(inp.arr[k]) for k in ("gl_in", "gl_out", "gr_in", "gr_out")]
     x_pred = np.asarray(re.ring_deformation(*pts, inp.ring, inp.R, inp.h,
-                                            state=plan_ring_state(inp.arr)), float)
+                                            state=plan_ring_state(inp.arr),
+                                            model=inp.sc.task.ring_model), float)
     n = int((sim["phase"] == "hold").sum())
     per = np.asarray(sim["perimeter"])
     stretch, strain = per - rest_perimeter, per / rest_perimeter - 1
@@ -679,7 +696,8 @@ def stretch_measures(inp: ReplayInputs, rest_perimeter: float, sim: dict) -> dic
     tol = STRETCH_TOL_ABS + STRETCH_TOL_REL * np.abs(xs)
     m = dict(n=n, stretch=stretch, strain=strain, xs=xs, err=err, taut=taut, tol=tol,
              bad=taut & (np.abs(err) > tol), steps=np.asarray(inp.arr["step"])[:n],
-             t_plan=np.asarray(inp.arr["t"], float)[:n])
+             t_plan=np.asarray(inp.arr["t"], float)[:n],
+             strand=sim["strand_strain"][:n].max(axis=1))
     m["per_step"] = [_step_measures(m, sim, s) for s in np.unique(inp.arr["step"])
                      if (m["steps"] == s).any()]
     return m
@@ -692,6 +710,7 @@ def _step_measures(m: dict, sim: dict, s) -> dict:
     return {
         "step": int(s),
         "max_strain": float(m["strain"][:n][mk].max()),
+        "max_strand_strain": float(m["strand"][mk].max()),
         "max_stretch_m": float(m["stretch"][:n][mk].max()),
         "max_x_d_pred_m": float(m["xs"][mk].max()),
         "taut_samples": int(tk.sum()),
@@ -811,11 +830,12 @@ def _report(inp: ReplayInputs, rm: RingModel, sim: dict, m: dict, release_s: flo
         },
         "max_strain": float(m["strain"].max()),
         "max_strain_while_held": float(m["strain"][:n].max()),
+        "max_strand_strain_while_held": float(m["strand"].max()),
         "per_step": m["per_step"],
         "stretch_model": {
             "simulated_stretch": "centre-line perimeter - pi (d_ring + t)",
-            "predicted": "x_d of eq. 9 (ring_deformation) for this ring with the plan's "
-                         "ring state per sample, rest pi d_ring",
+            "predicted": f"x_d ({inp.sc.task.ring_model!r} ring model, ring_deformation) "
+                         "for this ring with the plan's ring state per sample, rest pi d_ring",
             "tolerance": f"|sim - max(x_d, 0)| <= {STRETCH_TOL_ABS} m + {STRETCH_TOL_REL} "
                          f"|x_d| while taut (simulated or predicted strain > {TAUT_STRAIN})",
             "taut_samples": int(taut.sum()),
@@ -841,6 +861,7 @@ def _report(inp: ReplayInputs, rm: RingModel, sim: dict, m: dict, release_s: flo
             "t_plan_s": [float(v) for v in m["t_plan"]],
             "step": [int(v) for v in m["steps"]],
             "perimeter_m": [float(v) for v in per[:n]],
+            "strand_strain": [float(v) for v in m["strand"]],
             "stretch_sim_m": [float(v) for v in m["stretch"][:n]],
             "x_d_pred_m": [float(v) for v in m["xs"]],
             "x_d_plan_m": [float(v) for v in np.asarray(inp.arr["x_d"], float)[:n]],
@@ -890,6 +911,7 @@ def refinement_check(folder, ring=None, *, strain_tol: float = 0.02, **kw) -> di
     return {
         "runs": {k: {"inserted": v["inserted_physics"],
                      "max_strain_while_held": v["max_strain_while_held"],
+                     "max_strand_strain_while_held": v["max_strand_strain_while_held"],
                      "max_strain": v["max_strain"],
                      "dt_s": v["simulation"]["timestep_s"],
                      "n_elements": v["simulation"]["n_elements"],
@@ -944,8 +966,11 @@ def summary(v: dict) -> str:
         f"  inserted in physics: {v['inserted_physics']} (planner: {v['planner_inserted']}); "
         f"winding {c['winding_number']}, below top {c['all_below_top']}, above bottom "
         f"{c['all_above_bottom']}, flew off {c['flew_off']}",
-        f"  max strain {100 * v['max_strain']:.1f} %; per step: " + ", ".join(
-            f"{p['step']}: {100 * p['max_strain']:.1f} %" for p in v["per_step"]),
+        f"  max strain {100 * v['max_strain']:.1f} % (perimeter), "
+        f"{100 * v['max_strand_strain_while_held']:.1f} % (the more stretched strand); per "
+        "step (perimeter / strand): " + ", ".join(
+            f"{p['step']}: {100 * p['max_strain']:.1f} / {100 * p['max_strand_strain']:.1f} %"
+            for p in v["per_step"]),
         f"  stretch vs x_d while taut ({sm['taut_samples']} samples): max |error| "
         + (f"{1e3 * sm['max_abs_error_taut_m']:.1f} mm" if sm["max_abs_error_taut_m"]
            is not None else "n/a")

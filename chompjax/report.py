@@ -81,7 +81,8 @@ def trajectory_arrays(plan) -> dict:
     shape = re.ring_shape(
         jnp.asarray(pts["gl_in"]), jnp.asarray(pts["gl_out"]), jnp.asarray(pts["gr_in"]),
         jnp.asarray(pts["gr_out"]), plan.scenario.ring, cyl.radius, cyl.height,
-        state=re.RingState(in_caught=jnp.asarray(caught), out_front=jnp.asarray(front)))
+        state=re.RingState(in_caught=jnp.asarray(caught), out_front=jnp.asarray(front)),
+        model=plan.scenario.task.ring_model)
     out["x_d"] = np.asarray(shape.x_d)
     out["in_wrapped"] = np.asarray(shape.in_wrapped)
     out["out_mode"] = np.asarray(shape.out_mode)

@@ -97,6 +97,7 @@ __all__ = [
     "DEFAULT_GRIPPER_WIDTH",
     "MATERIALS",
     "N_ARC",
+    "RING_MODELS",
     "N_POLY",
     "RINGS",
     "Material",
@@ -104,6 +105,9 @@ __all__ = [
     "RingShape",
     "RingState",
     "advance_ring_state",
+    "check_ring_model",
+    "deformation_from_lengths",
+    "energy_from_lengths",
     "cross_section_area",
     "is_stretched",
     "ring_deformation",
@@ -116,11 +120,17 @@ __all__ = [
     "spring_length_draped",
     "spring_length_straight",
     "spring_length_wrapped",
+    "spring_lengths",
+    "strand_extensions",
 ]
 
 #: Default gripper width g_w [m] for the PR2 and Baxter presets. ASSUMPTION: the paper does not
 #: state g_w; 2 cm is the order of a PR2 / Baxter parallel-jaw finger pad.
 DEFAULT_GRIPPER_WIDTH = 0.02
+
+#: The deformation models: eq. 9 as printed, and the firm grasp (each spring its own rest
+#: length; :func:`deformation_from_lengths`)
+RING_MODELS = ("paper", "held")
 
 #: Number of arc samples in a wrapped spring's polyline, and polyline length (arc + 2 ends).
 N_ARC = 16
@@ -634,7 +644,7 @@ def _state_flags(state: RingState | None, batch_shape):
 
 
 def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
-           polylines: bool) -> RingShape:
+           polylines: bool, model: str = "paper") -> RingShape:
     dtype = _float_dtype(gL_in, gL_out, gR_in, gR_out)
     gL_in, gL_out, gR_in, gR_out = (jnp.asarray(p, dtype) for p in (gL_in, gL_out, gR_in, gR_out))
     shape = jnp.broadcast_shapes(gL_in.shape, gL_out.shape, gR_in.shape, gR_out.shape)
@@ -646,7 +656,6 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
     R = jnp.asarray(R, dtype)
     h = jnp.asarray(h, dtype)
     g_w = jnp.asarray(ring.g_w, dtype)
-    L0 = rest_length(ring).astype(dtype)
 
     def spans(a, b):  # at least one end below the top and not both below the bottom
         zmin = jnp.minimum(a[..., 2], b[..., 2])
@@ -698,7 +707,7 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
     out_contacts = jnp.where(mode == 1, n_top, jnp.where(mode == 2, n_bot, 0)).astype(jnp.int32)
     # a draped path without rim contacts is the straight spring
     mode = jnp.where((mode == 1) | (mode == 2), jnp.where(out_contacts > 0, mode, 0), mode)
-    x_d = l_in + l_out - L0
+    x_d = deformation_from_lengths(l_in, l_out, ring, model)
 
     if not polylines:
         empty = jnp.zeros(shape[:-1] + (0, 3), dtype)
@@ -736,14 +745,73 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
     )
 
 
-@jax.jit
-def _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h, state) -> RingShape:
-    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=True)
+@functools.partial(jax.jit, static_argnames=("model",))
+def _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, model="paper") -> RingShape:
+    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=True,
+                  model=model)
+
+
+def check_ring_model(model: str) -> str:
+    """``model`` if it is one of :data:`RING_MODELS`, else a ValueError naming it."""
+    if model not in RING_MODELS:
+        raise ValueError(f"ring model {model!r} is not one of {RING_MODELS}")
+    return model
+
+
+def strand_extensions(l_in, l_out, ring: Ring) -> tuple[jax.Array, jax.Array]:
+    """Each spring's extension over its own rest length ``L0 / 2`` (eq. 1) [m]:
+    ``(l_in - L0/2, l_out - L0/2)``."""
+    half = 0.5 * rest_length(ring).astype(_float_dtype(l_in, l_out))
+    return l_in - half, l_out - half
+
+
+def deformation_from_lengths(l_in, l_out, ring: Ring, model: str = "paper") -> jax.Array:
+    """The ring's deformation x_d [m] from its spring lengths (eqs. 11-14) [m].
+
+    ``"paper"``: eq. 9, ``x_d = l_in + l_out - L0`` (the springs in series: their tension
+    equalises through the grippers). ``"held"``: the grippers hold the ring firmly
+    (assumption 1), so each spring keeps its own rest length ``L0 / 2`` (eq. 1) and a
+    slack one cannot lend length to a stretched one: with the extensions ``x_in``,
+    ``x_out`` (:func:`strand_extensions`), ``x_d = max(x_in, 0) + max(x_out, 0)`` while
+    either is taut and the larger (negative) extension while both are slack; continuous,
+    and equal to eq. 9 when both are taut. Measured (``chompjax validate``, pr2-paper
+    replay): "held" agrees with the simulated stretch within tolerance at every taut sample
+    (largest error 13.7 mm), eq. 9 misses it at 989 of 1495 (by up to 79.6 mm), because
+    the replayed ring's s_out hangs slack in front while s_in carries the stretch.
+    """
+    if check_ring_model(model) == "paper":
+        return l_in + l_out - rest_length(ring).astype(_float_dtype(l_in, l_out))
+    x_in, x_out = strand_extensions(l_in, l_out, ring)
+    return (jnp.maximum(x_in, 0.0) + jnp.maximum(x_out, 0.0)
+            + jnp.minimum(jnp.maximum(x_in, x_out), 0.0))
+
+
+def energy_from_lengths(l_in, l_out, ring: Ring, model: str = "paper") -> jax.Array:
+    """The ring's spring energy U [J] from its spring lengths [m] (eq. 7).
+
+    ``"paper"``: ``1/2 k max(x_d, 0)^2`` with x_d of eq. 9 and k of eq. 8. ``"held"``: the
+    two springs side by side between the grippers, each of rest length L0/2 and so of
+    stiffness 2k: ``1/2 (2k) (max(x_in, 0)^2 + max(x_out, 0)^2)`` (equal to the paper's
+    when x_in = x_out)."""
+    if check_ring_model(model) == "paper":
+        return ring_energy(deformation_from_lengths(l_in, l_out, ring), ring)
+    x_in, x_out = strand_extensions(l_in, l_out, ring)
+    k2 = 2.0 * ring_stiffness(ring).astype(_float_dtype(l_in, l_out))
+    return 0.5 * k2 * (jnp.maximum(x_in, 0.0) ** 2 + jnp.maximum(x_out, 0.0) ** 2)
+
+
+def spring_lengths(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
+                   state: RingState | None = None) -> tuple[jax.Array, jax.Array]:
+    """The spring lengths ``(l_in, l_out)`` [m] (eqs. 11-14, each with its g_w) of
+    :func:`ring_deformation`."""
+    sh = _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=False)
+    return sh.l_in, sh.l_out
 
 
 def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
-                     state: RingState | None = None) -> jax.Array:
-    """Ring deformation ``x_d = l_in + l_out - L0`` [m] (eq. 9; negative when slack).
+                     state: RingState | None = None, model: str = "paper") -> jax.Array:
+    """Ring deformation ``x_d = l_in + l_out - L0`` [m] (eq. 9; negative when slack), or
+    the firm-grasp deformation with ``model="held"`` (:func:`deformation_from_lengths`).
 
     ``l_in`` (gL_in-gR_in) is eq. 12 or 11, ``l_out`` (gL_out-gR_out) eq. 14 or 13; see the
     module docstring for the mode choice. ``state`` picks the branch the plan's history
@@ -755,12 +823,14 @@ def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
         R: cylinder radius [m].
         h: cylinder height [m] (finite).
         state: the ring's :class:`RingState` (None: nothing caught).
+        model: ``"paper"`` (eq. 9) or ``"held"`` (:func:`deformation_from_lengths`).
     """
-    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=False).x_d
+    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=False,
+                  model=model).x_d
 
 
 def ring_shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
-               state: RingState | None = None) -> RingShape:
+               state: RingState | None = None, model: str = "paper") -> RingShape:
     """Approximated ring shape: lengths, x_d (eq. 9), contact flags and polylines [m].
 
     Follows the same branch as :func:`ring_deformation` for the same ``state``.
@@ -776,7 +846,8 @@ def ring_shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
         A :class:`RingShape` with fixed-size arrays (polylines ``(..., N_POLY, 3)``).
     """
     return _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h,
-                       RingState.initial() if state is None else state)
+                       RingState.initial() if state is None else state,
+                       model=check_ring_model(model))
 
 
 def advance_ring_state(state: RingState, shape: RingShape, gL_out, gR_out,
@@ -836,7 +907,7 @@ def ring_energy(x_d, ring: Ring) -> jax.Array:
 
 
 def ring_energy_from_grasp(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
-                           state: RingState | None = None) -> jax.Array:
+                           state: RingState | None = None, model: str = "paper") -> jax.Array:
     """Ring energy from the four grasp points [J] (eqs. 7-14).
 
     Args:
@@ -845,5 +916,7 @@ def ring_energy_from_grasp(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
         R: cylinder radius [m].
         h: cylinder height [m].
         state: the ring's :class:`RingState` (None: nothing caught).
+        model: ``"paper"`` (eq. 9) or ``"held"`` (:func:`deformation_from_lengths`).
     """
-    return ring_energy(ring_deformation(gL_in, gL_out, gR_in, gR_out, ring, R, h, state), ring)
+    return energy_from_lengths(*spring_lengths(gL_in, gL_out, gR_in, gR_out, ring, R, h, state),
+                               ring, model)

@@ -41,7 +41,7 @@ def _empty(*shape, dtype=jnp.float64):
                  "cyl_rot", "cyl_origin", "cyl_radius", "cyl_height", "strand_axis",
                  "strand_sign", "ring_state", "other_centres", "other_radii", "self_pairs",
                  "other_grid", "moving_is_left"],
-    meta_fields=[],
+    meta_fields=["ring_model"],
 )
 @dataclasses.dataclass(frozen=True)
 class StepProblem:
@@ -66,6 +66,8 @@ class StepProblem:
         term (other_centres then empty).
       moving_is_left: the moving arm is the left one (bool; data, so that one
         compiled solver serves both arms).
+      ring_model: the deformation model, ``"paper"`` (eq. 9) or ``"held"`` (each spring
+        its own rest length; :func:`chompjax.ring_energy.deformation_from_lengths`).
     """
 
     chain: ArmChain
@@ -87,6 +89,7 @@ class StepProblem:
     self_pairs: jax.Array = _empty(0, 2, dtype=jnp.int32)
     other_grid: DistanceGrid | None = None
     moving_is_left: bool = True
+    ring_model: str = "paper"
 
 
 class StepResult(NamedTuple):
@@ -131,25 +134,28 @@ def grasp_points(problem: StepProblem, q: jax.Array) -> tuple[jax.Array, jax.Arr
     return _grasp_points(problem, link_transforms(problem.chain, q)[problem.chain.grasp_link])
 
 
-def _deformation(problem, g_in, g_out):
+def _lengths(problem, g_in, g_out):
+    """The spring lengths (l_in, l_out) [m] (eqs. 11-14) with the other arm's grasp points."""
     o_in = jnp.broadcast_to(problem.other_in, g_in.shape)
     o_out = jnp.broadcast_to(problem.other_out, g_out.shape)
     # the moving arm's side is data (one compiled solver serves both arms): select
     left = jnp.asarray(problem.moving_is_left)
     args = (jnp.where(left, g_in, o_in), jnp.where(left, g_out, o_out),
             jnp.where(left, o_in, g_in), jnp.where(left, o_out, g_out))
-    return re.ring_deformation(*args, problem.ring, problem.cyl_radius, problem.cyl_height,
-                               state=problem.ring_state)
+    return re.spring_lengths(*args, problem.ring, problem.cyl_radius, problem.cyl_height,
+                             state=problem.ring_state)
 
 
 def deformation(problem: StepProblem, q: jax.Array) -> jax.Array:
-    """Ring deformation x_d (eq. 9) [m] at configuration(s) q (..., m)."""
-    return _deformation(problem, *grasp_points(problem, q))
+    """Ring deformation x_d (eq. 9, or the firm grasp's) [m] at configuration(s) q (..., m)."""
+    return re.deformation_from_lengths(*_lengths(problem, *grasp_points(problem, q)),
+                                       problem.ring, problem.ring_model)
 
 
 def ring_potential(problem: StepProblem, q: jax.Array) -> jax.Array:
-    """U(q) = 1/2 k max(x_d, 0)^2 [J] (eq. 7)."""
-    return re.ring_energy(deformation(problem, q), problem.ring)
+    """U(q) [J] (eq. 7: 1/2 k max(x_d, 0)^2; per spring with ``ring_model="held"``)."""
+    return re.energy_from_lengths(*_lengths(problem, *grasp_points(problem, q)),
+                                  problem.ring, problem.ring_model)
 
 
 # --------------------------------------------------------------------------------------
@@ -174,19 +180,23 @@ class RingEnergyTerm:
     problem: StepProblem
     grasp_link: int = -1
 
-    def deformation(self, kin: fn.Kinematics) -> jax.Array:
-        """x_d (n,) [m] at the interior samples."""
+    def lengths(self, kin: fn.Kinematics) -> tuple[jax.Array, jax.Array]:
+        """Spring lengths (l_in, l_out), each (n,) [m], at the interior samples."""
         g_in, g_out = _grasp_points(self.problem, kin.transforms[self.grasp_link][1:-1])
-        return _deformation(self.problem, g_in, g_out)
+        return _lengths(self.problem, g_in, g_out)
 
-    def energy(self, kin: fn.Kinematics, x_d: jax.Array) -> jax.Array:
-        """F_energy (eq. 5) [J rad] from the interior samples' deformations x_d (n,) [m]."""
-        u = re.ring_energy(x_d, self.problem.ring)
+    def deformation(self, lengths) -> jax.Array:
+        """x_d (n,) [m] from the interior samples' :meth:`lengths`."""
+        return re.deformation_from_lengths(*lengths, self.problem.ring, self.problem.ring_model)
+
+    def energy(self, kin: fn.Kinematics, lengths) -> jax.Array:
+        """F_energy (eq. 5) [J rad] from the interior samples' :meth:`lengths`."""
+        u = re.energy_from_lengths(*lengths, self.problem.ring, self.problem.ring_model)
         speed = sdf.safe_norm(fn.centred_velocity(kin.q, kin.dt), axis=-1)
         return jnp.sum(u * speed) * kin.dt
 
     def __call__(self, kin: fn.Kinematics) -> jax.Array:
-        return self.energy(kin, self.deformation(kin))
+        return self.energy(kin, self.lengths(kin))
 
 
 def energy_term(problem: StepProblem, weight) -> RingEnergyTerm:
@@ -257,8 +267,9 @@ def objective(problem: StepProblem, params: ChompParams, xi: jax.Array) -> Costs
     """U = w_c F_obs + w_s F_smooth + w_e F_energy (eq. 4) and its unweighted terms."""
     kin = _kin(problem, params, xi)                 # forward kinematics once for all
     term = energy_term(problem, params.w_e)
-    xd = term.deformation(kin)
-    f_energy = term.energy(kin, xd)
+    ls = term.lengths(kin)
+    xd = term.deformation(ls)
+    f_energy = term.energy(kin, ls)
     c = fn.objective_of(motion_problem(problem), params, xi, kin)
     return Costs(c.objective + params.w_e * f_energy, c.obstacle, c.smoothness, f_energy,
                  c.min_clearance, jnp.max(xd))
@@ -268,8 +279,8 @@ def objective(problem: StepProblem, params: ChompParams, xi: jax.Array) -> Costs
 def _energy_and_max_deformation(problem, params, traj):
     kin = fn.kinematics(motion_problem(problem), traj, params.dt)
     term = energy_term(problem, 1.0)
-    xd = term.deformation(kin)
-    return term.energy(kin, xd), jnp.max(xd)
+    ls = term.lengths(kin)
+    return term.energy(kin, ls), jnp.max(term.deformation(ls))
 
 
 # --------------------------------------------------------------------------------------

@@ -76,6 +76,13 @@ class TaskParams:
         tilted about the held strand (the cylinder frame's x) by this angle towards the
         other gripper, the two grippers mirror-symmetric [deg] (0: pointing down, 90:
         reaching in horizontally from the sides; not in the paper, issue 11).
+      ring_model: the ring's deformation in F_energy, the key-pose choice and the report:
+        ``"held"`` (the grippers hold the ring firmly, assumption 1, so each spring keeps
+        its rest length L0/2; :func:`chompjax.ring_energy.deformation_from_lengths`) or
+        ``"paper"`` (eq. 9 as printed).
+      key_pose: ``"paper"`` (Algorithm 1: the first feasible candidate in its search
+        order) or ``"least_stretch"`` (of the feasible candidates, the one with the least
+        deformation under ``ring_model``; ties keep Algorithm 1's order).
     """
 
     dX: float = 0.02
@@ -94,6 +101,12 @@ class TaskParams:
     max_steps: int = 12
     arm_arm: bool = False
     grasp_tilt_deg: float = 0.0
+    ring_model: str = "held"
+    key_pose: str = "least_stretch"
+
+
+#: the allowed values of TaskParams' string fields
+TASK_CHOICES = {"ring_model": re.RING_MODELS, "key_pose": ("paper", "least_stretch")}
 
 
 @dataclass(frozen=True)
@@ -252,6 +265,12 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
                     raise ValueError(f"scenario field task.arm_arm must be true or false, "
                                      f"got {task_tbl[f.name]!r}")
                 task_kw[f.name] = task_tbl[f.name]
+            elif f.name in TASK_CHOICES:
+                v = task_tbl[f.name]
+                if v not in TASK_CHOICES[f.name]:
+                    raise ValueError(f"scenario field task.{f.name} = {v!r} is not one of "
+                                     f"{list(TASK_CHOICES[f.name])}")
+                task_kw[f.name] = v
             elif f.name == "grasp_tilt_deg":
                 v = _num(task_tbl, f.name, "task")
                 if not -90.0 <= v <= 90.0:

@@ -293,7 +293,8 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
         # Algorithm 1 per member, exactly as chompjax plan does it (run 0 of a weight
         # combination reproduces chompjax plan's key poses)
         order = [[c[1] for c in planner.key_pose_search(
-                     arm, {"left": q["left"][b], "right": q["right"][b]})[:MAX_RETRIES]]
+                     arm, {"left": q["left"][b], "right": q["right"][b]},
+                     state[b])[:MAX_RETRIES]]
                  if active[b] else [] for b in range(Bp)]
         ok = np.zeros(Bp, bool)
         res = None

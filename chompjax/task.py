@@ -438,6 +438,7 @@ class Planner:
             strand_axis=jnp.asarray(self.robot.strand_axis),
             strand_sign=jnp.asarray(1.0),
             ring_state=re.RingState.initial() if ring_state is None else ring_state,
+            ring_model=self.sc.task.ring_model,
             **(self._other_arm_spheres(arm, q_start, q_goal, q_other)
                if self.sc.task.arm_arm else {}),
             moving_is_left=arm == "left",
@@ -458,9 +459,10 @@ class Planner:
         return dict(other_grid=dg.sphere_union_grid(co, chain_o.sphere_radii, blo, bhi))
 
     # -- Algorithm 1 ---------------------------------------------------------------------
-    def key_pose_search(self, arm: str, q: dict) -> list:
-        """Feasible key poses of Algorithm 1 in search order: list of
-        (P (3,), q_goal (7,), D, alpha, fallback)."""
+    def key_pose_search(self, arm: str, q: dict, state: re.RingState | None = None) -> list:
+        """Feasible key poses of Algorithm 1 in search order (with ``task.key_pose =
+        "least_stretch"``: by the deformation at the key pose, :meth:`candidate_deformation`,
+        in ring state ``state``): list of (P (3,), q_goal (7,), D, alpha, fallback)."""
         other = "right" if arm == "left" else "left"
         task = self.sc.task
         p_move = self.grasp_cyl(arm, q[arm])
@@ -489,12 +491,33 @@ class Planner:
             ok &= ahead
         else:
             ok &= self.catch_ok(pts, other, q[other])
+        order = np.flatnonzero(ok[:-1])               # the fall-back stays last
+        if task.key_pose == "least_stretch" and len(order) > 1:
+            order = order[np.argsort(self.candidate_deformation(arm, pts[order], q, state),
+                                     kind="stable")]
+        if ok[-1]:
+            order = np.append(order, len(pts) - 1)
         out = []
-        for k in np.flatnonzero(ok):
+        for k in order:
             fb = k == len(pts) - 1
             out.append((pts[k], qs[k], float(Ds[k]) if not fb else float("nan"),
                         float(als[k]) if not fb else float("nan"), bool(fb)))
         return out
+
+    def candidate_deformation(self, arm: str, pts, q: dict, state) -> np.ndarray:
+        """x_d [m] (``task.ring_model``) with the moving gripper's grasp points at each
+        candidate ``pts`` (K, 3) (the strand along +x, as :meth:`catch_ok`) and the other
+        gripper where it is, in ring state ``state``."""
+        other = "right" if arm == "left" else "left"
+        o_in, o_out = self.grasp_points_cyl(other, q[other])
+        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
+        m_in, m_out = pts - half, pts + half
+        o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_in.shape)
+        g = (m_in, m_out, o_in, o_out) if arm == "left" else (o_in, o_out, m_in, m_out)
+        st = re.RingState.initial() if state is None else state
+        return np.asarray(re.ring_deformation(*(jnp.asarray(a) for a in g), self.ring,
+                                              self.cyl.radius, self.cyl.height, state=st,
+                                              model=self.sc.task.ring_model))
 
     def catch_ok(self, pts, other: str, q_other) -> np.ndarray:
         """Catch-phase rules for candidate grasp points ``pts`` (K, 3) of the moving
@@ -507,6 +530,29 @@ class Planner:
         behind = strand_behind(pts - half, o_in, R, margin)
         over = strand_over_top(pts + half, o_out, R, margin)
         return behind & ((pts[:, 2] >= 0.0) | over)
+
+    def catch_path_ok(self, arm: str, traj, q_other, state: re.RingState) -> bool:
+        """The catch-phase rules along a step's trajectory (not only at its key pose):
+        until the ring is caught (``state.in_caught``), the inside chord stays clear of the
+        footprint disk on its back side (:func:`strand_behind`) and, wherever an outside
+        grasp point is below the top face, the outside chord crosses the disk
+        (:func:`strand_over_top`): s_out stays draped over the top face.
+
+        Measured (``chompjax validate`` of baxter-nitrile): CHOMP's paths of the right arm
+        in steps 2 and 4 swung gr_out behind the back edge (x = -28 mm, R = 25 mm); s_out
+        slid off the top face behind the cylinder, both strands ended behind it (winding
+        0) and the stretched ring shot off at the release."""
+        if state.in_caught or self.sc.task.catch_depth <= 0.0:
+            return True
+        other = "right" if arm == "left" else "left"
+        m_in, m_out = self.grasp_points_cyl(arm, traj)
+        o_in, o_out = self.grasp_points_cyl(other, q_other)
+        o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_out.shape)
+        R = float(self.cyl.radius)
+        behind = strand_behind(m_in, o_in, R, 0.0)
+        below = np.minimum(m_out[:, 2], o_out[:, 2]) < 0.0
+        over = strand_over_top(m_out, o_out, R, 0.0)
+        return bool(np.all(behind & (over | ~below)))
 
     def caught(self, q: dict) -> bool:
         """Whether the ring is caught behind the cylinder (:func:`ring_caught`)."""
@@ -533,6 +579,13 @@ class Planner:
                             out_front=jnp.asarray(bool(new.out_front)))
 
     def inserted(self, q: dict) -> bool:
+        """The ending condition (sec. 4.2, :func:`ring_inserted`), with the catch.
+
+        Not "the ring state encloses the cylinder" (s_out's front wrap shorter than its
+        drape over the top): measured (pr2-paper, held model), a plan ended that way at
+        grippers beside the cylinder (x = +9 mm) was not inserted in physics: a taut
+        strand over the top edge is at a local minimum of its length and stays there
+        until its chord clears the top face, which is sec. 4.2's test."""
         _, gl_out = self.grasp_points_cyl("left", q["left"])
         _, gr_out = self.grasp_points_cyl("right", q["right"])
         return self.caught(q) and ring_inserted(
@@ -554,7 +607,7 @@ class Planner:
             arm = ARMS[(i - 1) % 2]
             other = ARMS[i % 2]
             t0 = time.perf_counter()
-            cands = self.key_pose_search(arm, q)
+            cands = self.key_pose_search(arm, q, ring_state)
             if not cands:
                 say(f"step {i}: {arm} arm: no feasible key pose; stopping")
                 break
@@ -564,6 +617,11 @@ class Planner:
                 res = jax.device_get(solve_step(prob, params))
                 res = {k: np.asarray(v) for k, v in res._asdict().items()}
                 ok_sdf, ok_mj, detail = True, True, {}
+                if not self.catch_path_ok(arm, res["trajectory"], q[other], ring_state):
+                    say(f"step {i}: {arm} arm: trajectory to {np.round(P, 3).tolist()} "
+                        "leaves the catch (a strand off the top face or onto it); trying "
+                        "the next key pose")
+                    continue
                 if verify is not None and bool(res["collision_free"]):
                     out = verify(self, arm, res["trajectory"], q[other])
                     ok_sdf, ok_mj, detail = out[0], out[1], _detail(out)

@@ -1,0 +1,102 @@
+"""The firm-grasp ring model (``ring_model = "held"``, chompjax.ring_energy): each spring
+keeps its own rest length L0/2 (eq. 1), so a slack spring lends no length to a stretched
+one. Analytic cases, continuity, gradients (autodiff vs finite differences) and the
+energy of two parallel springs."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+
+import chompjax  # noqa: F401  (enables float64)
+from chompjax import ring_energy as re
+
+RING = re.RINGS["pr2-paper"]
+L0 = float(re.rest_length(RING))
+K = float(re.ring_stiffness(RING))
+
+
+def _x(l_in, l_out, model):
+    return float(re.deformation_from_lengths(jnp.asarray(l_in), jnp.asarray(l_out), RING,
+                                             model))
+
+
+def test_both_taut_is_eq9():
+    l_in, l_out = L0 / 2 + 0.01, L0 / 2 + 0.03
+    assert _x(l_in, l_out, "held") == pytest.approx(_x(l_in, l_out, "paper"), abs=1e-15)
+    assert _x(l_in, l_out, "held") == pytest.approx(0.04)
+
+
+def test_slack_spring_lends_no_length():
+    """s_out slack by 70 mm, s_in stretched by 130 mm (pr2-paper's last step): eq. 9 says
+    60 mm, the firm grasp 130 mm (the replay measured 139 mm)."""
+    l_in, l_out = L0 / 2 + 0.13, L0 / 2 - 0.07
+    assert _x(l_in, l_out, "paper") == pytest.approx(0.06)
+    assert _x(l_in, l_out, "held") == pytest.approx(0.13)
+
+
+def test_both_slack_is_the_less_slack():
+    assert _x(L0 / 2 - 0.02, L0 / 2 - 0.05, "held") == pytest.approx(-0.02)
+
+
+@pytest.mark.parametrize("other", [-0.05, 0.0, 0.03])
+def test_continuous_where_a_spring_goes_taut(other):
+    e = 1e-9
+    a = _x(L0 / 2 - e, L0 / 2 + other, "held")
+    b = _x(L0 / 2 + e, L0 / 2 + other, "held")
+    assert abs(a - b) < 1e-8
+
+
+def test_energy_of_parallel_springs():
+    """Two springs of rest L0/2 (stiffness 2k each) side by side: 1/2 (2k) (x_in^2 +
+    x_out^2), the paper's 1/2 k (x_in + x_out)^2 when the two are equal, none when slack."""
+    x_in, x_out = 0.02, 0.05
+    u = float(re.energy_from_lengths(jnp.asarray(L0 / 2 + x_in), jnp.asarray(L0 / 2 + x_out),
+                                     RING, "held"))
+    assert u == pytest.approx(K * (x_in ** 2 + x_out ** 2))
+    same = [float(re.energy_from_lengths(jnp.asarray(L0 / 2 + 0.03), jnp.asarray(L0 / 2 + 0.03),
+                                         RING, m)) for m in ("held", "paper")]
+    assert same[0] == pytest.approx(same[1])
+    assert float(re.energy_from_lengths(jnp.asarray(L0 / 2 - 0.01), jnp.asarray(L0 / 2 + 0.02),
+                                        RING, "held")) == pytest.approx(K * 0.02 ** 2)
+
+
+def test_bad_model():
+    with pytest.raises(ValueError, match="ring model 'tube'"):
+        re.deformation_from_lengths(jnp.asarray(0.2), jnp.asarray(0.2), RING, "tube")
+
+
+def _points(fx):
+    """Grippers beside the cylinder, both strands wrapped: in the caught state."""
+    R = 0.05
+    gL_in = jnp.array([fx - 0.01, R + 0.015, -0.02])
+    return (gL_in, gL_in + jnp.array([0.02, 0.0, 0.0]), gL_in * jnp.array([1.0, -1.0, 1.0]),
+            (gL_in + jnp.array([0.02, 0.0, 0.0])) * jnp.array([1.0, -1.0, 1.0]))
+
+
+@pytest.mark.parametrize("fx", [-0.03, 0.0, 0.04])
+def test_gradients_vs_finite_differences(fx):
+    pts = _points(fx)
+    state = re.RingState.enclosing()
+
+    def u(gl_in):
+        return re.ring_energy_from_grasp(gl_in, *pts[1:], RING, 0.05, 0.25, state, "held")
+
+    check_grads(u, (pts[0],), order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-4)
+    g = jax.grad(u)(pts[0])
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_shape_and_deformation_agree():
+    pts = _points(0.0)
+    state = re.RingState.enclosing()
+    sh = re.ring_shape(*pts, RING, 0.05, 0.25, state=state, model="held")
+    x = re.ring_deformation(*pts, RING, 0.05, 0.25, state=state, model="held")
+    assert float(sh.x_d) == pytest.approx(float(x))
+    l_in, l_out = re.spring_lengths(*pts, RING, 0.05, 0.25, state)
+    assert float(x) == pytest.approx(_x(float(l_in), float(l_out), "held"))
+    # symmetric grippers at x = 0: both springs wrap half the cylinder, nearly equal
+    assert abs(float(l_in) - float(l_out)) < 0.01 * math.pi * 0.05

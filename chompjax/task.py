@@ -519,24 +519,45 @@ class Planner:
                                               self.cyl.radius, self.cyl.height, state=st,
                                               model=self.sc.task.ring_model))
 
+    def catch_holds(self, arm: str, m_in, m_out, o_in, o_out, margin: float) -> np.ndarray:
+        """The catch-phase rules (module docstring) for the moving gripper's grasp points
+        ``m_in``, ``m_out`` (K, 3) with the other's ``o_in``, ``o_out`` (3,): the inside
+        chord behind the cylinder, clear of its footprint by ``margin`` [m], and, wherever
+        an outside grasp point is below the top face, s_out over it: its chord crosses
+        the footprint by ``margin`` and the shortest path the ring model finds for it
+        (eq. 14 and its candidates) is the drape over the top (or the straight strand
+        above its rim), not a wrap round the side, unless s_out is slack over the top. A
+        taut s_out whose drape is longer than its wrap round the back slides off the back
+        edge: measured in the
+        baxter-nitrile replay with a holder, where the chord crossed 5.5 mm inside the
+        edge of the 25 mm cylinder."""
+        o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_out.shape)
+        R = float(self.cyl.radius)
+        behind = strand_behind(m_in, o_in, R, margin)
+        below = np.minimum(m_out[:, 2], o_out[:, 2]) < 0.0
+        over = strand_over_top(m_out, o_out, R, margin)
+        g = (m_in, m_out, o_in, o_out) if arm == "left" else (o_in, o_out, m_in, m_out)
+        mode = np.asarray(re.ring_shape(*(jnp.asarray(x) for x in g), self.ring, R,
+                                        self.cyl.height).out_mode)
+        # over the top: draped on it (mode 1), straight above its rim (mode 0), or slack
+        # over it (its drape shorter than its rest length L0/2: no tension pulls it off)
+        drape = np.asarray(re.spring_length_draped(jnp.asarray(m_out), jnp.asarray(o_out), R,
+                                                   self.ring.g_w))
+        slack = drape <= 0.5 * float(re.rest_length(self.ring))
+        return behind & (~below | (over & ((mode <= 1) | slack)))
+
     def catch_ok(self, pts, other: str, q_other) -> np.ndarray:
-        """Catch-phase rules for candidate grasp points ``pts`` (K, 3) of the moving
-        gripper (module docstring): s_in behind the cylinder, and s_out over its top face
-        wherever the candidate is below the top."""
+        """:meth:`catch_holds` for candidate key poses ``pts`` (K, 3) of the moving gripper
+        (the strand along +x), with the ring thickness as margin."""
         o_in, o_out = self.grasp_points_cyl(other, q_other)
         half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])   # strand along +x
-        margin = float(self.ring.thickness)
-        R = float(self.cyl.radius)
-        behind = strand_behind(pts - half, o_in, R, margin)
-        over = strand_over_top(pts + half, o_out, R, margin)
-        return behind & ((pts[:, 2] >= 0.0) | over)
+        arm = "right" if other == "left" else "left"
+        return self.catch_holds(arm, pts - half, pts + half, o_in, o_out,
+                                float(self.ring.thickness))
 
     def catch_path_ok(self, arm: str, traj, q_other, state: re.RingState) -> bool:
-        """The catch-phase rules along a step's trajectory (not only at its key pose):
-        until the ring is caught (``state.in_caught``), the inside chord stays clear of the
-        footprint disk on its back side (:func:`strand_behind`) and, wherever an outside
-        grasp point is below the top face, the outside chord crosses the disk
-        (:func:`strand_over_top`): s_out stays draped over the top face.
+        """:meth:`catch_holds` at every sample of a step's trajectory (margin 0) until the
+        ring is caught (``state.in_caught``).
 
         Measured (``chompjax validate`` of baxter-nitrile): CHOMP's paths of the right arm
         in steps 2 and 4 swung gr_out behind the back edge (x = -28 mm, R = 25 mm); s_out
@@ -547,12 +568,7 @@ class Planner:
         other = "right" if arm == "left" else "left"
         m_in, m_out = self.grasp_points_cyl(arm, traj)
         o_in, o_out = self.grasp_points_cyl(other, q_other)
-        o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_out.shape)
-        R = float(self.cyl.radius)
-        behind = strand_behind(m_in, o_in, R, 0.0)
-        below = np.minimum(m_out[:, 2], o_out[:, 2]) < 0.0
-        over = strand_over_top(m_out, o_out, R, 0.0)
-        return bool(np.all(behind & (over | ~below)))
+        return bool(np.all(self.catch_holds(arm, m_in, m_out, o_in, o_out, 0.0)))
 
     def caught(self, q: dict) -> bool:
         """Whether the ring is caught behind the cylinder (:func:`ring_caught`)."""

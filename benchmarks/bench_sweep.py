@@ -151,7 +151,7 @@ def worker(n, iters, batches):
         params_b = _stack(ps)
         _rss_reset()
         t0 = time.perf_counter()
-        comp = batched_solver().lower(probs, params_b).compile()
+        comp = batched_solver(probs.ring_model).lower(probs, params_b).compile()
         row["compile_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         res_b = jax.block_until_ready(comp(probs, params_b))
@@ -185,7 +185,7 @@ def cache_worker(cache_dir, n, iters, b):
     probs = stack_problems(member_problems(problem, b))
     params_b = _stack(members(base, b))
     t0 = time.perf_counter()
-    comp = batched_solver().lower(probs, params_b).compile()
+    comp = batched_solver(probs.ring_model).lower(probs, params_b).compile()
     t_compile = time.perf_counter() - t0
     t0 = time.perf_counter()
     jax.block_until_ready(comp(probs, params_b))

@@ -80,6 +80,9 @@ class TaskParams:
         ``"held"`` (the grippers hold the ring firmly, assumption 1, so each spring keeps
         its rest length L0/2; :func:`chompjax.ring_energy.deformation_from_lengths`) or
         ``"paper"`` (eq. 9 as printed).
+      catch_drape: in the catch phase a taut s_out below the top must have the drape over
+        the top face as its shortest path in the ring model, not a wrap round the back
+        (chompjax.task.Planner.catch_holds); false: only its chord must cross the top face.
       key_pose: ``"paper"`` (Algorithm 1: the first feasible candidate in its search
         order) or ``"least_stretch"`` (of the feasible candidates, the one with the least
         deformation under ``ring_model``; ties keep Algorithm 1's order).
@@ -102,6 +105,7 @@ class TaskParams:
     arm_arm: bool = False
     grasp_tilt_deg: float = 0.0
     ring_model: str = "held"
+    catch_drape: bool = True
     key_pose: str = "least_stretch"
 
 
@@ -260,9 +264,9 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
                     raise ValueError(f"scenario field task.max_steps must be an integer >= 1, "
                                      f"got {v!r}")
                 task_kw[f.name] = v
-            elif f.name == "arm_arm":
+            elif f.name in ("arm_arm", "catch_drape"):
                 if not isinstance(task_tbl[f.name], bool):
-                    raise ValueError(f"scenario field task.arm_arm must be true or false, "
+                    raise ValueError(f"scenario field task.{f.name} must be true or false, "
                                      f"got {task_tbl[f.name]!r}")
                 task_kw[f.name] = task_tbl[f.name]
             elif f.name in TASK_CHOICES:

@@ -103,7 +103,14 @@ def _stack(trees: list):
 #: batch instead of a batched matmul of B copies)
 MEMBER_FIELDS = ("q_start", "q_goal", "other_in", "other_out", "other_centres", "other_radii",
                  "ring_state", "other_grid")
-_DATA_FIELDS = tuple(f.name for f in dataclasses.fields(StepProblem))
+_DATA_FIELDS = tuple(f.name for f in dataclasses.fields(StepProblem) if f.name != "ring_model")
+
+
+def _member_axes(ring_model: str) -> StepProblem:
+    """vmap's in_axes for a stacked StepProblem: 0 on the member fields (static fields as
+    the problems have them)."""
+    return StepProblem(**{n: (0 if n in MEMBER_FIELDS else None) for n in _DATA_FIELDS},
+                       ring_model=ring_model)
 
 
 def stack_problems(problems: list) -> StepProblem:
@@ -125,13 +132,12 @@ def stack_problems(problems: list) -> StepProblem:
     return dataclasses.replace(first, **stacked)
 
 
-@functools.lru_cache(maxsize=1)
-def batched_solver():
+@functools.lru_cache(maxsize=2)
+def batched_solver(ring_model: str = "held"):
     """The jitted ``vmap(solve_step)`` with the member fields batched (see
-    :func:`batched_solve`; one program for both arms); has ``.lower`` for ahead-of-time
-    compilation."""
-    axes = StepProblem(**{n: (0 if n in MEMBER_FIELDS else None) for n in _DATA_FIELDS})
-    return jax.jit(jax.vmap(solve_step, in_axes=(axes, 0)))
+    :func:`batched_solve`; one program for both arms) for problems of ``ring_model``; has
+    ``.lower`` for ahead-of-time compilation."""
+    return jax.jit(jax.vmap(solve_step, in_axes=(_member_axes(ring_model), 0)))
 
 
 #: iterations of one piece of a compacted batched solve (:func:`batched_solve`), and the
@@ -139,10 +145,10 @@ def batched_solver():
 CHUNK, COMPACT_MIN = 16, 8
 
 
-@functools.lru_cache(maxsize=1)
-def _batched_parts():
+@functools.lru_cache(maxsize=2)
+def _batched_parts(ring_model: str = "held"):
     """Jitted, vmapped (init, continue CHUNK iterations, result) of the step solve."""
-    axes = StepProblem(**{n: (0 if n in MEMBER_FIELDS else None) for n in _DATA_FIELDS})
+    axes = _member_axes(ring_model)
 
     def init(p, prm):
         return fn.solve_init(motion_problem(p), prm, step_terms(p, prm))
@@ -185,8 +191,8 @@ def batched_solve(problem: StepProblem, params: ChompParams, compact: bool | Non
         batch = int(jax.tree_util.tree_leaves(problem.q_start)[0].shape[0])
         compact = jax.device_count() == 1 and batch >= COMPACT_MIN
     if not compact:
-        return batched_solver()(problem, params)
-    init, cont, fin = _batched_parts()
+        return batched_solver(problem.ring_model)(problem, params)
+    init, cont, fin = _batched_parts(problem.ring_model)
     state = init(problem, params)
     sizes = bucket_sizes(int(state.it.shape[0]))
     while True:

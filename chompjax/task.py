@@ -528,9 +528,10 @@ class Planner:
         (eq. 14 and its candidates) is the drape over the top (or the straight strand
         above its rim), not a wrap round the side, unless s_out is slack over the top. A
         taut s_out whose drape is longer than its wrap round the back slides off the back
-        edge: measured in the
-        baxter-nitrile replay with a holder, where the chord crossed 5.5 mm inside the
-        edge of the 25 mm cylinder."""
+        edge: measured in the baxter-nitrile replay with a holder, where the chord crossed
+        5.5 mm inside the edge of the 25 mm cylinder. The rule is conservative (the drape
+        is a local minimum of the strand's length): pr2-horizontal, planned without it,
+        inserted in physics; ``task.catch_drape = false`` turns it off."""
         o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_out.shape)
         R = float(self.cyl.radius)
         behind = strand_behind(m_in, o_in, R, margin)
@@ -544,7 +545,8 @@ class Planner:
         drape = np.asarray(re.spring_length_draped(jnp.asarray(m_out), jnp.asarray(o_out), R,
                                                    self.ring.g_w))
         slack = drape <= 0.5 * float(re.rest_length(self.ring))
-        return behind & (~below | (over & ((mode <= 1) | slack)))
+        draped = (mode <= 1) | slack | (not self.sc.task.catch_drape)
+        return behind & (~below | (over & draped))
 
     def catch_ok(self, pts, other: str, q_other) -> np.ndarray:
         """:meth:`catch_holds` for candidate key poses ``pts`` (K, 3) of the moving gripper

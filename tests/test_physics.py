@@ -108,15 +108,11 @@ def test_prediction_is_the_plans_x_d_with_its_ring_state(plan_dir, pr2_validatio
     assert np.asarray(v["series"]["taut"])[caught[:n]].sum() > 50   # the caught part
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 12, measured: with the ring holder (pr2-paper since this session) the simulated "
-    "stretch exceeds x_d + tolerance in the moves round the front (n = 300 plan: plan "
-    "t = 16.0-20.3 s and 24.7-30.1 s, up to 81.3 mm; examples/validation); the plan before "
-    "the holder was within tolerance at every taut sample"))
 def test_stretch_agrees_with_x_d_in_every_step(pr2_validation):
-    """The simulated stretch agrees with x_d within the stated tolerance (10 mm + 15 %
-    |x_d|) at every taut sample of every step, including the stretched last steps once
-    the ring is caught behind the cylinder."""
+    """The simulated stretch agrees with x_d (the firm-grasp model the plan was made with)
+    within the stated tolerance (10 mm + 15 % |x_d|) at every taut sample of every step,
+    including the stretched last steps, where s_out hangs slack in front and s_in carries
+    the stretch."""
     v = pr2_validation
     sim = np.asarray(v["series"]["stretch_sim_m"])
     pred = np.asarray(v["series"]["x_d_pred_m"])

@@ -85,3 +85,17 @@ def test_refined_model_keeps_the_centre_line_contact():
         physics.element_count(ring, 40 * N)
     with pytest.raises(ValueError, match="friction"):
         physics.contact_attrs(1e-4, -0.1)
+
+
+def test_strand_strains_split_the_loop():
+    """Each free strand's strain over its own rest length: zero on the rest circle, the
+    scale on a scaled one, and only s_in's when s_in alone is stretched."""
+    rm = physics.build_model(re.RINGS["pr2-paper"], 0.05, 0.2, (0, 0, -9.81))
+    p0 = rm.vert_pos0 - rm.vert_pos0.mean(axis=0)
+    np.testing.assert_allclose(physics.strand_strains(rm, p0[None]), 0.0, atol=1e-6)
+    np.testing.assert_allclose(physics.strand_strains(rm, 1.1 * p0[None]), 0.1, atol=1e-6)
+    p = p0.copy()
+    b = int(rm.hold_right[-1]) + 1
+    p[b:] *= 1.3                         # s_in's free vertices pushed out: s_in longer
+    s_out, s_in = physics.strand_strains(rm, p[None])[0]
+    assert abs(s_out) < 1e-6 and s_in > 0.05

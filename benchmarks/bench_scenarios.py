@@ -1,0 +1,186 @@
+"""Seeded scenario draws, each planned and replayed in physics: does the planner carry
+beyond its two shipped scenarios?
+
+Each draw takes a built-in scenario (pr2-paper or baxter-nitrile) and changes: the
+cylinder radius (20-60 mm), the ring (one of the four presets, its inner diameter set to
+0.94-1.0 of the cylinder's), the start grasp points (+-1 cm in x, 0-1 cm outward in y:
+never into the other arm), and the
+cylinder's axis (tilted up to 30 deg about the assembly direction x). Every draw is
+planned in-process (``chompjax.task.Planner`` with the MuJoCo verifier) and replayed
+(``chompjax.physics.validate``). Columns: planner-inserted, physics-inserted, the peak
+strain while held (perimeter, and the more stretched strand), the taut-loop minimum (the
+strain of the convex hull of the disk of radius R + t/2 and two grasp pieces of width g_w
+touching it side by side at the sides: the least any held insertion can stretch the
+ring), the ratio, and each failure's reason. Targets: >= 80 % of the draws planner-
+inserted, >= 90 % of those inserted in physics, median peak strain <= 2x the taut-loop
+minimum.
+
+    python benchmarks/bench_scenarios.py --draws 30 --seed 0
+    python benchmarks/bench_scenarios.py --draws 4 --n 100 --no-append   # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re as regex
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from _common import markdown_table, publish  # noqa: E402
+
+import chompjax  # noqa: E402,F401
+from chompjax import physics, report, verify  # noqa: E402
+from chompjax import replay_checks as rc  # noqa: E402
+from chompjax import ring_energy as re  # noqa: E402
+from chompjax.scenario import builtin_scenarios, load_scenario, with_planner  # noqa: E402
+from chompjax.task import Planner  # noqa: E402
+
+PRESETS = ("pr2-paper", "nitrile", "silicone", "rubber-band")
+
+
+def draw(rng: np.random.Generator, k: int) -> dict:
+    """One draw's parameters (robots alternate: even k PR2, odd k Baxter)."""
+    return {"base": "pr2-paper" if k % 2 == 0 else "baxter-nitrile",
+            "R": float(rng.uniform(0.02, 0.06)), "ratio": float(rng.uniform(0.94, 1.0)),
+            "preset": str(rng.choice(PRESETS)), "dx": float(rng.uniform(-0.01, 0.01)),
+            "dy": float(rng.uniform(-0.01, 0.01)), "tilt_deg": float(rng.uniform(0.0, 30.0))}
+
+
+def _set(text: str, section: str, key: str, value: str) -> str:
+    """``key = value`` in ``[section]`` of a TOML text (replaced, or added at its top)."""
+    pat = regex.compile(rf"(^\[{section}\]\n(?:(?!^\[).*\n)*?)^{key} = .*$", regex.M)
+    if pat.search(text):
+        return pat.sub(lambda m: m.group(1) + f"{key} = {value}", text, count=1)
+    return text.replace(f"[{section}]\n", f"[{section}]\n{key} = {value}\n", 1)
+
+
+def scenario_text(d: dict) -> str:
+    """The draw's scenario TOML, from its base scenario's text."""
+    with open(builtin_scenarios()[d["base"]], encoding="utf-8") as f:
+        text = f.read()
+    ring = re.RINGS[d["preset"]]
+    d_ring = d["ratio"] * 2 * d["R"]
+    a = math.radians(d["tilt_deg"])
+    start = {}
+    for side, sgn in (("left", 1.0), ("right", -1.0)):
+        m = regex.search(rf"^{side} = \[(.*)\]$", text, regex.M)
+        x, y, z = (float(v) for v in m.group(1).split(","))
+        # the start beside the back edge of the new cylinder, offset by the draw
+        start[side] = [-d["R"] + d["dx"], y + sgn * max(0.0, d["dy"]), z]
+    text = _set(text, "ring", "preset", f'"{d["preset"]}"')
+    text = _set(text, "ring", "d_ring", f"{d_ring:.5f}")
+    text = _set(text, "ring", "thickness", f"{float(ring.thickness):.4f}")
+    text = _set(text, "cylinder", "radius", f"{d['R']:.4f}")
+    text = _set(text, "cylinder", "axis", f"[0.0, {-math.sin(a):.4f}, {math.cos(a):.4f}]")
+    for side in ("left", "right"):
+        text = _set(text, "start", side, "[" + ", ".join(f"{v:.4f}" for v in start[side]) + "]")
+    return text
+
+
+def taut_loop_minimum(ring: re.Ring, R: float) -> float:
+    """Perimeter strain of the convex hull of the disk (R + t/2) and two grasp pieces of
+    width g_w along x touching it at the sides (y = +-(R + t/2)): the least a held
+    insertion stretches the ring."""
+    t, g = float(ring.thickness), float(ring.g_w)
+    y = R + t / 2
+    pts = np.array([[-g / 2, y], [g / 2, y], [-g / 2, -y], [g / 2, -y]])
+    return rc.convex_hull_perimeter(pts, R + t / 2) / (math.pi * (float(ring.d_ring) + t)) - 1
+
+
+def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None) -> dict:
+    path = os.path.join(folder, "scenario.toml")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(scenario_text(d))
+    t0 = time.perf_counter()
+    try:
+        sc = load_scenario(path)
+        kw = {k: v for k, v in (("n", n), ("max_iters", max_iters)) if v is not None}
+        sc = with_planner(sc, **kw) if kw else sc
+        plan = Planner(sc).plan(verify=verify.verifier)
+    except ValueError as err:
+        return {"planner": False, "physics": None, "reason": f"rejected: {err}"[:90]}
+    out = os.path.join(folder, "plan")
+    report.write_plan(plan, out)
+    row = {"planner": bool(plan.inserted), "steps": len(plan.steps),
+           "plan_s": time.perf_counter() - t0, "minimum": taut_loop_minimum(sc.ring, d["R"])}
+    if not plan.steps:
+        return {**row, "physics": None, "reason": "no step planned"}
+    v = physics.validate(out, write=False)
+    c = v["criteria"]
+    row.update(physics=bool(v["inserted_physics"]), strain=v["max_strain_while_held"],
+               strand=v["max_strand_strain_while_held"],
+               within=bool(v["stretch_model"]["within_tolerance"]))
+    if not plan.inserted:
+        row["reason"] = f"planner stopped after {len(plan.steps)} steps"
+    elif not v["inserted_physics"]:
+        row["reason"] = ("flew off" if c["flew_off"] else
+                         f"winding {c['winding_number']}, below top {c['all_below_top']}")
+    else:
+        row["reason"] = ""
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--draws", type=int, default=30, help="number of draws (default 30)")
+    ap.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    ap.add_argument("--n", type=int, default=None, help="waypoints per step (default: the "
+                    "scenario's)")
+    ap.add_argument("--max-iters", type=int, default=None, help="CHOMP iterations per step "
+                    "(default: the scenario's)")
+    ap.add_argument("--no-append", action="store_true", help="do not append to RESULTS.md")
+    a = ap.parse_args(argv)
+    if a.draws < 1:
+        ap.error(f"--draws must be >= 1, got {a.draws}")
+    load0 = "%.2f %.2f %.2f" % os.getloadavg()
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(a.seed)
+    rows, res = [], []
+    with tempfile.TemporaryDirectory(prefix="chompjax-draws-") as tmp:
+        for k in range(a.draws):
+            d = draw(rng, k)
+            folder = os.path.join(tmp, f"draw{k:02d}")
+            os.makedirs(folder)
+            r = run_draw(d, folder, a.n, a.max_iters)
+            res.append(r)
+            pct = lambda x: f"{100 * x:.1f}" if x is not None else "-"
+            rows.append([k, d["base"].split("-")[0], f"{1e3 * d['R']:.0f}",
+                         f"{d['ratio']:.3f}", d["preset"], f"{d['tilt_deg']:.0f}",
+                         r["planner"], r["physics"], pct(r.get("strain")),
+                         pct(r.get("strand")), pct(r.get("minimum")),
+                         f"{r['strain'] / r['minimum']:.1f}" if r.get("strain") and
+                         r.get("minimum", 0) > 1e-3 else "-", r.get("within", "-"),
+                         r["reason"]])
+            print(f"[{k + 1}/{a.draws}] {time.perf_counter() - t0:.0f} s:", rows[-1],
+                  flush=True)
+    planned = [r for r in res if r["planner"]]
+    phys = [r for r in planned if r["physics"]]
+    ratios = [r["strain"] / r["minimum"] for r in phys if r.get("minimum", 0) > 1e-3]
+    f_plan = len(planned) / len(res)
+    f_phys = len(phys) / max(len(planned), 1)
+    med = float(np.median(ratios)) if ratios else float("nan")
+    section = markdown_table(
+        ["draw", "robot", "R [mm]", "d_ring / 2R", "ring", "tilt [deg]", "planner inserted",
+         "physics inserted", "peak strain [%]", "strand [%]", "taut-loop min [%]",
+         "peak / min", "x_d within tol.", "reason"], rows)
+    targets = [[">= 80 % planner-inserted", f"{100 * f_plan:.0f} %", f_plan >= 0.8],
+               [">= 90 % of those inserted in physics", f"{100 * f_phys:.0f} %",
+                f_phys >= 0.9],
+               ["median peak strain <= 2x taut-loop minimum", f"{med:.1f}x", med <= 2.0]]
+    publish(f"Scenario draws planned and replayed (bench_scenarios, seed {a.seed})",
+            [f"{a.draws} draws, planner n = {a.n or 'scenario'}, max_iters = "
+             f"{a.max_iters or 'scenario'}", section],
+            target_headers=["target", "measured", "met"], targets=targets,
+            total_s=time.perf_counter() - t0, load_at_start=load0, append=not a.no_append)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

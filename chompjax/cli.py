@@ -260,6 +260,18 @@ def motion_report(plan, args, wall: float, versions: dict) -> dict:
     }
 
 
+class _Defaults(argparse.HelpFormatter):
+    """Help text with each option's default, unless it is None or the text names it."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if "default" in h or action.default in (None, False, argparse.SUPPRESS):
+            return h
+        d = action.default
+        d = ",".join(f"{v:g}" for v in d) if isinstance(d, tuple) else d
+        return f"{h} (default: {d})"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chompjax", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -282,27 +294,36 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_plan)
     from chompjax.sweep import PAPER_W_C, PAPER_W_E, PAPER_W_S
 
-    s = sub.add_parser("sweep", help="weight sweep as one batched solve (Tables 1-3)")
-    s.add_argument("scenario", nargs="?", default="pr2-paper")
+    s = sub.add_parser("sweep", help="weight sweep as one batched solve (Tables 1-3)",
+                       formatter_class=_Defaults)
+    s.add_argument("scenario", nargs="?", default="pr2-paper",
+                   help="built-in scenario name or TOML file")
     s.add_argument("--out", help="output folder (default: out/sweep-SCENARIO)")
     s.add_argument("--w-e", type=_floats, default=(0.0,) + PAPER_W_E,
-                   help="comma-separated energy weights (default: 0 and the paper's)")
-    s.add_argument("--w-s", type=_floats, default=PAPER_W_S)
-    s.add_argument("--w-c", type=_floats, default=PAPER_W_C)
+                   help="comma-separated energy weights w_e (0 and the paper's)")
+    s.add_argument("--w-s", type=_floats, default=PAPER_W_S,
+                   help="comma-separated smoothness weights w_s (the paper's)")
+    s.add_argument("--w-c", type=_floats, default=PAPER_W_C,
+                   help="comma-separated collision weights w_c (the paper's)")
     s.add_argument("--forms", default="proposed,original",
                    help="cost forms: proposed (eq. 17), original (eq. 16)")
-    s.add_argument("--runs", type=int, default=3)
+    s.add_argument("--runs", type=int, default=3,
+                   help="runs per weight combination (run 0 from the scenario's start, the "
+                        "others from perturbed starts; the paper averages 3)")
     s.add_argument("--perturbation", type=float, default=0.002,
                    help="std of the start perturbation of runs > 0 [m]")
-    s.add_argument("--n", type=int)
-    s.add_argument("--max-iters", type=int)
-    s.add_argument("--max-steps", type=int)
+    s.add_argument("--n", type=int, help="waypoints per step (default: the scenario's)")
+    s.add_argument("--max-iters", type=int,
+                   help="CHOMP iterations per step (default: the scenario's)")
+    s.add_argument("--max-steps", type=int,
+                   help="give up an assembly after this many steps (default: the scenario's)")
     s.add_argument("--chunk-size", type=int, default=0,
                    help="members per batched solve (0: one chunk per cost form)")
     s.add_argument("--resume", action="store_true", help="skip rows already in sweep.csv")
-    s.add_argument("--no-plots", action="store_true")
-    s.add_argument("--paper-csv", help="the paper's tables_1_3.csv (found automatically "
-                   "next to a checkout)")
+    s.add_argument("--no-plots", action="store_true",
+                   help="write sweep.csv, tables.md and summary.json but no figures")
+    s.add_argument("--paper-csv", help="the paper's tables_1_3.csv (default: found next to "
+                   "a checkout)")
     s.set_defaults(func=_cmd_sweep)
     s = sub.add_parser("validate", help="replay a plan with an elastic ring in MuJoCo")
     s.add_argument("folder", help="a plan folder written by chompjax plan")

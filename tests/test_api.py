@@ -272,3 +272,14 @@ def test_readme_library_example_runs(capsys):
     plan = scope["plan"]
     assert plan.collision_free and plan.trajectory.shape == (14, 7)
     assert str(plan.collision_free) in capsys.readouterr().out
+
+
+def test_sweep_help_describes_every_option():
+    from chompjax.cli import build_parser
+
+    sweep = build_parser()._subparsers._group_actions[0].choices["sweep"]
+    for action in sweep._actions:
+        if action.dest != "help":
+            assert action.help, f"--{action.dest} has no help text"
+    text = sweep.format_help()
+    assert "(default: 3)" in text and "(default: 0.002)" in text

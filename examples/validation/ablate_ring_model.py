@@ -1,0 +1,63 @@
+"""Ablation of the ring model and the key-pose rule: pr2-paper planned with each of
+``task.ring_model`` ("paper": eq. 9 as printed; "held": the firm grasp) and
+``task.key_pose`` ("paper": Algorithm 1's first feasible candidate; "least_stretch": the
+feasible candidate with the least deformation), everything else as shipped, and each
+plan replayed in MuJoCo (``chompjax validate``, real time).
+
+Run from the repository root (the table to stdout, the plan folders under OUT, default
+/tmp/ablate-ring-model):
+
+    python examples/validation/ablate_ring_model.py [OUT]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+
+import chompjax  # noqa: F401
+from chompjax import physics, report, verify
+from chompjax.scenario import load_scenario
+from chompjax.task import Planner
+
+VARIANTS = [("paper", "paper"), ("held", "paper"), ("paper", "least_stretch"),
+            ("held", "least_stretch")]
+
+
+def run(sc, out) -> list:
+    t0 = time.perf_counter()
+    plan = Planner(sc).plan(verify=verify.verifier)
+    dt = time.perf_counter() - t0
+    report.write_plan(plan, out)
+    v = physics.validate(out)
+    sm = v["stretch_model"]
+    return [sc.task.ring_model, sc.task.key_pose, f"{plan.inserted} ({len(plan.steps)} steps)",
+            f"{dt:.1f} s", str(v["inserted_physics"]),
+            f"{100 * v['max_strain_while_held']:.1f} %",
+            f"{100 * v['max_strand_strain_while_held']:.1f} %",
+            f"{sm['within_tolerance']} (max {1e3 * (sm['max_abs_error_taut_m'] or 0):.1f} mm)"]
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    root = argv[0] if argv else "/tmp/ablate-ring-model"
+    sc0 = load_scenario("pr2-paper")
+    rows = []
+    for model, rule in VARIANTS:
+        sc = dataclasses.replace(sc0, task=dataclasses.replace(sc0.task, ring_model=model,
+                                                               key_pose=rule))
+        print(f"ring_model {model}, key_pose {rule} ...", flush=True)
+        rows.append(run(sc, os.path.join(root, f"{model}-{rule}")))
+        print("  " + " | ".join(rows[-1]), flush=True)
+    head = ["ring_model", "key_pose", "planner inserted", "plan time", "inserted in physics",
+            "max strain while held", "more stretched strand", "x_d within tolerance"]
+    print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

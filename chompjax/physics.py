@@ -63,6 +63,11 @@ TAUT_STRAIN = 0.01
 #: margins (MuJoCo's flex contacts ignore ``gap``; measured: 0.4 mm with 0.2 mm each, 0 with
 #: none), so the flex's collision radius is the tube radius less 2 MARGIN (``build_model``)
 MARGIN = 2e-4
+#: contact (and grip) solref time constant [s]: a physical stiffness, not tied to the time
+#: step, so that the refinement check at half dt changes the numerics only (measured: with
+#: 2 dt, the capstan check at mu 0.6 slipped 7 % early at dt = 1e-4 s and 25 % early at
+#: 5e-5 s); >= 2 dt at every default time step (<= 1e-4 s)
+CONTACT_TIMECONST = 2e-4
 #: the grip fades over this time at the release [s] (``simulate``); 0 = let go at once
 RELEASE_S = 0.0
 
@@ -177,12 +182,18 @@ def _strand(a, b, length, bulge, k):
 
 def contact_attrs(dt: float, friction: float = FRICTION) -> str:
     """The MuJoCo contact attributes shared by the cylinder, the base and the ring: Coulomb
-    ``friction`` (sliding, torsional, rolling), a ``solref`` time constant of 2 dt (stiff but
-    stable at dt), ``solimp`` 0.95-0.99 and a ``MARGIN`` (0.2 mm) margin per geom."""
+    ``friction`` (sliding, torsional, rolling), a ``solref`` time constant of
+    ``max(CONTACT_TIMECONST, 2 dt)`` [s], ``solimp`` 0.95-0.99 and a ``MARGIN`` (0.2 mm)
+    margin per geom."""
     if not (np.isfinite(friction) and friction >= 0):
         raise ValueError(f"friction must be >= 0 and finite, got {friction!r}")
-    return (f'friction="{friction:.6g} 0.005 0.0001" solref="{2 * dt:.6g} 1" '
+    return (f'friction="{friction:.6g} 0.005 0.0001" solref="{contact_timeconst(dt):.6g} 1" '
             f'solimp="0.95 0.99 0.001" margin="{MARGIN:.6g}"')
+
+
+def contact_timeconst(dt: float) -> float:
+    """The contact and grip solref time constant [s] at time step ``dt``."""
+    return max(CONTACT_TIMECONST, 2.0 * dt)
 
 
 def option_xml(dt: float, gravity) -> str:
@@ -304,7 +315,7 @@ def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int |
     if not dt > 0:
         raise ValueError(f"dt must be positive, got {dt!r}")
     g = np.asarray(gravity, float) / MASS_SCALE
-    tc = 2 * dt
+    tc = contact_timeconst(dt)
     contact = contact_attrs(dt, friction)
     grow = 0.5 * t - r_c           # the cylinder is grown by what the tube radius lost
     flex = f"""    <flexcomp name="ring" type="circle" dim="1" count="{N + 1} 1 1"
@@ -885,7 +896,8 @@ def _numerics(inp: ReplayInputs, rm: RingModel, sim: dict, release_s: float) -> 
                    f"theta*^2), theta* = {BEND_MATCH_RAD} rad" if rm.bend_stiffness else None,
         "bend_stiffness_n_per_m": rm.bend_stiffness, "mass_scale": MASS_SCALE,
         "gravity_scale": 1 / MASS_SCALE, "friction": rm.friction,
-        "contact_solref_timeconst_s": 2 * rm.dt, "contact_solimp": [0.95, 0.99, 0.001],
+        "contact_solref_timeconst_s": contact_timeconst(rm.dt),
+        "contact_solimp": [0.95, 0.99, 0.001],
         "grip_solimp": [0.99, 0.9999, 0.001], "margin_m": MARGIN, "release_s": release_s,
         "base_plane_at_z_m": -inp.h,
         "realtime_factor": inp.speed, "plan_duration_s": float(t[-1] - t[0]),

@@ -31,6 +31,14 @@ def run(sc, out) -> list:
     plan = Planner(sc).plan(verify=verify.verifier)
     dt = time.perf_counter() - t0
     report.write_plan(plan, out)
+    # the replay reads the plan's scenario.toml (the shipped file): give it the variant's
+    # ring model, so that the stretch is compared with the x_d the plan was made with
+    path = os.path.join(out, "scenario.toml")
+    with open(path, encoding="utf-8") as f:
+        text = f.read().replace("[task]\n", f'[task]\nring_model = "{sc.task.ring_model}"\n'
+                                f'key_pose = "{sc.task.key_pose}"\n', 1)
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text)
     v = physics.validate(out)
     sm = v["stretch_model"]
     return [sc.task.ring_model, sc.task.key_pose, f"{plan.inserted} ({len(plan.steps)} steps)",

@@ -36,6 +36,13 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
   catch phase descends by dz per step; line 12's dX applies once caught, and at most
   ``task.dX_max`` of advance, so that the grippers walk along the cylinder's sides).
   ``catch_depth = 0`` turns this off (Algorithm 1 as printed).
+* The catch rules hold along every sample of a step's trajectory, not only at its key
+  pose, and a taut s_out below the top must have the drape over the top face as its
+  shortest model path (:meth:`Planner.catch_holds`, ``task.catch_drape``); a trajectory
+  that breaks them is discarded like one in collision.
+* Key-pose choice (``task.key_pose``): Algorithm 1's first feasible candidate
+  (``"paper"``), or, of its feasible candidates, the one with the least deformation
+  under ``task.ring_model`` (``"least_stretch"``, the default); the fall-back stays last.
 * The ring state (:class:`chompjax.ring_energy.RingState`) is carried from step to step
   and given to each step's energy term: caught (s_in round the back however far the
   grippers advance) once the catch above holds with both grasp points below the top,

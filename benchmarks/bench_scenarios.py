@@ -107,11 +107,11 @@ def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None) -> dict
     except ValueError as err:
         return {"planner": False, "physics": None, "reason": f"rejected: {err}"[:90]}
     out = os.path.join(folder, "plan")
-    report.write_plan(plan, out)
     row = {"planner": bool(plan.inserted), "steps": len(plan.steps),
            "plan_s": time.perf_counter() - t0, "minimum": taut_loop_minimum(sc.ring, d["R"])}
     if not plan.steps:
         return {**row, "physics": None, "reason": "no step planned"}
+    report.write_plan(plan, out)
     v = physics.validate(out, write=False)
     c = v["criteria"]
     row.update(physics=bool(v["inserted_physics"]), strain=v["max_strain_while_held"],

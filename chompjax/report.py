@@ -155,7 +155,9 @@ def x_d_continuity(arr: dict, events: list) -> dict:
     samples where a strand changes contact (the issue's 5 mm continuity check)."""
     t, x_d = np.asarray(arr["t"]), np.asarray(arr["x_d"])
     if len(x_d) < 2:
-        return {"max_jump_m": 0.0, "max_jump_without_event_m": 0.0}
+        return {"max_jump_m": 0.0, "max_jump_time_s": None, "max_jump_without_event_m": 0.0,
+                "max_jump_without_event_time_s": None, "grasp_motion_there_m": None,
+                "max_jump_beyond_grasp_motion_without_event_m": 0.0}
     jump = np.abs(np.diff(x_d))
     # |d x_d| <= the summed motion of the four grasp points wherever the model is
     # continuous (each strand length is 1-Lipschitz in each end point)

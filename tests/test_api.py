@@ -283,3 +283,17 @@ def test_sweep_help_describes_every_option():
             assert action.help, f"--{action.dest} has no help text"
     text = sweep.format_help()
     assert "(default: 3)" in text and "(default: 0.002)" in text
+
+
+def test_continuity_of_a_plan_without_steps_is_complete():
+    """A plan that stops before its first step has one sample: its report still has every
+    continuity field (report.md reads them)."""
+    from chompjax import report
+
+    arr = {"t": np.zeros(1), "x_d": np.zeros(1)}
+    for k in ("gl_in", "gl_out", "gr_in", "gr_out"):
+        arr[k] = np.zeros((1, 3))
+    c = report.x_d_continuity(arr, [])
+    assert c["max_jump_beyond_grasp_motion_without_event_m"] == 0.0
+    assert set(c) == set(report.x_d_continuity(
+        {k: np.concatenate([v, v]) for k, v in arr.items()}, []))

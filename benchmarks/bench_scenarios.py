@@ -68,12 +68,15 @@ def scenario_text(d: dict) -> str:
     ring = re.RINGS[d["preset"]]
     d_ring = d["ratio"] * 2 * d["R"]
     a = math.radians(d["tilt_deg"])
+    R0 = float(regex.search(r"^radius = ([0-9.]+)$", text, regex.M).group(1))
     start = {}
     for side, sgn in (("left", 1.0), ("right", -1.0)):
         m = regex.search(rf"^{side} = \[(.*)\]$", text, regex.M)
         x, y, z = (float(v) for v in m.group(1).split(","))
-        # the start beside the back edge of the new cylinder, offset by the draw
-        start[side] = [-d["R"] + d["dx"], y + sgn * max(0.0, d["dy"]), z]
+        # beside the back edge of the new cylinder, as far out from its side as the base
+        # scenario's start is from its own, offset by the draw
+        y_new = sgn * (d["R"] + abs(y) - R0 + max(0.0, d["dy"]))
+        start[side] = [-d["R"] + d["dx"], y_new, z]
     text = _set(text, "ring", "preset", f'"{d["preset"]}"')
     text = _set(text, "ring", "d_ring", f"{d_ring:.5f}")
     text = _set(text, "ring", "thickness", f"{float(ring.thickness):.4f}")

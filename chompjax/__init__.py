@@ -64,6 +64,9 @@ _EXPORTS = {
     "scene_from_moveit": "chompjax.moveit",
     "ChompParams": "chompjax.functional",
     "Ring": "chompjax.ring_energy",
+    "ring_deformation": "chompjax.ring_energy",
+    "validate": "chompjax.physics",
+    "refinement_check": "chompjax.physics",
     "load_scenario": "chompjax.scenario",
     "Planner": "chompjax.task",
 }

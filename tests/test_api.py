@@ -224,7 +224,7 @@ def test_public_api_exports():
 
     names = ["load_robot", "make_scene", "Box", "Cylinder", "Sphere", "HalfSpace", "Scene",
              "plan_motion", "scene_from_moveit", "ChompParams", "Ring", "load_scenario",
-             "Planner"]
+             "Planner", "ring_deformation", "validate", "refinement_check"]
     for name in names:
         assert name in chompjax.__all__ and callable(getattr(chompjax, name)), name
     assert chompjax.make_scene is __import__("chompjax.collision_sdf").collision_sdf.make_scene

@@ -62,10 +62,15 @@ def main(argv=None) -> int:
         print("  " + " | ".join(rows[-1]), flush=True)
     head = ["variant", "planner inserted", "inserted in physics", "max strain",
             "x_d within tolerance", "note"]
+    print_table(head, rows)
+    return 0
+
+
+def print_table(head: list, rows: list) -> None:
+    """Print a markdown table of string cells."""
     print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
     for r in rows:
         print("| " + " | ".join(r) + " |")
-    return 0
 
 
 if __name__ == "__main__":

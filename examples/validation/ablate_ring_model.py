@@ -22,6 +22,9 @@ from chompjax import physics, report, verify
 from chompjax.scenario import load_scenario
 from chompjax.task import Planner
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from ablate_catch import print_table  # noqa: E402
+
 VARIANTS = [("paper", "paper"), ("held", "paper"), ("paper", "least_stretch"),
             ("held", "least_stretch")]
 
@@ -61,9 +64,7 @@ def main(argv=None) -> int:
         print("  " + " | ".join(rows[-1]), flush=True)
     head = ["ring_model", "key_pose", "planner inserted", "plan time", "inserted in physics",
             "max strain while held", "more stretched strand", "x_d within tolerance"]
-    print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
-    for r in rows:
-        print("| " + " | ".join(r) + " |")
+    print_table(head, rows)
     return 0
 
 

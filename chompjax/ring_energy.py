@@ -751,6 +751,14 @@ def _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, model="paper") 
                   model=model)
 
 
+@functools.partial(jax.jit, static_argnames=("model",))
+def _shape_fast(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, model="paper") -> RingShape:
+    # one compiled program per shape: called eagerly, _shape dispatched ~300 small
+    # programs, each traced and loaded anew in every process (the CLI's start-up)
+    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=False,
+                  model=model)
+
+
 def check_ring_model(model: str) -> str:
     """``model`` if it is one of :data:`RING_MODELS`, else a ValueError naming it."""
     if model not in RING_MODELS:
@@ -804,7 +812,7 @@ def spring_lengths(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
                    state: RingState | None = None) -> tuple[jax.Array, jax.Array]:
     """The spring lengths ``(l_in, l_out)`` [m] (eqs. 11-14, each with its g_w) of
     :func:`ring_deformation`."""
-    sh = _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=False)
+    sh = _shape_fast(gL_in, gL_out, gR_in, gR_out, ring, R, h, state)
     return sh.l_in, sh.l_out
 
 
@@ -825,8 +833,8 @@ def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
         state: the ring's :class:`RingState` (None: nothing caught).
         model: ``"paper"`` (eq. 9) or ``"held"`` (:func:`deformation_from_lengths`).
     """
-    return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=False,
-                  model=model).x_d
+    return _shape_fast(gL_in, gL_out, gR_in, gR_out, ring, R, h, state,
+                       model=check_ring_model(model)).x_d
 
 
 def ring_shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,

@@ -186,6 +186,11 @@ def key_pose_candidates(p_move, p_other, d_ring: float, task: TaskParams, D0: fl
     return pts, D, al
 
 
+def _bucket(k: int, least: int = 8) -> int:
+    """The power of two >= ``k`` (and >= ``least``): batches padded to it share programs."""
+    return max(least, 1 << max(int(k) - 1, 0).bit_length())
+
+
 def key_pose_fallback(p_move, task: TaskParams) -> np.ndarray:
     """Algorithm 1 lines 20-21: a small move ahead (dx) and outward (dy)."""
     sgn = np.sign(p_move[1]) or 1.0
@@ -522,9 +527,12 @@ class Planner:
         o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_in.shape)
         g = (m_in, m_out, o_in, o_out) if arm == "left" else (o_in, o_out, m_in, m_out)
         st = re.RingState.initial() if state is None else state
+        k = len(pts)
+        # padded to a power of two: a few compiled shapes however many candidates remain
+        g = [np.concatenate([a, np.repeat(a[-1:], _bucket(k) - k, 0)]) for a in g]
         return np.asarray(re.ring_deformation(*(jnp.asarray(a) for a in g), self.ring,
                                               self.cyl.radius, self.cyl.height, state=st,
-                                              model=self.sc.task.ring_model))
+                                              model=self.sc.task.ring_model))[:k]
 
     def catch_holds(self, arm: str, m_in, m_out, o_in, o_out, margin: float) -> np.ndarray:
         """The catch-phase rules (module docstring) for the moving gripper's grasp points

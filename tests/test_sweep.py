@@ -102,28 +102,12 @@ def test_batched_step_equals_single_solves():
         sweep.stack_problems([prob, other])
 
 
-def test_four_devices_give_the_same_rows(tmp_path):
-    args = ["--w-e", "0,0.002", "--w-s", "1e-5", "--w-c", "1", "--runs", "1",
-            "--forms", "proposed", *TINY]
-    one = _run([*args, "--out", str(tmp_path / "one")])
-    assert one.returncode == 0, one.stderr
-    four = _run([*args, "--out", str(tmp_path / "four")],
-                env={"XLA_FLAGS": "--xla_force_host_platform_device_count=4"})
-    assert four.returncode == 0, four.stderr
-    assert "4 device(s)" in four.stdout
-    r1, r4 = _rows(tmp_path / "one" / "sweep.csv"), _rows(tmp_path / "four" / "sweep.csv")
-    assert len(r1) == len(r4) == 2
-    for a, b in zip(r1, r4):
-        for k in ("collision_cost", "energy_cost", "smoothness_cost", "path_left_m"):
-            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-6, abs=1e-12), k
-        assert a["inserted"] == b["inserted"] and a["steps"] == b["steps"]
-
-
-def test_resume_after_kill(tmp_path):
+def test_resume_after_kill_and_four_devices_give_the_same_rows(tmp_path):
     out = tmp_path / "sw"
     # 6 one-member chunks: the kill lands after the first row and before the last
-    args = ["--w-e", "0,0.001,0.002", "--w-s", "1e-5,2e-5", "--w-c", "1", "--runs", "1",
-            "--forms", "original", "--chunk-size", "1", *TINY, "--out", str(out)]
+    grid = ["--w-e", "0,0.001,0.002", "--w-s", "1e-5,2e-5", "--w-c", "1", "--runs", "1",
+            "--forms", "original", *TINY]
+    args = [*grid, "--chunk-size", "1", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "chompjax.cli", "sweep", *args], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     csv_path = out / "sweep.csv"
@@ -139,7 +123,18 @@ def test_resume_after_kill(tmp_path):
     res = _run([*args, "--resume"])
     assert res.returncode == 0, res.stderr
     rows = _rows(csv_path)
-    keys = [(r["w_e"], r["run"], r["cost_form"]) for r in rows]
     keys = [(r["w_e"], r["w_s"], r["run"], r["cost_form"]) for r in rows]
     assert len(rows) == 6 and len(set(keys)) == 6
     assert f"{6 - done} members" in res.stdout
+    # the same sweep at once on four (host) devices: the same rows as the resumed one
+    four = _run([*grid, "--out", str(tmp_path / "four")],
+                env={"XLA_FLAGS": "--xla_force_host_platform_device_count=4"})
+    assert four.returncode == 0, four.stderr
+    assert "4 device(s)" in four.stdout
+    by_key = {(r["w_e"], r["w_s"]): r for r in _rows(tmp_path / "four" / "sweep.csv")}
+    assert len(by_key) == 6
+    for a in rows:
+        b = by_key[(a["w_e"], a["w_s"])]
+        for k in ("collision_cost", "energy_cost", "smoothness_cost", "path_left_m"):
+            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-6, abs=1e-12), k
+        assert a["inserted"] == b["inserted"] and a["steps"] == b["steps"]

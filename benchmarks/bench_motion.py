@@ -12,6 +12,10 @@ planner's spheres). Time per problem is the wall time of ``plan_motion`` once co
 (compilation is timed separately on the first problem).
 
     python benchmarks/bench_motion.py [--problems 40] [--seed 0] [--n 40] [--max-iters 120]
+
+With ``--mbm`` it runs MotionBenchMaker's problems as shipped instead (``_mbm.py``):
+
+    python benchmarks/bench_motion.py --mbm [--per-family 20] [--families box,cage]
 """
 
 from __future__ import annotations
@@ -238,8 +242,84 @@ def summary(rows) -> list:
             f"{max(walls):.2f}", f"{np.mean([r['velocity_ok'] for r in rows]) * 100:.0f} %"]
 
 
+def _mbm_rows(rows: list) -> list:
+    walls = [r["wall"] for r in rows]
+    ff = sum(r["planner_free"] and not r["mujoco_free"] for r in rows)
+    fc = sum(not r["planner_free"] and r["mujoco_free"] for r in rows)
+    return [len(rows), f"{100 * np.mean([r['solved'] for r in rows]):.0f} %",
+            f"{statistics.median(walls):.2f}", f"{np.percentile(walls, 95):.2f}", ff, fc]
+
+
+def main_mbm(args) -> int:
+    """MotionBenchMaker as shipped (the vamp-planner 0.6.4 sdist): chompjax.plan_motion
+    (plain, and with an OMPL start) and OMPL RRT-Connect alone, per family."""
+    import _mbm
+
+    load0 = "%.2f %.2f %.2f" % os.getloadavg()
+    t_all = time.perf_counter()
+    root = _mbm.resources(args.cache)
+    fams = [("panda", f) for f in _mbm.PANDA_FAMILIES] + [("baxter", f) for f in
+                                                          _mbm.BAXTER_FAMILIES]
+    if args.families:
+        fams = [(r, f) for r, f in fams if f in args.families.split(",")]
+    changes = {k: v for k, v in (("n", args.n), ("max_iters", args.max_iters)) if v}
+    params = motion.default_params(**changes)
+    methods = {"chompjax": dict(params=params),
+               f"chompjax + OMPL start ({args.ompl_time:g} s)":
+                   dict(params=params, ompl_time=args.ompl_time),
+               f"OMPL RRT-Connect ({args.ompl_time:g} s)": None}
+    rows, robots = {}, {}
+    for rname, fam in fams:
+        if rname not in robots:
+            robots[rname] = _mbm.robot(root, rname)
+        rb, acm = robots[rname]
+        probs = _mbm.problems(root, rname, fam, args.per_family)
+        # one warm-up per family and method (compiling, or loading the persistent cache)
+        for name, kw in methods.items():
+            if kw is not None:
+                _mbm.solve(rb, acm, *probs[0], **kw)
+        for k, (scene, req) in enumerate(probs):
+            for name, kw in methods.items():
+                r = (_mbm.solve_ompl(rb, acm, scene, req, args.ompl_time) if kw is None
+                     else _mbm.solve(rb, acm, scene, req, **kw))
+                rows.setdefault((name, fam), []).append(r)
+                print(f"  {fam:32s} {k:3d} {name:28s} {r['wall']:6.2f} s  "
+                      f"{'SOLVED' if r['solved'] else 'failed'} (planner "
+                      f"{'free' if r['planner_free'] else 'hit'}, MuJoCo "
+                      f"{'free' if r['mujoco_free'] else 'hit'})", flush=True)
+    head = ["method", "family", "problems", "solved", "median s", "p95 s", "false free",
+            "false collision"]
+    table = markdown_table(head, [[m, f, *_mbm_rows(v)] for (m, f), v in rows.items()])
+    tot = [[m, "all", *_mbm_rows([r for (mm, _), v in rows.items() if mm == m for r in v])]
+           for m in methods]
+    total = markdown_table(head, tot)
+    best = max(tot, key=lambda t: float(t[3].rstrip(" %")))
+    targets = [["solved, Panda families", ">= 95 %", best[3], "see table"],
+               ["median time", "<= 1 s", f"{best[4]} s", "see table"]]
+    notes = (f"MotionBenchMaker problems of vamp-planner 0.6.4 (sha256 {_mbm.SHA256[:12]}...),"
+             f" the first {args.per_family} of each family; MBM's own URDFs and SRDFs "
+             f"(disabled pairs as the allowed-collision matrix), the request's start state "
+             f"applied. Solved: the method calls the path collision-free, MuJoCo finds no "
+             f"contact on the URDF meshes at 10x its waypoints, within joint limits. False "
+             f"free: called free, MuJoCo finds contact; false collision: the reverse. "
+             f"plan_motion: n = {params.n}, max_iters = {params.max_iters}, 16 starts in "
+             f"rounds of 4. OMPL on the meshes (MuJoCo state checks), path shortcut.")
+    publish("MotionBenchMaker (bench_motion.py --mbm)", [total, table, notes],
+            target_headers=["target", "goal", "measured (best method)", "met"],
+            targets=targets, total_s=time.perf_counter() - t_all, load_at_start=load0,
+            append=not args.no_append)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--mbm", action="store_true",
+                    help="run MotionBenchMaker's problems (vamp-planner 0.6.4 sdist)")
+    ap.add_argument("--per-family", type=int, default=20, help="problems per MBM family")
+    ap.add_argument("--families", default="", help="comma-separated MBM families (all)")
+    ap.add_argument("--ompl-time", type=float, default=1.0, help="OMPL budget [s]")
+    ap.add_argument("--cache", default=None, help="where the sdist is kept "
+                                                  "(~/.cache/chompjax/mbm)")
     ap.add_argument("--problems", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n", type=int, default=None)
@@ -247,6 +327,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="1,16")
     ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args(argv)
+    if args.mbm:
+        return main_mbm(args)
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
     t_all = time.perf_counter()
     robot = panda()

@@ -656,16 +656,6 @@ class Robot:
         return mujoco.MjModel.from_xml_string(self.mjcf_urdf)
 
 
-def _srdf_disabled(path: str) -> set:
-    import xml.etree.ElementTree as ET
-
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"SRDF file not found: {path!r}")
-    root = ET.parse(path).getroot()
-    return {frozenset((e.get("link1"), e.get("link2")))
-            for e in root.iter("disable_collisions")}
-
-
 @functools.lru_cache(maxsize=16)
 def _self_pairs(robot: Robot, arm: str, srdf, n_samples: int, always: float,
                 seed: int) -> np.ndarray:
@@ -677,7 +667,9 @@ def _self_pairs(robot: Robot, arm: str, srdf, n_samples: int, always: float,
     i, j = i[keep], j[keep]
     pair = [frozenset((a, b)) for a, b in zip(bodies[i], bodies[j])]
     if srdf is not None:
-        off = _srdf_disabled(srdf)
+        from chompjax.moveit import srdf_allowed_collisions
+
+        off = srdf_allowed_collisions(srdf)
     else:
         lo, hi = robot.joint_limits(arm)
         lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)

@@ -35,7 +35,7 @@ from chompjax import robots as _robots
 from chompjax.kinematics import FIXED, ArmChain, sphere_centres
 
 __all__ = ["MotionPlan", "VelocityViolation", "combined_chain", "default_params",
-           "initial_trajectories", "mujoco_check_motion", "pad_scene", "plan_motion",
+           "initial_trajectories", "pad_scene", "plan_motion", "split_robot_state",
            "velocity_limits", "velocity_violations"]
 
 
@@ -87,6 +87,9 @@ class MotionPlan:
       min_duration: the shortest duration of the same path within the limits [s]
         (the trajectory's duration when they hold).
       results: the solver's batched result over all starts (leading axis = start).
+      ignored_joints: the joints of ``joint_positions`` the robot does not have (sorted),
+        as MoveIt ignores them.
+      ompl_found: whether OMPL found the start it was asked for (None: not asked).
     """
 
     trajectory: np.ndarray
@@ -105,6 +108,8 @@ class MotionPlan:
     min_duration: float
     results: Any = dataclasses.field(repr=False, default=None)
     arms: tuple = ()
+    ignored_joints: tuple = ()
+    ompl_found: bool | None = None
 
     @property
     def duration(self) -> float:
@@ -648,11 +653,24 @@ def _joint_positions(joint_positions) -> dict:
     return out
 
 
+def split_robot_state(robot, joint_positions) -> tuple[dict, tuple]:
+    """A robot state (joint name -> position [rad or m], e.g. a MoveIt ``start_state``)
+    split as MoveIt applies it: ``(known, ignored)``, the joints the robot's URDF has
+    (name -> position) and the names it does not have (sorted; a request's ``head_pan``
+    or finger joints on a URDF without them)."""
+    jp = _joint_positions(joint_positions)
+    model = robot.mj_model()
+    known = {model.joint(i).name for i in range(model.njnt)}
+    return ({j: v for j, v in jp.items() if j in known},
+            tuple(sorted(j for j in jp if j not in known)))
+
+
 def robot_at(robot, joint_positions) -> Any:
     """The robot with its joints outside every arm at ``joint_positions`` (name ->
-    position [rad or m]; arm joints in it are ignored): reloaded when a value differs
-    from ``robot.fixed_joints`` (or 0) (see :func:`chompjax.kinematics.with_fixed_joints`)."""
-    jp = _joint_positions(joint_positions)
+    position [rad or m]; arm joints in it, and joints the robot does not have, are
+    ignored): reloaded when a value differs from ``robot.fixed_joints`` (or 0) (see
+    :func:`chompjax.kinematics.with_fixed_joints`)."""
+    jp, _ = split_robot_state(robot, joint_positions)
     arm_joints = {j for a in robot.arms for j in robot.joint_names(a)}
     return _kinematics.with_fixed_joints(robot, {j: v for j, v in jp.items()
                                                  if j not in arm_joints})
@@ -661,7 +679,7 @@ def robot_at(robot, joint_positions) -> Any:
 def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
                 seeds: int = 16, key=None, terms: tuple = (), sigma: float = 0.6,
                 batch: int | None = 4, dtype=jnp.float32, allowed_collision=None,
-                joint_positions=None) -> MotionPlan:
+                joint_positions=None, ompl_time: float = 0.0) -> MotionPlan:
     """Plan a collision-free joint motion of one arm, or of several arms at once, from
     ``q_start`` to ``q_goal``.
 
@@ -701,18 +719,27 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         :attr:`chompjax.moveit.MoveItScene.joint_positions`): the joints outside the
         planned arms are set there (instead of ``robot.fixed_joints`` or 0; the robot is
         reloaded when they change), and the arms not planned become obstacles at their
-        positions in it. The planned arms' joints in it are ignored.
+        positions in it. The planned arms' joints in it are ignored, and so are joints
+        the robot does not have (a MoveIt request's ``head_pan`` or finger joints):
+        those are listed in ``plan.ignored_joints``.
+      ompl_time: when > 0, a budget [s] for OMPL's RRT-Connect on the URDF's collision
+        meshes (:func:`chompjax.ompl_seed.ompl_start` with
+        :func:`chompjax.verify.state_validity`, shortcut): its path, when found, is start
+        0 (in place of the straight line), as MoveIt's CHOMP adapter seeds CHOMP with an
+        OMPL plan. Needs the ``motion`` extra (``ompl``).
 
     Returns:
       :class:`MotionPlan`.
 
     Raises:
       ValueError: unknown arm, q of the wrong shape, non-finite or outside the limits,
-        seeds < 1 or batch < 1, a scene that is not a Scene, malformed allowed pairs, an
-        unknown joint or a value outside its limits in ``joint_positions``.
+        seeds < 1 or batch < 1, a scene that is not a Scene, malformed allowed pairs, a
+        value outside its joint's limits in ``joint_positions``.
     """
     arms = _arm_names(robot, arm)
+    ignored: tuple = ()
     if joint_positions is not None:
+        joint_positions, ignored = split_robot_state(robot, joint_positions)
         robot = robot_at(robot, joint_positions)
     allowed = None if allowed_collision is None else _allowed_set(allowed_collision)
     chain, names, _ = combined_chain(robot, arms)
@@ -725,6 +752,8 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
                          f"got {type(scene).__name__}")
     if not (isinstance(seeds, (int, np.integer)) and seeds >= 1):
         raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
+    if not (np.isfinite(ompl_time) and ompl_time >= 0):
+        raise ValueError(f"ompl_time must be >= 0 [s], got {ompl_time!r}")
     if not (np.isfinite(sigma) and sigma > 0):
         raise ValueError(f"sigma must be finite and > 0 [rad], got {sigma!r}")
     if batch is not None and not (isinstance(batch, (int, np.integer)) and batch >= 1):
@@ -752,6 +781,18 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     problem = _cast(problem64, dtype)
     xi0 = initial_trajectories(chain, padded, qa, qb, params.n, int(seeds), key, sigma=sigma,
                                margin=float(np.max(params.eps)))
+    ompl_found = None
+    if ompl_time > 0:
+        from chompjax.ompl_seed import ompl_start
+        from chompjax.verify import state_validity
+
+        valid = state_validity(robot, arms, scene, joint_positions=joint_positions,
+                               allowed_collision=allowed)
+        path = ompl_start(valid, chain, qa, qb, params.n, time_limit=float(ompl_time),
+                          seed=int(jax.random.randint(key, (), 0, 2**30)))
+        ompl_found = path is not None
+        if ompl_found:
+            xi0 = xi0.at[0].set(jnp.asarray(path, xi0.dtype))
     res, fine, _ = _solve_rounds(problem, params, terms, xi0.astype(dtype),
                                  int(seeds) if batch is None else int(batch), problem64, mask)
     free = np.asarray(res.collision_free)
@@ -783,131 +824,6 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         min_duration=min_dur,
         results=res,
         arms=arms,
+        ignored_joints=ignored,
+        ompl_found=ompl_found,
     )
-
-
-# --------------------------------------------------------------------------------------
-# The independent check, for several arms and a robot state
-# --------------------------------------------------------------------------------------
-def _check_model(robot, scene: sdf.Scene):
-    from chompjax import verify
-
-    return verify.collision_model(robot, scene)
-
-
-ALWAYS_SAMPLES = 16
-
-
-def _always_touching(robot, model, arms: tuple, base: np.ndarray, adr: list) -> frozenset:
-    """Body-name pairs in contact at every one of ALWAYS_SAMPLES random configurations of
-    the arms (the rest at ``base``): MoveIt's "always in collision" rule (e.g. the PR2's
-    shoulder inside its torso's convex hull, as MuJoCo collides meshes)."""
-    import mujoco
-
-    lo = np.concatenate([robot.joint_limits(a)[0] for a in arms])
-    hi = np.concatenate([robot.joint_limits(a)[1] for a in arms])
-    lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
-    data = mujoco.MjData(model)
-    common = None
-    for q in np.random.default_rng(0).uniform(lo, hi, (ALWAYS_SAMPLES, len(lo))):
-        data.qpos[:] = base
-        data.qpos[adr] = q
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        got = {frozenset((model.body(int(model.geom_bodyid[c.geom1])).name,
-                          model.body(int(model.geom_bodyid[c.geom2])).name))
-               for c in data.contact[: data.ncon] if c.dist < 0}
-        common = got if common is None else common & got
-    return frozenset(common or ())
-
-
-def _moved_by(model, joint_ids: set) -> list:
-    """Per body, the set of ``joint_ids`` on its path to the world."""
-    out = []
-    for b in range(model.nbody):
-        s, a = set(), b
-        while a > 0:
-            s |= {int(model.body_jntadr[a]) + k for k in range(model.body_jntnum[a])}
-            a = int(model.body_parentid[a])
-        out.append(frozenset(s & joint_ids))
-    return out
-
-
-def mujoco_check_motion(robot, arm, scene: sdf.Scene, traj, *, joint_positions=None,
-                        allowed_collision=None, factor: int = 10, self_collision: bool = True,
-                        tol: float = 0.0):
-    """MuJoCo collision check of a trajectory (T, m) [rad] of one arm or several
-    (``plan.joint_names`` order) on the URDF's own collision geometry, like
-    :func:`chompjax.verify.mujoco_check`, with the joints outside the arms at
-    ``joint_positions`` (then ``robot.fixed_joints``, then 0) and arm-arm contacts
-    counted as self contacts.
-
-    Args:
-      robot, arm: the robot and the planned arm name or tuple of names.
-      scene: the obstacles (the robot's root frame).
-      joint_positions: joint name -> position [rad or m] of the other joints.
-      allowed_collision: link pairs whose contacts do not count (an allowed-collision
-        matrix); contacts of bodies that no planned joint moves relative to each other,
-        or that touch at every one of ALWAYS_SAMPLES random arm configurations (MoveIt's
-        "always in collision"), never count.
-      factor: time-resolution multiple (10: nine samples between waypoints).
-      self_collision: also count contacts between robot bodies (not parent and child).
-      tol: a contact counts when it penetrates deeper than ``tol`` [m].
-
-    Returns:
-      :class:`chompjax.verify.MujocoCheck`.
-    """
-    import mujoco
-
-    from chompjax import verify as mv
-
-    arms = _arm_names(robot, arm)
-    names = [j for a in arms for j in robot.joint_names(a)]
-    qs = np.asarray(traj, dtype=np.float64)
-    if qs.ndim != 2 or qs.shape[1] != len(names):
-        raise ValueError(f"traj must have shape (T, {len(names)}) for arms {arms!r}, got "
-                         f"{qs.shape}")
-    model, is_scene = _check_model(robot, scene)
-    data = mujoco.MjData(model)
-    base = model.qpos0.copy()
-    for jn, v in {**robot.fixed_joints, **_joint_positions(joint_positions)}.items():
-        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
-        if j < 0:
-            raise ValueError(f"unknown joint {jn!r} in joint_positions")
-        base[model.jnt_qposadr[j]] = v
-    adr = [model.jnt_qposadr[model.joint(j).id] for j in names]
-    moved = _moved_by(model, {model.joint(j).id for j in names})
-    allowed = _allowed_set(allowed_collision) | _always_touching(robot, model, arms, base, adr)
-    qs = mv.resample(qs, factor) if factor > 1 else qs
-    n_scene = n_self = 0
-    deepest, first, bodies = 0.0, -1, set()
-    for k, q in enumerate(qs):
-        data.qpos[:] = base
-        data.qpos[adr] = q
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        hit_scene = hit_self = False
-        for c in data.contact[: data.ncon]:
-            if c.dist >= -tol:
-                continue
-            s1, s2 = is_scene[c.geom1], is_scene[c.geom2]
-            if s1 and s2:
-                continue
-            b1, b2 = int(model.geom_bodyid[c.geom1]), int(model.geom_bodyid[c.geom2])
-            if s1 or s2:
-                hit_scene = True
-            elif (self_collision and moved[b1] != moved[b2]
-                  and frozenset((model.body(b1).name, model.body(b2).name)) not in allowed):
-                hit_self = True
-            else:
-                continue
-            deepest = max(deepest, -float(c.dist))
-            for g in (c.geom1, c.geom2):
-                if not is_scene[g]:
-                    bodies.add(model.body(model.geom_bodyid[g]).name)
-        n_scene += hit_scene
-        n_self += hit_self
-        if (hit_scene or hit_self) and first < 0:
-            first = k
-    return mv.MujocoCheck(n_scene == 0 and n_self == 0, n_scene, n_self, deepest, len(qs),
-                          first, tuple(sorted(bodies))[:8])

@@ -414,6 +414,35 @@ def allowed_collisions(data: Mapping) -> frozenset:
     return frozenset(pairs)
 
 
+def srdf_allowed_collisions(path: str) -> frozenset:
+    """The link pairs an SRDF file disables (``<disable_collisions link1= link2=>``, as
+    MoveIt's setup assistant writes them: adjacent, never or always in collision) as an
+    allowed-collision set of ``frozenset({link1, link2})``, for ``plan_motion`` and
+    ``verify.mujoco_check``'s ``allowed_collision``.
+
+    Raises:
+      FileNotFoundError: the file does not exist.
+      ValueError: the file is not XML, or an entry lacks a link name.
+    """
+    import xml.etree.ElementTree as ET
+
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"SRDF file not found: {path!r}")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise ValueError(f"SRDF file {path!r} is not valid XML: {e}") from None
+    pairs = set()
+    for k, e in enumerate(root.iter("disable_collisions")):
+        a, b = e.get("link1"), e.get("link2")
+        if not a or not b:
+            raise ValueError(f"SRDF {path!r}: disable_collisions entry {k} needs link1 and "
+                             f"link2, got {dict(e.attrib)!r}")
+        if a != b:
+            pairs.add(frozenset((a, b)))
+    return frozenset(pairs)
+
+
 def robot_state(data: Mapping, where: str = "robot_state") -> tuple[dict, np.ndarray]:
     """Joint positions (name -> value [rad or m]) of a ``moveit_msgs/RobotState`` in
     ``data[where]`` and the pose (4, 4) of the robot's root in the planning frame (its
@@ -530,3 +559,78 @@ def scene_from_moveit(path_or_dict: Any, *, meshes: str = "error") -> sdf.Scene:
         sizes, zero quaternions; the message names the object and field.
     """
     return planning_scene_from_moveit(path_or_dict, meshes=meshes).scene
+
+
+# --------------------------------------------------------------------------------------
+# The motion request
+# --------------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class MoveItRequest:
+    """A joint-goal ``moveit_msgs/MotionPlanRequest`` (:func:`motion_request_from_moveit`).
+
+    Attributes:
+      group: the planning group (``group_name``).
+      start: joint name -> position [rad or m] of ``start_state.joint_state`` (every joint
+        it names, in or outside the group).
+      goal: joint name -> position [rad or m] of the first goal's ``joint_constraints``.
+      start_pose: (4, 4) the robot root's pose in the planning frame (the virtual joint).
+      planner_id, allowed_planning_time: as requested [s].
+    """
+
+    group: str
+    start: Mapping
+    goal: Mapping
+    start_pose: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4), repr=False)
+    planner_id: str = ""
+    allowed_planning_time: float = 0.0
+
+    def joints(self, names, which: str = "goal") -> np.ndarray:
+        """The positions [rad] of ``names`` in ``which`` ("start" or "goal").
+
+        Raises:
+          ValueError: ``which`` is neither, or a name it does not give."""
+        if which not in ("start", "goal"):
+            raise ValueError(f"which must be 'start' or 'goal', got {which!r}")
+        src = self.start if which == "start" else self.goal
+        missing = [n for n in names if n not in src]
+        if missing:
+            raise ValueError(f"the request's {which} does not give joints {missing} "
+                             f"(it gives {sorted(src)})")
+        return np.array([src[n] for n in names], dtype=np.float64)
+
+
+def motion_request_from_moveit(path_or_dict: Any) -> MoveItRequest:
+    """A MoveIt MotionPlanRequest (YAML file or dict; MotionBenchMaker's
+    ``requestNNNN.yaml``) with a joint goal, as a :class:`MoveItRequest`.
+
+    Raises:
+      FileNotFoundError: the file does not exist.
+      ValueError: bad YAML or structure, no ``goal_constraints`` or a goal with other than
+        joint constraints, a malformed start state; the message names the field.
+    """
+    data = _load(path_or_dict)
+    start, pose = robot_state(data, "start_state")
+    goals = data.get("goal_constraints")
+    if not _is_list(goals) or not goals or not isinstance(goals[0], Mapping):
+        raise ValueError(f"goal_constraints must be a non-empty list of constraints, got "
+                         f"{goals!r}")
+    g0 = goals[0]
+    other = [k for k in ("position_constraints", "orientation_constraints",
+                         "visibility_constraints") if g0.get(k)]
+    if other:
+        raise ValueError(f"goal_constraints[0] has {other}; only joint_constraints (a joint "
+                         f"goal) are supported")
+    jc = g0.get("joint_constraints")
+    if not _is_list(jc) or not jc:
+        raise ValueError(f"goal_constraints[0].joint_constraints must be a non-empty list, "
+                         f"got {jc!r}")
+    goal = {}
+    for k, c in enumerate(jc):
+        where = f"goal_constraints[0].joint_constraints[{k}]"
+        if not isinstance(c, Mapping) or not isinstance(c.get("joint_name"), str):
+            raise ValueError(f"{where} must name a joint_name, got {c!r}")
+        goal[c["joint_name"]] = _number(c.get("position"), f"{where}.position")
+    group = data.get("group_name", "")
+    return MoveItRequest(group=str(group or ""), start=start, goal=goal, start_pose=pose,
+                         planner_id=str(data.get("planner_id", "") or ""),
+                         allowed_planning_time=float(data.get("allowed_planning_time", 0) or 0))

@@ -73,7 +73,8 @@ class MujocoCheck(NamedTuple):
     scene_samples, self_samples: how many samples have a scene / self contact;
     deepest: the deepest penetration found [m] (0 when none); samples: number checked;
     first_bad: index of the first colliding sample in the resampled trajectory (-1);
-    bodies: names of the robot bodies in contact (sorted, at most 8).
+    bodies: names of the robot bodies in contact (sorted, at most 8);
+    ignored_joints: joints of ``joint_positions`` the robot does not have (sorted).
     """
 
     collision_free: bool
@@ -83,6 +84,7 @@ class MujocoCheck(NamedTuple):
     samples: int
     first_bad: int
     bodies: tuple
+    ignored_joints: tuple = ()
 
 
 def _quat_z_to(axis: np.ndarray) -> list:
@@ -120,76 +122,217 @@ def scene_geoms(scene: sdf.Scene) -> list[dict]:
     return g
 
 
-def mujoco_check(robot, arm: str, scene: sdf.Scene, traj, *, factor: int = 10,
-                 self_collision: bool = True, tol: float = 0.0) -> MujocoCheck:
-    """MuJoCo collision check of arm trajectory ``traj`` (T, m) [rad] in ``scene``.
+def _moved_by(model: mujoco.MjModel, joint_ids: set) -> list:
+    """Per body, the set of ``joint_ids`` on its path to the world."""
+    out = []
+    for b in range(model.nbody):
+        s, a = set(), b
+        while a > 0:
+            s |= {int(model.body_jntadr[a]) + k for k in range(model.body_jntnum[a])}
+            a = int(model.body_parentid[a])
+        out.append(frozenset(s & joint_ids))
+    return out
 
-    Args:
-      robot, arm: the :class:`chompjax.kinematics.Robot` and the moving arm (its other
-        joints stay at ``robot.fixed_joints`` or 0).
-      scene: the obstacles (world = the robot's root frame).
-      factor: time-resolution multiple of the check (10: nine samples between waypoints).
-      self_collision: also count contacts between robot bodies that are not parent and
-        child (MuJoCo's default filter), e.g. the hand against the shoulder, except
-        between bodies that the arm's joints do not move relative to each other (the two
-        fingers of a hand: their contact does not depend on the plan).
-      tol: a contact counts when it penetrates deeper than ``tol`` [m].
-    """
-    model, is_scene = collision_model(robot, scene)
-    rigid = _rigid_pairs(model, robot.joint_names(arm))
+
+def _contact_bodies(model: mujoco.MjModel, data: mujoco.MjData) -> set:
+    """Body-name pairs in penetrating contact at the current pose."""
+    return {frozenset((model.body(int(model.geom_bodyid[c.geom1])).name,
+                       model.body(int(model.geom_bodyid[c.geom2])).name))
+            for c in data.contact[: data.ncon] if c.dist < 0}
+
+
+def _always_touching(robot, model, arms: tuple, base: np.ndarray, adr: list) -> frozenset:
+    """Body-name pairs in contact at every one of ALWAYS_SAMPLES random configurations of
+    the arms (the rest at ``base``): MoveIt's "always in collision" rule (e.g. the PR2's
+    shoulder inside its torso's convex hull, as MuJoCo collides meshes)."""
+    lo = np.concatenate([robot.joint_limits(a)[0] for a in arms])
+    hi = np.concatenate([robot.joint_limits(a)[1] for a in arms])
+    lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
     data = mujoco.MjData(model)
-    base = np.zeros(model.nq)
-    for jn, v in robot.fixed_joints.items():
-        base[model.jnt_qposadr[model.joint(jn).id]] = v
-    adr = [model.jnt_qposadr[model.joint(j).id] for j in robot.joint_names(arm)]
-    qs = resample(np.asarray(traj), factor) if factor > 1 else np.asarray(traj, float)
-    n_scene = n_self = 0
-    deepest, first, bodies = 0.0, -1, set()
-    for k, q in enumerate(qs):
+    common = None
+    for q in np.random.default_rng(0).uniform(lo, hi, (ALWAYS_SAMPLES, len(lo))):
         data.qpos[:] = base
         data.qpos[adr] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_collision(model, data)
-        hit_scene = hit_self = False
-        for c in data.contact[: data.ncon]:
-            if c.dist >= -tol:
-                continue
-            s1, s2 = is_scene[c.geom1], is_scene[c.geom2]
-            if s1 and s2:
-                continue
-            if s1 or s2:
-                hit_scene = True
-            elif self_collision and (model.geom_bodyid[c.geom1],
-                                     model.geom_bodyid[c.geom2]) not in rigid:
-                hit_self = True
-            else:
-                continue
-            deepest = max(deepest, -float(c.dist))
-            for g in (c.geom1, c.geom2):
-                if not is_scene[g]:
-                    bodies.add(model.body(model.geom_bodyid[g]).name)
-        n_scene += hit_scene
-        n_self += hit_self
-        if (hit_scene or hit_self) and first < 0:
+        got = _contact_bodies(model, data)
+        common = got if common is None else common & got
+    return frozenset(common or ())
+
+
+def _base_pose(robot, model, joint_positions) -> tuple[np.ndarray, tuple]:
+    """qpos with ``robot.fixed_joints`` and then the known joints of ``joint_positions``
+    applied, and the names of the joints it does not have (sorted)."""
+    from chompjax.motion import _joint_positions
+
+    base = model.qpos0.copy()
+    ignored = []
+    for jn, v in {**robot.fixed_joints, **_joint_positions(joint_positions)}.items():
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
+        if j < 0:
+            ignored.append(jn)
+            continue
+        base[model.jnt_qposadr[j]] = v
+    return base, tuple(sorted(ignored))
+
+
+def _sample_hits(model, data, is_scene, moved, allowed, self_collision: bool, tol: float,
+                 bodies: set) -> tuple[bool, bool, float]:
+    """(scene hit, self hit, deepest [m]) of the contacts at the current pose; the robot
+    bodies in counted contacts are added to ``bodies``."""
+    hit_scene = hit_self = False
+    deepest = 0.0
+    if data.ncon == 0 or not np.any(data.contact.dist[: data.ncon] < -tol):
+        return hit_scene, hit_self, deepest      # (no Python loop over touching contacts)
+    for c in data.contact[: data.ncon]:
+        if c.dist >= -tol:
+            continue
+        s1, s2 = is_scene[c.geom1], is_scene[c.geom2]
+        if s1 and s2:
+            continue
+        b1, b2 = int(model.geom_bodyid[c.geom1]), int(model.geom_bodyid[c.geom2])
+        if s1 or s2:
+            hit_scene = True
+        elif (self_collision and moved[b1] != moved[b2]
+              and frozenset((model.body(b1).name, model.body(b2).name)) not in allowed):
+            hit_self = True
+        else:
+            continue
+        deepest = max(deepest, -float(c.dist))
+        bodies |= {model.body(model.geom_bodyid[g]).name for g in (c.geom1, c.geom2)
+                   if not is_scene[g]}
+    return hit_scene, hit_self, deepest
+
+
+class _Checker(NamedTuple):
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    is_scene: np.ndarray
+    base: np.ndarray
+    adr: list
+    moved: list
+    allowed: frozenset
+    ignored: tuple
+    counts: np.ndarray      # (ngeom, ngeom) int8: 0 never, 1 scene, 2 self contact
+
+
+def _count_matrix(model, is_scene, moved, allowed) -> np.ndarray:
+    """Per geom pair, whether a contact counts: 1 robot-scene, 2 robot-robot between bodies
+    the planned joints move relative to each other and not allowed, else 0."""
+    b = np.asarray(model.geom_bodyid)
+    names = [model.body(int(i)).name for i in range(model.nbody)]
+    out = np.zeros((model.ngeom, model.ngeom), np.int8)
+    for g1 in range(model.ngeom):
+        for g2 in range(model.ngeom):
+            s1, s2 = is_scene[g1], is_scene[g2]
+            if s1 != s2:
+                out[g1, g2] = 1
+            elif not s1 and moved[b[g1]] != moved[b[g2]] and frozenset(
+                    (names[b[g1]], names[b[g2]])) not in allowed:
+                out[g1, g2] = 2
+    return out
+
+
+def _checker(robot, arms: tuple, scene: sdf.Scene, joint_positions, allowed_collision):
+    from chompjax.motion import _allowed_set
+
+    model, is_scene = collision_model(robot, scene)
+    base, ignored = _base_pose(robot, model, joint_positions)
+    names = [j for a in arms for j in robot.joint_names(a)]
+    adr = [model.jnt_qposadr[model.joint(j).id] for j in names]
+    moved = _moved_by(model, {model.joint(j).id for j in names})
+    allowed = _allowed_set(allowed_collision) | _always_touching(robot, model, arms, base, adr)
+    return _Checker(model, mujoco.MjData(model), is_scene, base, adr, moved, allowed, ignored,
+                    _count_matrix(model, is_scene, moved, allowed))
+
+
+def _hits_at(ck: _Checker, q, self_collision: bool, tol: float, bodies: set) -> tuple:
+    ck.data.qpos[:] = ck.base
+    ck.data.qpos[ck.adr] = q
+    mujoco.mj_kinematics(ck.model, ck.data)
+    mujoco.mj_collision(ck.model, ck.data)
+    return _sample_hits(ck.model, ck.data, ck.is_scene, ck.moved, ck.allowed,
+                        self_collision, tol, bodies)
+
+
+def state_validity(robot, arm, scene: sdf.Scene, *, joint_positions=None,
+                   allowed_collision=None, self_collision: bool = True, tol: float = 0.0):
+    """A state validity function ``q (m,) [rad] -> bool`` on the URDF's collision meshes:
+    no contact that :func:`mujoco_check` counts (same arguments), at one configuration
+    (about 10 us on a CPU for the panda; the sphere model in JAX takes about 170 us a
+    call, Python dispatch included): the check OMPL's planners call."""
+    from chompjax.motion import _arm_names
+
+    ck = _checker(robot, _arm_names(robot, arm), scene, joint_positions, allowed_collision)
+
+    top = 2 if self_collision else 1
+
+    def valid(q) -> bool:
+        d = ck.data
+        d.qpos[:] = ck.base
+        d.qpos[ck.adr] = q
+        mujoco.mj_kinematics(ck.model, d)
+        mujoco.mj_collision(ck.model, d)
+        if d.ncon == 0:
+            return True
+        pen = d.contact.dist[: d.ncon] < -tol
+        if not pen.any():
+            return True
+        g = d.contact.geom[: d.ncon][pen]
+        code = ck.counts[g[:, 0], g[:, 1]]
+        return not np.any((code > 0) & (code <= top))
+
+    return valid
+
+
+def mujoco_check(robot, arm, scene: sdf.Scene, traj, *, factor: int = 10,
+                 self_collision: bool = True, tol: float = 0.0, joint_positions=None,
+                 allowed_collision=None) -> MujocoCheck:
+    """MuJoCo collision check of a trajectory ``traj`` (T, m) [rad] of one arm or several
+    (a tuple of arm names; columns in ``plan.joint_names`` order) in ``scene``, on the
+    URDF's own collision geometry, independent of the planner's spheres.
+
+    Args:
+      robot, arm: the :class:`chompjax.kinematics.Robot` and the moving arm name or tuple
+        of names; the other joints stay at ``joint_positions``, then
+        ``robot.fixed_joints``, then 0.
+      scene: the obstacles (world = the robot's root frame).
+      factor: time-resolution multiple of the check (10: nine samples between waypoints).
+      self_collision: also count contacts between robot bodies (arm-arm contacts
+        included), except between bodies that the planned joints do not move relative to
+        each other (the two fingers of a hand: their contact does not depend on the plan),
+        the pairs in ``allowed_collision`` and those touching at every one of
+        ALWAYS_SAMPLES random configurations of the arms (MoveIt's "always in collision").
+      tol: a contact counts when it penetrates deeper than ``tol`` [m].
+      joint_positions: joint name -> position [rad or m] of the joints outside the arms
+        (a MoveIt robot state); joints the robot does not have are ignored and listed in
+        ``ignored_joints``.
+      allowed_collision: link-name pairs whose contacts do not count (MoveIt's
+        allowed-collision matrix, :func:`chompjax.moveit.srdf_allowed_collisions`).
+
+    Raises:
+      ValueError: unknown arm, ``traj`` of the wrong shape, malformed ``joint_positions``
+        or ``allowed_collision``.
+    """
+    from chompjax.motion import _arm_names
+
+    arms = _arm_names(robot, arm)
+    names = [j for a in arms for j in robot.joint_names(a)]
+    qs = np.asarray(traj, dtype=np.float64)
+    if qs.ndim != 2 or qs.shape[1] != len(names):
+        raise ValueError(f"traj must have shape (T, {len(names)}) for arms {arms!r}, got "
+                         f"{qs.shape}")
+    ck = _checker(robot, arms, scene, joint_positions, allowed_collision)
+    qs = resample(qs, factor) if factor > 1 else qs
+    n_scene = n_self = 0
+    deepest, first, bodies = 0.0, -1, set()
+    for k, q in enumerate(qs):
+        hs, hf, d = _hits_at(ck, q, self_collision, tol, bodies)
+        n_scene, n_self, deepest = n_scene + hs, n_self + hf, max(deepest, d)
+        if (hs or hf) and first < 0:
             first = k
     return MujocoCheck(n_scene == 0 and n_self == 0, n_scene, n_self, deepest, len(qs), first,
-                       tuple(sorted(bodies))[:8])
-
-
-def _rigid_pairs(model: mujoco.MjModel, arm_joints) -> set:
-    """Body pairs (both orders) whose relative pose no joint of the arm changes."""
-    arm = {model.joint(j).id for j in arm_joints}
-
-    def moved_by(b: int) -> frozenset:
-        out = set()
-        while b > 0:
-            out |= {model.body_jntadr[b] + k for k in range(model.body_jntnum[b])} & arm
-            b = int(model.body_parentid[b])
-        return frozenset(out)
-
-    sets = [moved_by(b) for b in range(model.nbody)]
-    return {(a, b) for a in range(model.nbody) for b in range(model.nbody)
-            if sets[a] == sets[b]}
+                       tuple(sorted(bodies))[:8], ck.ignored)
 
 
 _MODELS: dict = {}

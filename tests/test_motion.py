@@ -185,3 +185,57 @@ def test_cli_motion_bad_arguments(tmp_path, capsys):
     rc = main(["motion", "--urdf", URDF, "--arm", "panda_link0:panda_hand_tcp",
                "--scene", "x.yaml", "--start", "0,1", "--goal", "0", "--out", str(tmp_path)])
     assert rc == 2 and "--start has 2 values; the arm has 7 joints" in capsys.readouterr().err
+
+
+def test_robot_state_joints_the_robot_lacks_are_ignored_and_reported(panda, wall_plan):
+    scene, plan = wall_plan
+    state = {"panda_finger_joint1": 0.03, "head_pan": 0.2, "virtual_thing": 1.0}
+    known, ignored = motion.split_robot_state(panda, state)
+    assert known == {"panda_finger_joint1": 0.03}
+    assert ignored == ("head_pan", "virtual_thing")
+    chk = mujoco_check(panda, "arm", scene, plan.trajectory, joint_positions=state)
+    assert chk.ignored_joints == ("head_pan", "virtual_thing")
+    with pytest.raises(ValueError, match=r"joint_positions\['head_pan'\] must be a number"):
+        motion.split_robot_state(panda, {"head_pan": "up"})
+
+
+def test_state_validity_agrees_with_the_trajectory_check(panda):
+    from chompjax.verify import state_validity
+
+    scene = chompjax.make_scene(boxes=[WALL])
+    valid = state_validity(panda, "arm", scene)
+    line = np.linspace(Q_A, Q_B, 25)
+    per_state = [valid(q) for q in line]
+    assert per_state[0] and per_state[-1] and not all(per_state)
+    for q, ok in zip(line, per_state):
+        assert ok == mujoco_check(panda, "arm", scene, q[None], factor=1).collision_free
+
+
+def test_rrt_connect_finds_a_valid_path_in_a_plane():
+    from chompjax.ompl_seed import path_waypoints, rrt_connect
+
+    def valid(q):   # a wall x in [-0.2, 0.2], |y| < 0.8, in the square [-1, 1]^2
+        return not (abs(q[0]) < 0.2 and abs(q[1]) < 0.8)
+
+    path = rrt_connect(valid, [-1, -1], [1, 1], [-0.9, 0.0], [0.9, 0.0], time_limit=2.0)
+    assert path is not None
+    np.testing.assert_allclose(path[0], [-0.9, 0.0])
+    np.testing.assert_allclose(path[-1], [0.9, 0.0])
+    dense = path_waypoints(path, 400)
+    assert all(valid(q) for q in dense) and dense.shape == (400, 2)
+    with pytest.raises(ValueError, match="lower < upper"):
+        rrt_connect(valid, [1, -1], [-1, 1], [0, 0], [0, 0])
+    with pytest.raises(ValueError, match="time_limit"):
+        rrt_connect(valid, [-1, -1], [1, 1], [0.9, 0], [-0.9, 0], time_limit=0.0)
+
+
+def test_plan_motion_with_an_ompl_start(panda):
+    scene = chompjax.make_scene(boxes=[WALL])
+    plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B,
+                                params=motion.default_params(**SMALL), seeds=4,
+                                ompl_time=1.0)
+    assert plan.ompl_found is True
+    chk = mujoco_check(panda, "arm", scene, plan.trajectory, factor=10)
+    assert plan.collision_free and chk.collision_free, (plan, chk)
+    with pytest.raises(ValueError, match="ompl_time"):
+        chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, ompl_time=-1.0)

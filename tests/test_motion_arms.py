@@ -6,6 +6,7 @@ import pytest
 
 import chompjax
 from chompjax import motion
+from chompjax.verify import mujoco_check
 
 ARMS = ("left", "right")
 # PR2 tool frame pointing down (tool x -> world -z)
@@ -37,8 +38,9 @@ def test_robot_state_moves_the_torso(pr2):
     dz = np.asarray(moved.chain("left").base_pos) - np.asarray(pr2.chain("left").base_pos)
     np.testing.assert_allclose(dz, [0, 0, 0.10], atol=1e-9)       # 0.15 -> 0.25 m
     assert motion.robot_at(pr2, {"torso_lift_joint": 0.15}) is pr2  # nothing changes
-    with pytest.raises(ValueError, match=r"unknown joints \['elbow'\]"):
-        motion.robot_at(pr2, {"elbow": 0.1})
+    # a joint the robot does not have is ignored (as MoveIt does) and reported
+    assert motion.robot_at(pr2, {"elbow": 0.1}) is pr2
+    assert motion.split_robot_state(pr2, {"elbow": 0.1}) == ({}, ("elbow",))
     with pytest.raises(ValueError, match=r"torso_lift_joint = 0.9 is outside its limits"):
         motion.robot_at(pr2, {"torso_lift_joint": 0.9})
     with pytest.raises(ValueError, match=r"joint_positions\['x'\] must be a number"):
@@ -63,13 +65,13 @@ def test_mujoco_check_counts_arm_arm_contact(pr2):
     # both grippers at the same point in front of the robot: the hands collide
     p = np.array([0.6, 0.0, 0.8])
     q = np.r_[np.asarray(pr2.ik("left", p, DOWN).q), np.asarray(pr2.ik("right", p, DOWN).q)]
-    chk = motion.mujoco_check_motion(pr2, ARMS, scene, q[None], factor=1,
+    chk = mujoco_check(pr2, ARMS, scene, q[None], factor=1,
                                      allowed_collision=PR2_ALLOWED)
     assert not chk.collision_free and chk.self_samples == 1
     assert any(b.startswith("l_") for b in chk.bodies) and any(b.startswith("r_")
                                                               for b in chk.bodies)
     with pytest.raises(ValueError, match=r"traj must have shape \(T, 14\)"):
-        motion.mujoco_check_motion(pr2, ARMS, scene, q[None, :7])
+        mujoco_check(pr2, ARMS, scene, q[None, :7])
 
 
 def _both(robot, starts, goals, rot):
@@ -93,6 +95,6 @@ def test_plan_both_arms_of_pr2_round_a_box(pr2):
                                 params=motion.default_params(n=12, max_iters=40))
     assert plan.trajectory.shape == (14, 14) and plan.arms == ARMS
     assert plan.joint_names == pr2.joint_names("left") + pr2.joint_names("right")
-    chk = motion.mujoco_check_motion(pr2, ARMS, scene, plan.trajectory, factor=5,
+    chk = mujoco_check(pr2, ARMS, scene, plan.trajectory, factor=5,
                                      allowed_collision=PR2_ALLOWED)
     assert plan.collision_free and chk.collision_free, (plan.fine_clearance, chk)

@@ -215,3 +215,71 @@ def test_bad_input_names_the_field(change, match):
     change(d)
     with pytest.raises(ValueError, match=match):
         planning_scene_from_moveit(d)
+
+
+# as MotionBenchMaker writes a request (vamp's resources/*/problems/*/request*.yaml)
+REQUEST = """
+group_name: panda_arm
+planner_id: BKPIECEGood
+allowed_planning_time: 60
+goal_constraints:
+  - joint_constraints:
+      - {joint_name: panda_joint1, position: 0.45}
+      - {position: 1.76, joint_name: panda_joint2}
+start_state:
+  joint_state:
+    position: [0, -0.785, 0.065]
+    name: [panda_joint1, panda_joint2, panda_finger_joint1]
+  multi_dof_joint_state:
+    transforms: [{rotation: [0, 0, 0, 1], translation: [0, 0, 0]}]
+    joint_names: [virtual_joint]
+"""
+
+
+def test_motion_request_start_goal_and_bad_input():
+    from chompjax import motion_request_from_moveit
+
+    rq = motion_request_from_moveit(yaml.safe_load(REQUEST))
+    assert rq.group == "panda_arm" and rq.planner_id == "BKPIECEGood"
+    assert rq.allowed_planning_time == 60.0
+    assert rq.start == {"panda_joint1": 0.0, "panda_joint2": -0.785, "panda_finger_joint1": 0.065}
+    np.testing.assert_array_equal(rq.joints(["panda_joint2", "panda_joint1"]), [1.76, 0.45])
+    np.testing.assert_array_equal(rq.joints(["panda_joint1"], "start"), [0.0])
+    with pytest.raises(ValueError, match=r"does not give joints \['panda_joint3'\]"):
+        rq.joints(["panda_joint3"])
+    bad = yaml.safe_load(REQUEST)
+    bad["goal_constraints"][0]["position_constraints"] = [{"link_name": "panda_hand"}]
+    with pytest.raises(ValueError, match="only joint_constraints"):
+        motion_request_from_moveit(bad)
+    bad = yaml.safe_load(REQUEST)
+    bad["goal_constraints"][0]["joint_constraints"][1]["position"] = "x"
+    with pytest.raises(ValueError, match=r"joint_constraints\[1\].position must be a number"):
+        motion_request_from_moveit(bad)
+    with pytest.raises(ValueError, match="goal_constraints must be a non-empty list"):
+        motion_request_from_moveit({"group_name": "g"})
+
+
+def test_srdf_disabled_pairs_as_allowed_collisions(tmp_path):
+    from chompjax import srdf_allowed_collisions
+
+    p = tmp_path / "r.srdf"
+    p.write_text('<robot name="r"><disable_collisions link1="a" link2="b" reason="Adjacent"/>'
+                 '<disable_collisions link1="c" link2="a" reason="Never"/>'
+                 '<disable_collisions link1="d" link2="d" reason="Never"/></robot>')
+    assert srdf_allowed_collisions(str(p)) == {frozenset("ab"), frozenset("ac")}
+    with pytest.raises(FileNotFoundError, match="nope.srdf"):
+        srdf_allowed_collisions(str(tmp_path / "nope.srdf"))
+    p.write_text('<robot><disable_collisions link1="a"/></robot>')
+    with pytest.raises(ValueError, match="needs link1 and link2"):
+        srdf_allowed_collisions(str(p))
+    p.write_text("<robot>")
+    with pytest.raises(ValueError, match="not valid XML"):
+        srdf_allowed_collisions(str(p))
+
+
+def test_public_names():
+    import chompjax
+
+    for name in ("planning_scene_from_moveit", "srdf_allowed_collisions",
+                 "motion_request_from_moveit", "mujoco_check"):
+        assert callable(getattr(chompjax, name)) and name in chompjax.__all__

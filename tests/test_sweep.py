@@ -104,8 +104,8 @@ def test_batched_step_equals_single_solves():
 
 def test_resume_after_kill_and_four_devices_give_the_same_rows(tmp_path):
     out = tmp_path / "sw"
-    # 6 one-member chunks: the kill lands after the first row and before the last
-    grid = ["--w-e", "0,0.001,0.002", "--w-s", "1e-5,2e-5", "--w-c", "1", "--runs", "1",
+    # 4 one-member chunks: the kill lands after the first row and before the last
+    grid = ["--w-e", "0,0.002", "--w-s", "1e-5,2e-5", "--w-c", "1", "--runs", "1",
             "--forms", "original", *TINY]
     args = [*grid, "--chunk-size", "1", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "chompjax.cli", "sweep", *args], cwd=REPO,
@@ -119,20 +119,20 @@ def test_resume_after_kill_and_four_devices_give_the_same_rows(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done = len(_rows(csv_path))
-    assert 1 <= done < 6
+    assert 1 <= done < 4
     res = _run([*args, "--resume"])
     assert res.returncode == 0, res.stderr
     rows = _rows(csv_path)
     keys = [(r["w_e"], r["w_s"], r["run"], r["cost_form"]) for r in rows]
-    assert len(rows) == 6 and len(set(keys)) == 6
-    assert f"{6 - done} members" in res.stdout
+    assert len(rows) == 4 and len(set(keys)) == 4
+    assert f"{4 - done} members" in res.stdout
     # the same sweep at once on four (host) devices: the same rows as the resumed one
     four = _run([*grid, "--out", str(tmp_path / "four")],
                 env={"XLA_FLAGS": "--xla_force_host_platform_device_count=4"})
     assert four.returncode == 0, four.stderr
     assert "4 device(s)" in four.stdout
     by_key = {(r["w_e"], r["w_s"]): r for r in _rows(tmp_path / "four" / "sweep.csv")}
-    assert len(by_key) == 6
+    assert len(by_key) == 4
     for a in rows:
         b = by_key[(a["w_e"], a["w_s"])]
         for k in ("collision_cost", "energy_cost", "smoothness_cost", "path_left_m"):

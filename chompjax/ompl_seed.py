@@ -1,0 +1,146 @@
+"""OMPL RRT-Connect paths as starts for CHOMP (as MoveIt's CHOMP adapter seeds CHOMP with
+an OMPL plan), and as a sampling-based baseline.
+
+:func:`rrt_connect` plans with OMPL's RRT-Connect (``ompl`` 2.x, the ``motion`` extra)
+in a box of joint space, with any state validity function, then shortcuts the path
+(OMPL's ``simplifySolution``). :func:`ompl_start` turns such a path, planned on the
+URDF's meshes (:func:`chompjax.verify.state_validity`, MuJoCo) or on the planner's sphere
+model (:func:`sphere_validity`), into a CHOMP start: ``n`` interior waypoints equally
+spaced along the path's joint-space length.
+
+The meshes are the default validity for plan_motion's OMPL start: measured on a
+MotionBenchMaker cage problem (panda, 142 spheres), one MuJoCo state check takes 7 us,
+the sphere model in JAX 170 us a call (closure-compiled) or 560 us (problem as an
+argument), Python dispatch included; RRT-Connect calls it thousands of times.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from chompjax import functional as _functional
+
+__all__ = ["ompl_start", "path_waypoints", "rrt_connect", "sphere_validity"]
+
+
+def _ompl():
+    try:
+        import ompl.base as ob
+        import ompl.geometric as og
+        import ompl.util as ou
+    except ImportError as e:  # pragma: no cover - depends on the install
+        raise ImportError("OMPL starts need the ompl package: pip install 'chompjax[motion]' "
+                          "(ompl==2.0.1)") from e
+    return ob, og, ou
+
+
+def rrt_connect(valid: Callable[[np.ndarray], bool], lower, upper, q_start, q_goal, *,
+                time_limit: float = 1.0, resolution: float = 0.005, seed: int = 0,
+                simplify: bool = True) -> np.ndarray | None:
+    """A collision-free joint path (K, m) [rad] from ``q_start`` to ``q_goal`` by OMPL's
+    RRT-Connect, shortcut by ``simplifySolution`` when ``simplify``; None when none is
+    found within ``time_limit`` [s].
+
+    Args:
+      valid: state validity, (m,) joint positions [rad] -> bool.
+      lower, upper: (m,) joint bounds [rad] (finite).
+      q_start, q_goal: (m,) [rad].
+      time_limit: planning budget [s] (the shortcutting takes at most as long again).
+      resolution: edge checking step as a fraction of the space's extent (OMPL's
+        ``setStateValidityCheckingResolution``; its default is 0.01).
+      seed: OMPL's random seed (one process-wide generator: set before each plan).
+
+    Raises:
+      ValueError: non-finite or inconsistent bounds or ends, a non-positive budget.
+    """
+    lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+    qa, qb = np.asarray(q_start, float), np.asarray(q_goal, float)
+    m = len(lo)
+    if not (lo.shape == hi.shape == qa.shape == qb.shape == (m,)) or not np.all(
+            np.isfinite(np.concatenate([lo, hi, qa, qb]))) or np.any(lo >= hi):
+        raise ValueError(f"bounds and ends must be finite (m,) arrays with lower < upper, got "
+                         f"lower {lo.tolist()}, upper {hi.tolist()}")
+    if not (np.isfinite(time_limit) and time_limit > 0):
+        raise ValueError(f"time_limit must be > 0 [s], got {time_limit!r}")
+    ob, og, ou = _ompl()
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    ou.RNG.setSeed(int(seed) + 1)      # OMPL's seed must be > 0
+    space = ob.RealVectorStateSpace(m)
+    bounds = ob.RealVectorBounds(m)
+    for j in range(m):
+        bounds.setLow(j, float(lo[j]))
+        bounds.setHigh(j, float(hi[j]))
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+    buf = np.zeros(m)
+
+    def check(s) -> bool:
+        for j in range(m):
+            buf[j] = s[j]
+        return bool(valid(buf))
+
+    ss.setStateValidityChecker(check)
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(float(resolution))
+    start, goal = space.allocState(), space.allocState()
+    for j in range(m):
+        start[j], goal[j] = float(qa[j]), float(qb[j])
+    ss.setStartAndGoalStates(start, goal)
+    ss.setPlanner(og.RRTConnect(si))
+    if not ss.solve(float(time_limit)) or not ss.haveExactSolutionPath():
+        return None
+    if simplify:
+        ss.simplifySolution(float(time_limit))
+    path = ss.getSolutionPath()
+    return np.array([[path.getState(i)[j] for j in range(m)]
+                     for i in range(path.getStateCount())])
+
+
+def path_waypoints(path: np.ndarray, n: int) -> np.ndarray:
+    """``n`` interior waypoints (n, m) equally spaced along a piecewise-linear joint path
+    (K, m) [rad] by its joint-space length (the ends excluded: CHOMP keeps them fixed)."""
+    path = np.asarray(path, float)
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.linspace(0.0, s[-1], n + 2)[1:-1]
+    return np.stack([np.interp(t, s, path[:, j]) for j in range(path.shape[1])], axis=1)
+
+
+@jax.jit
+def _state_clearance(problem, mask, q):
+    d = jnp.min(_functional.body_clearance(problem, q[None]))
+    if mask is None:
+        return d
+    from chompjax.kinematics import sphere_centres
+    from chompjax.motion import pair_clearance
+
+    c = sphere_centres(problem.chain, q)
+    x = (c[..., 0], c[..., 1], c[..., 2])
+    return jnp.minimum(d, jnp.min(pair_clearance(mask, x, problem.chain.sphere_radii)))
+
+
+def sphere_validity(problem, margin: float = 0.0, mask=None) -> Callable[[np.ndarray], bool]:
+    """State validity on the planner's sphere model: every sphere of ``problem`` (a
+    :class:`chompjax.functional.MotionProblem`) clears the scene, the fixed bodies, its
+    self pairs and the sphere pairs of ``mask`` ((S, S) bool, several arms' self and
+    arm-arm pairs; or None) by more than ``margin`` [m]."""
+    clear = functools.partial(_state_clearance, problem, mask)
+    return lambda q: bool(clear(jnp.asarray(q)) > margin)
+
+
+def ompl_start(valid: Callable[[np.ndarray], bool], chain, q_start, q_goal, n: int, *,
+               time_limit: float = 1.0, seed: int = 0) -> np.ndarray | None:
+    """A CHOMP start (n, m) [rad]: an RRT-Connect path from ``q_start`` to ``q_goal`` within
+    ``chain``'s joint limits (continuous joints bounded to [-pi, pi]) under the state
+    validity ``valid`` (:func:`chompjax.verify.state_validity` on the meshes, or
+    :func:`sphere_validity`), at ``n`` equally spaced interior waypoints; None when OMPL
+    finds no path in ``time_limit`` [s]."""
+    lo = np.where(np.isfinite(chain.lower), chain.lower, -np.pi)
+    hi = np.where(np.isfinite(chain.upper), chain.upper, np.pi)
+    path = rrt_connect(valid, lo, hi, q_start, q_goal, time_limit=time_limit, seed=seed)
+    return None if path is None else path_waypoints(path, n)

@@ -56,10 +56,14 @@ STEP_RANGE = 1024.0
 # --------------------------------------------------------------------------------------
 # Configuration and problem data (pytrees)
 # --------------------------------------------------------------------------------------
+DTYPES = ("float64", "float32")
+
+
 @functools.partial(
     jax.tree_util.register_dataclass,
     data_fields=["w_c", "w_s", "w_e", "eta", "eps", "d_clear", "dt", "rel_tol", "max_step"],
-    meta_fields=["n", "max_iters", "min_iters", "cost_form", "smoothness", "optimizer"],
+    meta_fields=["n", "max_iters", "min_iters", "cost_form", "smoothness", "optimizer",
+                 "dtype"],
 )
 @dataclasses.dataclass(frozen=True)
 class ChompParams:
@@ -77,6 +81,9 @@ class ChompParams:
       cost_form: "proposed" (eq. 17) or "original" (eq. 16); smoothness: "velocity"
         or "acceleration"; optimizer: "chomp" (eq. 2), "backtrack" (eq. 2 with the discard
         rule per step, see :func:`solve`), "momentum" or "adam".
+      dtype: floating type of the assembly planner's step solve, "float64" or "float32"
+        (:meth:`chompjax.task.Planner.plan` casts the step problem; checks and reports
+        stay in float64).
     """
 
     w_c: Any = 1.0
@@ -94,6 +101,7 @@ class ChompParams:
     cost_form: str = "proposed"
     smoothness: str = "velocity"
     optimizer: str = "chomp"
+    dtype: str = "float64"
 
     def __post_init__(self):
         if self.cost_form not in sdf.COST_FORMS:
@@ -102,6 +110,8 @@ class ChompParams:
             raise ValueError(f"smoothness must be one of {SMOOTHNESS}, got {self.smoothness!r}")
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"optimizer must be one of {OPTIMIZERS}, got {self.optimizer!r}")
+        if self.dtype not in DTYPES:
+            raise ValueError(f"dtype must be one of {DTYPES}, got {self.dtype!r}")
         if not (isinstance(self.n, int) and self.n >= 3):
             raise ValueError(f"n (waypoints) must be an integer >= 3, got {self.n!r}")
         if not (isinstance(self.max_iters, int) and self.max_iters >= 1):

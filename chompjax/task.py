@@ -647,8 +647,8 @@ class Planner:
             chosen = None
             for attempt, (P, q_goal, D, al, fb) in enumerate(cands[:MAX_RETRIES], start=1):
                 prob = self.problem(arm, q[arm], q_goal, q[other], ring_state)
-                res = jax.device_get(solve_step(prob, params))
-                res = {k: np.asarray(v) for k, v in res._asdict().items()}
+                res = {k: np.asarray(v, np.float64) if np.asarray(v).dtype.kind == "f"
+                       else np.asarray(v) for k, v in _solve(prob, params)._asdict().items()}
                 ok_sdf, ok_mj, detail = True, True, {}
                 if not self.catch_path_ok(arm, res["trajectory"], q[other], ring_state):
                     say(f"step {i}: {arm} arm: trajectory to {np.round(P, 3).tolist()} "
@@ -692,6 +692,21 @@ class Planner:
                 break
         plan.total_time_s = time.perf_counter() - t_all
         return plan
+
+
+def _cast(tree, dtype):
+    """Floating leaves of a pytree cast to ``dtype`` (integer and bool leaves kept)."""
+    return jax.tree_util.tree_map(
+        lambda x: jnp.asarray(x).astype(dtype)
+        if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else x, tree)
+
+
+def _solve(prob: StepProblem, params):
+    """:func:`solve_step` in ``params.dtype`` (the problem and weights cast to it)."""
+    if params.dtype == "float64":
+        return jax.device_get(solve_step(prob, params))
+    dt = jnp.dtype(params.dtype)
+    return jax.device_get(solve_step(_cast(prob, dt), _cast(params, dt)))
 
 
 def _detail(verify_result) -> dict:

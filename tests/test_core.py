@@ -162,6 +162,24 @@ def test_results_are_finite_with_fixed_spheres(pr2_step):
         assert np.all(np.isfinite(np.asarray(v, float))), name
 
 
+def test_step_solve_in_float32_follows_float64(pr2_step):
+    from chompjax import task
+
+    params = F.ChompParams(n=30, max_iters=40)
+    r64 = task._solve(pr2_step, params)
+    r32 = task._solve(pr2_step, dataclasses.replace(params, dtype="float32"))
+    assert np.asarray(r32.trajectory).dtype == np.float32
+    for name, v in r32._asdict().items():
+        assert np.all(np.isfinite(np.asarray(v, float))), name
+    assert bool(r32.collision_free) == bool(r64.collision_free)
+    assert int(r32.iterations) == int(r64.iterations)
+    np.testing.assert_allclose(np.asarray(r32.trajectory, float), np.asarray(r64.trajectory),
+                               atol=1e-3)
+    assert abs(float(r32.max_deformation) - float(r64.max_deformation)) < 1e-4   # [m]
+    with pytest.raises(ValueError, match="dtype must be one of.*'float16'"):
+        F.ChompParams(dtype="float16")
+
+
 @pytest.mark.parametrize("bad", ["fixed", "pairs"])
 def test_oracle_refuses_what_it_cannot_check(pr2_step, bad):
     step = dataclasses.replace(pr2_step, self_pairs=jnp.asarray([[0, 1]], jnp.int32))

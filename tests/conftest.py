@@ -11,6 +11,11 @@ if not os.environ.get("CHOMPJAX_TEST_CACHE_DIR"):
     os.environ["CHOMPJAX_TEST_CACHE_DIR"] = tempfile.mkdtemp(prefix="chompjax-test-xla-")
 os.environ["CHOMPJAX_CACHE_DIR"] = os.environ["CHOMPJAX_TEST_CACHE_DIR"]
 
+# XLA's CPU backend without its LLVM optimisation passes: the suite spends most of its time
+# compiling (measured: tests/test_core.py's two float32/fixed-sphere solves 48.7 s -> 35.2 s,
+# the pr2-horizontal plan 60.9 s -> 54.9 s); the programs and their HLO are the same
+os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
+
 import jax.numpy as jnp
 import numpy as np
 import pytest

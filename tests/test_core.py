@@ -165,9 +165,10 @@ def test_results_are_finite_with_fixed_spheres(pr2_step):
 def test_step_solve_in_float32_follows_float64(pr2_step):
     from chompjax import task
 
-    params = F.ChompParams(n=30, max_iters=40)
-    r64 = task._solve(pr2_step, params)
-    r32 = task._solve(pr2_step, dataclasses.replace(params, dtype="float32"))
+    # the step and settings of test_results_are_finite_with_fixed_spheres (one compile)
+    step, params = _with_fixed(pr2_step), F.ChompParams(n=30, max_iters=20)
+    r64 = task._solve(step, params)
+    r32 = task._solve(step, dataclasses.replace(params, dtype="float32"))
     assert np.asarray(r32.trajectory).dtype == np.float32
     for name, v in r32._asdict().items():
         assert np.all(np.isfinite(np.asarray(v, float))), name

@@ -128,7 +128,8 @@ def test_resume_after_kill_and_four_devices_give_the_same_rows(tmp_path):
     assert f"{4 - done} members" in res.stdout
     # the same sweep at once on four (host) devices: the same rows as the resumed one
     four = _run([*grid, "--out", str(tmp_path / "four")],
-                env={"XLA_FLAGS": "--xla_force_host_platform_device_count=4"})
+                env={"XLA_FLAGS": os.environ.get("XLA_FLAGS", "")
+                     + " --xla_force_host_platform_device_count=4"})
     assert four.returncode == 0, four.stderr
     assert "4 device(s)" in four.stdout
     by_key = {(r["w_e"], r["w_s"]): r for r in _rows(tmp_path / "four" / "sweep.csv")}

@@ -81,9 +81,12 @@ class ChompParams:
       cost_form: "proposed" (eq. 17) or "original" (eq. 16); smoothness: "velocity"
         or "acceleration"; optimizer: "chomp" (eq. 2), "backtrack" (eq. 2 with the discard
         rule per step, see :func:`solve`), "momentum" or "adam".
-      dtype: floating type of the assembly planner's step solve, "float64" or "float32"
-        (:meth:`chompjax.task.Planner.plan` casts the step problem; checks and reports
-        stay in float64).
+      dtype: floating type of the assembly planner's step solve, "float32" (default) or
+        "float64" (:meth:`chompjax.task.Planner.plan` casts the step problem; key poses,
+        checks, reports and sweeps stay in float64). Measured
+        (``benchmarks/bench_float32.py``): pr2-paper and baxter-nitrile take the same
+        steps to the same key poses in both, x_d within 0.0023 mm; the warm pr2-paper
+        plan 5.19 s in float64, 4.10 s in float32.
     """
 
     w_c: Any = 1.0
@@ -101,7 +104,7 @@ class ChompParams:
     cost_form: str = "proposed"
     smoothness: str = "velocity"
     optimizer: str = "chomp"
-    dtype: str = "float64"
+    dtype: str = "float32"
 
     def __post_init__(self):
         if self.cost_form not in sdf.COST_FORMS:

@@ -166,7 +166,7 @@ def test_step_solve_in_float32_follows_float64(pr2_step):
     from chompjax import task
 
     # the step and settings of test_results_are_finite_with_fixed_spheres (one compile)
-    step, params = _with_fixed(pr2_step), F.ChompParams(n=30, max_iters=20)
+    step, params = _with_fixed(pr2_step), F.ChompParams(n=30, max_iters=20, dtype="float64")
     r64 = task._solve(step, params)
     r32 = task._solve(step, dataclasses.replace(params, dtype="float32"))
     assert np.asarray(r32.trajectory).dtype == np.float32

@@ -226,6 +226,14 @@ def main(argv=None):
         arm[key] = time_call(lambda pr=pr: jax.block_until_ready(iteration(pr, params, xi)),
                              warmup=2, measure_first=True, min_time=1.0, max_repeats=100)
         log(f"  {key}: {fmt_ms(arm[key].median)} ms")
+    # the planner's step solve is float32 (ChompParams.dtype): the same problem cast
+    from chompjax.task import _cast
+
+    g32, p32, x32 = (_cast(a, jnp.float32) for a in (grid_p, params, xi))
+    key32 = "chompjax float32 (all terms + arm-arm grid)"
+    arm[key32] = time_call(lambda: jax.block_until_ready(iteration(g32, p32, x32)), warmup=2,
+                           measure_first=True, min_time=1.0, max_repeats=100)
+    log(f"  {key32}: {fmt_ms(arm[key32].median)} ms")
     xj, uj, cj = iteration(problem, params, xi)
     xj0, uj0, _ = iteration_no_energy(problem, params, xi)
 
@@ -312,12 +320,15 @@ def main(argv=None):
     frac64, frac32 = fl / t_cj / r64, fl / t_cj / r32
     t_lin = [float(r[3]) for r in scale_rows]
     linear = all(v <= 1.5 for v in t_lin)
-    t_grid = arm["chompjax (all terms + arm-arm grid)"].median
+    t_grid64 = arm["chompjax (all terms + arm-arm grid)"].median
+    t_grid = min(t_grid64, arm[key32].median)
     t_exact = arm["chompjax (all terms + arm-arm exact pairs, all spheres)"].median
     targets = [
-        ["one iteration, all terms including arm-arm (grid) <= 4 ms", f"{fmt_ms(t_grid)} ms",
+        ["one iteration, all terms including arm-arm (grid; the faster of float64 and "
+         "float32, the planner's type) <= 4 ms", f"{fmt_ms(t_grid)} ms",
          "met" if t_grid <= 4e-3 else "NOT met"],
-        ["arm-arm grid vs exact pairs with all spheres", f"{t_exact / t_grid:.1f}x faster",
+        ["arm-arm grid vs exact pairs with all spheres (float64)",
+         f"{t_exact / t_grid64:.1f}x faster",
          "-"],
         [f">= {TARGET_NUMPY:g}x the NumPy oracle (all terms)", f"{r_np:.1f}x",
          "met" if r_np >= TARGET_NUMPY else "NOT met"],

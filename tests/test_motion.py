@@ -209,6 +209,16 @@ def test_state_validity_agrees_with_the_trajectory_check(panda):
     assert per_state[0] and per_state[-1] and not all(per_state)
     for q, ok in zip(line, per_state):
         assert ok == mujoco_check(panda, "arm", scene, q[None], factor=1).collision_free
+    # the sphere model's validity: the spheres cover the links, so a state the spheres
+    # call free is free on the meshes too
+    from chompjax.functional import MotionProblem
+    from chompjax.ompl_seed import sphere_validity
+
+    chain = panda.chain("arm")
+    spheres = sphere_validity(MotionProblem(chain, motion.pad_scene(scene), Q_A, Q_B))
+    by_spheres = [spheres(q) for q in line]
+    assert by_spheres[0] and by_spheres[-1] and not all(by_spheres)
+    assert all(m for s, m in zip(by_spheres, per_state) if s)
 
 
 def test_rrt_connect_finds_a_valid_path_in_a_plane():

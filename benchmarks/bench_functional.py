@@ -227,9 +227,7 @@ def main(argv=None):
                              warmup=2, measure_first=True, min_time=1.0, max_repeats=100)
         log(f"  {key}: {fmt_ms(arm[key].median)} ms")
     # the planner's step solve is float32 (ChompParams.dtype): the same problem cast
-    from chompjax.task import _cast
-
-    g32, p32, x32 = (_cast(a, jnp.float32) for a in (grid_p, params, xi))
+    g32, p32, x32 = (fn.cast_floats(a, jnp.float32) for a in (grid_p, params, xi))
     key32 = "chompjax float32 (all terms + arm-arm grid)"
     arm[key32] = time_call(lambda: jax.block_until_ready(iteration(g32, p32, x32)), warmup=2,
                            measure_first=True, min_time=1.0, max_repeats=100)

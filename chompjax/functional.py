@@ -134,6 +134,14 @@ class ChompParams:
         return sdf.CollisionCostParams(eps=self.eps, d_clear=self.d_clear, form=self.cost_form)
 
 
+def cast_floats(tree, dtype):
+    """A pytree with its floating leaves cast to ``dtype`` (integer and bool leaves kept):
+    a problem or its parameters in float32 for the solve."""
+    return jax.tree_util.tree_map(
+        lambda x: jnp.asarray(x).astype(dtype)
+        if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else x, tree)
+
+
 def _is_number_like(v) -> bool:
     if v is None:  # pytree prefixes (vmap in_axes) rebuild the dataclass with None leaves
         return False

@@ -599,13 +599,6 @@ def _solve_batch(problem, params, terms, xi0):
     return jax.vmap(solve)(xi0)
 
 
-def _cast(tree, dtype):
-    """Floating leaves of a pytree cast to ``dtype`` (integer leaves kept)."""
-    return jax.tree_util.tree_map(
-        lambda x: jnp.asarray(x).astype(dtype)
-        if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else x, tree)
-
-
 def _solve_rounds(problem, params, terms, xi0, batch: int, fine_problem, mask=None):
     """Solve the starts ``xi0`` (S, n, m) in vmapped rounds of ``batch`` until a round
     has a start collision-free at 10x resolution (against everything in ``fine_problem``,
@@ -771,14 +764,14 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         # several arms: their self and arm-arm pairs as one dense term (tens of thousands
         # of pairs: an index list in the problem would be ~10x slower on a CPU)
         mask = jnp.asarray(pair_mask(pairs, len(chain.sphere_radii)))
-        terms = terms + (_cast(PairCollisionTerm(params.w_c, mask, params.cost_params),
-                               dtype),)
+        pair_term = PairCollisionTerm(params.w_c, mask, params.cost_params)
+        terms = terms + (_functional.cast_floats(pair_term, dtype),)
         pairs = np.zeros((0, 2), np.int32)
     problem64 = _functional.MotionProblem(
         chain, padded, jnp.asarray(qa), jnp.asarray(qb),
         fixed_centres=jnp.asarray(fc), fixed_radii=jnp.asarray(fr),
         self_pairs=jnp.asarray(pairs))
-    problem = _cast(problem64, dtype)
+    problem = _functional.cast_floats(problem64, dtype)
     xi0 = initial_trajectories(chain, padded, qa, qb, params.n, int(seeds), key, sigma=sigma,
                                margin=float(np.max(params.eps)))
     ompl_found = None

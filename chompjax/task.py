@@ -78,6 +78,7 @@ import numpy as np
 from chompjax import collision_sdf as sdf
 from chompjax import distance_grid as dg
 from chompjax import ring_energy as re
+from chompjax.functional import cast_floats
 from chompjax.kinematics import Robot, load_robot, sphere_centres
 from chompjax.ring_step import StepProblem, solve_step
 from chompjax.scenario import Scenario, TaskParams
@@ -694,19 +695,12 @@ class Planner:
         return plan
 
 
-def _cast(tree, dtype):
-    """Floating leaves of a pytree cast to ``dtype`` (integer and bool leaves kept)."""
-    return jax.tree_util.tree_map(
-        lambda x: jnp.asarray(x).astype(dtype)
-        if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else x, tree)
-
-
 def _solve(prob: StepProblem, params):
     """:func:`solve_step` in ``params.dtype`` (the problem and weights cast to it)."""
     if params.dtype == "float64":
         return jax.device_get(solve_step(prob, params))
     dt = jnp.dtype(params.dtype)
-    return jax.device_get(solve_step(_cast(prob, dt), _cast(params, dt)))
+    return jax.device_get(solve_step(cast_floats(prob, dt), cast_floats(params, dt)))
 
 
 def _detail(verify_result) -> dict:

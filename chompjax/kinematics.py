@@ -328,6 +328,157 @@ def grasp_jacobian(chain: ArmChain, transforms: list[jax.Array]) -> jax.Array:
     return jnp.stack(cols, axis=-1)
 
 
+class _IK(NamedTuple):
+    """The settings of one :func:`solve_ik` call (see there), with the chain's limits
+    ``lo``, ``hi`` in the targets' dtype and ``k`` residual rows (3 or 6)."""
+
+    chain: ArmChain
+    full_pose: bool
+    n_seeds: int
+    damping: float
+    rot_weight: float
+    pos_tol: float
+    rot_tol: float
+    max_step: float
+    patience: int
+    lo: jax.Array
+    hi: jax.Array
+
+    @property
+    def k(self) -> int:
+        return 6 if self.full_pose else 3
+
+
+def _ik_seeds(s: _IK, q_seed, key, batch):
+    """``q_seed`` and ``n_seeds - 1`` uniform random in-limit starts per target, (..., S, n)
+    [rad] (continuous joints drawn in [-pi, pi])."""
+    lo_s = jnp.where(jnp.isfinite(s.lo), s.lo, -jnp.pi)
+    hi_s = jnp.where(jnp.isfinite(s.hi), s.hi, jnp.pi)
+    u = jax.random.uniform(key, batch + (s.n_seeds - 1, s.chain.n_joints), dtype=s.lo.dtype)
+    return jnp.concatenate([q_seed[..., None, :], lo_s + u * (hi_s - lo_s)], axis=-2)
+
+
+def _ik_evaluate(s: _IK, q, tp, tr):
+    """Link transforms, residual e (N, k) (position [m], ``rot_weight`` x rotation vector
+    [rad]), position error [m] and rotation angle [rad] at q (N, n)."""
+    ts = link_transforms(s.chain, q)
+    g = ts[s.chain.grasp_link]
+    e_p = tp - g[..., 3]
+    if s.full_pose:
+        # the angle from atan2 (not |rotation vector|, which is 0 at a half turn)
+        rv, ang = _rotation_log_angle(jnp.einsum("...ij,...kj->...ik", tr, g[..., :3]))
+        e = jnp.concatenate([e_p, s.rot_weight * rv], axis=-1)
+    else:
+        e, ang = e_p, jnp.zeros(q.shape[:-1], q.dtype)
+    return ts, e, jnp.sqrt(jnp.sum(e_p * e_p, axis=-1)), ang
+
+
+def _ik_dls(s: _IK, rows: list, e):
+    """Damped least squares ``dq = J^T (J J^T + lambda^2 I)^-1 e`` for the Jacobian's k
+    ``rows`` (each (N, n)), ``lambda^2 = damping (1 + |e|^2)``, an unrolled Cholesky over
+    the batch, scaled to at most ``max_step`` [rad] per joint (a trust region)."""
+    k = s.k
+    lam2 = s.damping * (1.0 + jnp.sum(e * e, axis=-1))
+    m = [[jnp.sum(rows[i] * rows[j], axis=-1) + (lam2 if i == j else 0.0)
+          for j in range(k)] for i in range(k)]
+    y = _cholesky_solve(m, [e[:, i] for i in range(k)])
+    dq = sum(yi[:, None] * ri for yi, ri in zip(y, rows))
+    return dq * jnp.minimum(1.0, s.max_step / (jnp.max(jnp.abs(dq), axis=-1) + 1e-12))[:, None]
+
+
+def _ik_step(s: _IK, q, ts, e):
+    """One Gauss-Newton step within the limits: joints the step would push through a limit
+    are held there and the step is re-solved with the others (an active set; plain
+    clipping stalls at the limits), then clipped."""
+    jac = grasp_jacobian(s.chain, ts)[:, :s.k]                          # (N, k, n)
+    if s.full_pose:
+        jac = jac * jnp.asarray([1.0] * 3 + [s.rot_weight] * 3, q.dtype)[:, None]
+    rows = [jac[:, i] for i in range(s.k)]
+    dq = _ik_dls(s, rows, e)
+    free = ((q + dq >= s.lo) & (q + dq <= s.hi)).astype(q.dtype)
+    dq = _ik_dls(s, [r * free for r in rows], e)
+    return jnp.clip(q + dq, s.lo, s.hi)
+
+
+def _ik_iterate(s: _IK, q, tp, tr, it0, it_max):
+    """Iterate the starts q (M * S, n) from iteration ``it0`` until ``it_max``, or until
+    every target has a start within tolerance or only stalled starts (no 1 % residual
+    decrease in ``patience`` iterations: a local minimum or a limit). A start within
+    tolerance stays put. Returns the iteration count, q and the within-tolerance mask."""
+    m = q.shape[0] // s.n_seeds
+
+    def cond(state):
+        it, _, ok, _, stall = state
+        done = ok | (stall >= s.patience)
+        return (it < it_max) & ~jnp.all(jnp.any(ok.reshape((m, s.n_seeds)), axis=1)
+                                        | jnp.all(done.reshape((m, s.n_seeds)), axis=1))
+
+    def body(state):
+        it, q, _, best, stall = state
+        ts, e, pe, ang = _ik_evaluate(s, q, tp, tr)
+        ok = (pe <= s.pos_tol) & (ang <= s.rot_tol) & jnp.all((q >= s.lo) & (q <= s.hi), -1)
+        score = (pe / s.pos_tol + ang / s.rot_tol).astype(q.dtype)
+        stall = jnp.where(score < 0.99 * best, 0, stall + 1)
+        q = jnp.where(ok[:, None], q, _ik_step(s, q, ts, e))
+        return it + 1, q, ok, jnp.minimum(best, score), stall
+
+    n0 = q.shape[:1]
+    state0 = (it0, q, jnp.zeros(n0, bool), jnp.full(n0, jnp.inf, q.dtype),
+              jnp.zeros(n0, jnp.int32))
+    it, q, ok, _, _ = jax.lax.while_loop(cond, body, state0)
+    return it, q, ok
+
+
+def _ik_two_phase(s: _IK, q0, tp, tr, n_t: int, iters: int):
+    """Phase 1: every target, 6 iterations; phase 2: only the targets still unsolved,
+    gathered into a batch of an eighth of the size (most targets converge in a few
+    iterations, and the last few would keep the whole batch iterating), or all of them
+    if more are left. Returns the iteration count and the starts (n_t * S, n)."""
+    S, n = s.n_seeds, s.chain.n_joints
+    phase1 = min(iters, 6)
+    n_iter, qs, ok = _ik_iterate(s, q0, tp, tr, jnp.asarray(0), phase1)
+    if iters <= phase1:
+        return n_iter, qs
+    if n_t < 16:
+        return _ik_iterate(s, qs, tp, tr, n_iter, iters)[:2]
+    cap = -(-n_t // 8)
+    solved = jnp.any(ok.reshape((n_t, S)), axis=1)
+    idx = jnp.argsort(solved, stable=True)[:cap]                      # unsolved first
+
+    def compact(args):
+        n0, qs = args
+        q3 = qs.reshape((n_t, S, n))
+        sub = lambda a: jnp.repeat(a.reshape((n_t, S) + a.shape[1:])[:, 0][idx], S, axis=0)
+        it, qc, _ = _ik_iterate(s, q3[idx].reshape((-1, n)), sub(tp), sub(tr), n0, iters)
+        return it, q3.at[idx].set(qc.reshape((cap, S, n))).reshape((-1, n))
+
+    def full(args):
+        return _ik_iterate(s, args[1], tp, tr, args[0], iters)[:2]
+
+    return jax.lax.cond(jnp.sum(~solved) > cap, full, compact, (n_iter, qs))
+
+
+def _ik_pick(s: _IK, qs, tp, tr, q_seed, n_t: int):
+    """Per target, of the starts within tolerance the one nearest to ``q_seed`` (a caller
+    who passes a seed wants the same IK branch), else the smallest residual. Continuous
+    joints are wrapped to [-pi, pi] first, and a start that converged outside the limits
+    is clipped into them (its then larger residual decides). Returns q (n_t, n), success,
+    position error [m] and rotation error [rad]."""
+    S, n = s.n_seeds, s.chain.n_joints
+    lo, hi = s.lo, s.hi
+    qs = jnp.where(jnp.isfinite(lo) | jnp.isfinite(hi), jnp.clip(qs, lo, hi),
+                   jnp.arctan2(jnp.sin(qs), jnp.cos(qs)))
+    _, _, pe, ang = _ik_evaluate(s, qs, tp, tr)
+    qs, pe, ang = qs.reshape((n_t, S, n)), pe.reshape((n_t, S)), ang.reshape((n_t, S))
+    ok_s = (pe <= s.pos_tol) & (ang <= s.rot_tol)
+    near = jnp.sqrt(jnp.sum((qs - q_seed.reshape((n_t, 1, n))) ** 2, axis=-1))
+    best = jnp.argmin(jnp.where(ok_s, near, 1e6 + pe / s.pos_tol + ang / s.rot_tol), axis=-1)
+    take = lambda a: jnp.take_along_axis(a, best[:, None], axis=1)[:, 0]
+    q = jnp.take_along_axis(qs, best[:, None, None], axis=1)[:, 0]
+    pe, ang = take(pe), take(ang)
+    return q, (pe <= s.pos_tol) & (ang <= s.rot_tol), pe, ang
+
+
 @functools.partial(jax.jit, static_argnames=("full_pose", "iters", "n_seeds", "patience"))
 def solve_ik(
     chain: ArmChain,
@@ -349,22 +500,23 @@ def solve_ik(
     """Batched damped-least-squares (Levenberg-Marquardt) IK within joint limits.
 
     For each target, ``n_seeds`` starts (``q_seed`` and ``n_seeds - 1`` uniform random
-    in-limit configurations) are iterated together, at most ``iters`` times, stopping
-    once every target has a start within tolerance (a start within tolerance stays put)
-    or only stalled starts left (no 1 % residual decrease in ``patience`` iterations).
-    After 6 iterations the targets still unsolved (at most an eighth of them; all of
-    them otherwise) are gathered into a smaller batch that iterates on alone.
+    in-limit configurations, :func:`_ik_seeds`) are iterated together, at most ``iters``
+    times, stopping once every target has a start within tolerance (a start within
+    tolerance stays put) or only stalled starts left (no 1 % residual decrease in
+    ``patience`` iterations; :func:`_ik_iterate`). After 6 iterations the targets still
+    unsolved (at most an eighth of them; all of them otherwise) are gathered into a
+    smaller batch that iterates on alone (:func:`_ik_two_phase`).
     Each iteration: one forward kinematics pass gives the residual ``e`` (position error
     [m] and ``rot_weight`` x the rotation vector of ``R_t R^T`` [rad]) and the analytic
     geometric Jacobian J (:func:`grasp_jacobian`); the step is
     ``dq = J^T (J J^T + lambda^2 I)^-1 e`` with ``lambda^2 = damping (1 + |e|^2)``
-    (an unrolled Cholesky over the batch), scaled to at most ``max_step`` rad per joint.
-    Joint limits by an active set: joints the step would push through a limit are held
-    at it and the step is re-solved with the others, then clipped (plain clipping stalls
-    Gauss-Newton at the limits: 94 % instead of 98 % of random Baxter targets solved in 8
-    iterations). Continuous joints are wrapped to [-pi, pi] at the end. Returned: of the
-    starts within tolerance the one nearest to ``q_seed`` (joint-space distance), else
-    the one with the smallest residual.
+    (:func:`_ik_dls`), scaled to at most ``max_step`` rad per joint.
+    Joint limits by an active set (:func:`_ik_step`): joints the step would push through
+    a limit are held at it and the step is re-solved with the others, then clipped (plain
+    clipping stalls Gauss-Newton at the limits: 94 % instead of 98 % of random Baxter
+    targets solved in 8 iterations). Continuous joints are wrapped to [-pi, pi] at the
+    end. Returned (:func:`_ik_pick`): of the starts within tolerance the one nearest to
+    ``q_seed`` (joint-space distance), else the one with the smallest residual.
 
     Args:
       chain: the arm.
@@ -379,133 +531,20 @@ def solve_ik(
     dt = target_pos.dtype
     batch = target_pos.shape[:-1]
     n = chain.n_joints
+    s = _IK(chain, full_pose, n_seeds, damping, rot_weight, pos_tol, rot_tol, max_step,
+            patience, chain.lower.astype(dt), chain.upper.astype(dt))
     target_rot = jnp.broadcast_to(target_rot, batch + (3, 3)).astype(dt)
     q_seed = jnp.broadcast_to(q_seed, batch + (n,)).astype(dt)
-    lo = chain.lower.astype(dt)
-    hi = chain.upper.astype(dt)
-    lo_s = jnp.where(jnp.isfinite(lo), lo, -jnp.pi)
-    hi_s = jnp.where(jnp.isfinite(hi), hi, jnp.pi)
-    u = jax.random.uniform(key, batch + (n_seeds - 1, n), dtype=dt)
-    seeds = jnp.concatenate([q_seed[..., None, :], lo_s + u * (hi_s - lo_s)], axis=-2)
-
     # targets x seeds flattened into one batch axis of N problems
     n_t = int(np.prod(batch, dtype=int))
     tp = jnp.repeat(target_pos.reshape((-1, 3)), n_seeds, axis=0)
     tr = jnp.repeat(target_rot.reshape((-1, 3, 3)), n_seeds, axis=0)
-    q0 = seeds.reshape((-1, n))
-    k = 6 if full_pose else 3
-
-    def evaluate(q, tp, tr):
-        ts = link_transforms(chain, q)
-        g = ts[chain.grasp_link]
-        e_p = tp - g[..., 3]
-        if full_pose:
-            # the angle from atan2 (not |rotation vector|, which is 0 at a half turn)
-            rv, ang = _rotation_log_angle(jnp.einsum("...ij,...kj->...ik", tr, g[..., :3]))
-            e = jnp.concatenate([e_p, rot_weight * rv], axis=-1)
-        else:
-            e, ang = e_p, jnp.zeros(q.shape[:-1], dt)
-        pe = jnp.sqrt(jnp.sum(e_p * e_p, axis=-1))
-        return ts, e, pe, ang
-
-    def dls(rows, e):
-        lam2 = damping * (1.0 + jnp.sum(e * e, axis=-1))
-        m = [[jnp.sum(rows[i] * rows[j], axis=-1) + (lam2 if i == j else 0.0)
-              for j in range(k)] for i in range(k)]
-        y = _cholesky_solve(m, [e[:, i] for i in range(k)])
-        dq = sum(yi[:, None] * ri for yi, ri in zip(y, rows))
-        # trust region: at most max_step rad per joint per iteration
-        return dq * jnp.minimum(1.0, max_step / (jnp.max(jnp.abs(dq), axis=-1) + 1e-12))[:, None]
-
-    def step(q, ts, e):
-        jac = grasp_jacobian(chain, ts)[:, :k]                         # (N, k, n)
-        if full_pose:
-            jac = jac * jnp.asarray([1.0] * 3 + [rot_weight] * 3, dt)[:, None]
-        rows = [jac[:, i] for i in range(k)]                            # k x (N, n)
-        dq = dls(rows, e)
-        # joints the step would push through a limit are held there and the step is
-        # re-solved with the others (an active set): plain clipping stalls Gauss-Newton
-        free = ((q + dq >= lo) & (q + dq <= hi)).astype(dt)
-        dq = dls([r * free for r in rows], e)
-        return jnp.clip(q + dq, lo, hi)
-
-    # stop once every target has a start within tolerance or all of its starts have
-    # stalled (no 1 % improvement of the residual for ``patience`` iterations: a local
-    # minimum or a joint limit), so a few unreachable targets do not hold up the batch
-    def iterate(q, tp, tr, it0, it_max):
-        m = q.shape[0] // n_seeds
-
-        def cond(state):
-            it, _, ok, _, stall = state
-            done = ok | (stall >= patience)
-            return (it < it_max) & ~jnp.all(jnp.any(ok.reshape((m, n_seeds)), axis=1)
-                                            | jnp.all(done.reshape((m, n_seeds)), axis=1))
-
-        def body(state):
-            it, q, _, best, stall = state
-            ts, e, pe, ang = evaluate(q, tp, tr)
-            ok = (pe <= pos_tol) & (ang <= rot_tol) & jnp.all((q >= lo) & (q <= hi), axis=-1)
-            score = (pe / pos_tol + ang / rot_tol).astype(dt)
-            stall = jnp.where(score < 0.99 * best, 0, stall + 1)
-            q = jnp.where(ok[:, None], q, step(q, ts, e))
-            return it + 1, q, ok, jnp.minimum(best, score), stall
-
-        m0 = q.shape[:1]
-        state0 = (it0, q, jnp.zeros(m0, bool), jnp.full(m0, jnp.inf, dt),
-                  jnp.zeros(m0, jnp.int32))
-        it, q, ok, _, _ = jax.lax.while_loop(cond, body, state0)
-        return it, q, ok
-
-    # phase 1: every target; phase 2: only the targets still unsolved, gathered into a
-    # batch of an eighth of the size (most targets converge in a few iterations, and the
-    # last few otherwise keep the whole batch iterating); all of them if more are left
-    phase1 = min(iters, 6)
-    cap = -(-n_t // 8)
-    n_iter, qs, ok = iterate(q0, tp, tr, jnp.asarray(0), phase1)
-    if iters > phase1 and n_t >= 16:
-        solved = jnp.any(ok.reshape((n_t, n_seeds)), axis=1)
-        idx = jnp.argsort(solved, stable=True)[:cap]                  # unsolved first
-
-        def compact(args):
-            n0, qs = args
-            q3 = qs.reshape((n_t, n_seeds, n))
-            sub = lambda a: jnp.repeat(a.reshape((n_t, n_seeds) + a.shape[1:])[:, 0][idx],
-                                       n_seeds, axis=0)
-            it, qc, _ = iterate(q3[idx].reshape((-1, n)), sub(tp), sub(tr), n0, iters)
-            return it, q3.at[idx].set(qc.reshape((cap, n_seeds, n))).reshape((-1, n))
-
-        def full(args):
-            n0, qs = args
-            it, q, _ = iterate(qs, tp, tr, n0, iters)
-            return it, q
-
-        n_iter, qs = jax.lax.cond(jnp.sum(~solved) > cap, full, compact, (n_iter, qs))
-    elif iters > phase1:
-        n_iter, qs, _ = iterate(qs, tp, tr, n_iter, iters)
-    # continuous joints back to [-pi, pi]; a start that converged outside the limits is
-    # clipped into them here, and its (then larger) residual decides whether it is used
-    qs = jnp.where(jnp.isfinite(lo) | jnp.isfinite(hi), jnp.clip(qs, lo, hi),
-                   jnp.arctan2(jnp.sin(qs), jnp.cos(qs)))
-    _, _, pe, re = evaluate(qs, tp, tr)
-    qs = qs.reshape((n_t, n_seeds, n))
-    pe, re = pe.reshape((n_t, n_seeds)), re.reshape((n_t, n_seeds))
-    # among the starts within tolerance the solution nearest to q_seed (what a caller
-    # who passes a seed wants: the same IK branch); otherwise the smallest residual
-    ok_s = (pe <= pos_tol) & (re <= rot_tol)
-    near = jnp.sqrt(jnp.sum((qs - q_seed.reshape((n_t, 1, n))) ** 2, axis=-1))
-    score = jnp.where(ok_s, near, 1e6 + pe / pos_tol + re / rot_tol)
-    best = jnp.argmin(score, axis=-1)
-    take = lambda a: jnp.take_along_axis(a, best[:, None], axis=1)[:, 0]
-    q = jnp.take_along_axis(qs, best[:, None, None], axis=1)[:, 0]
-    pe, re = take(pe), take(re)
-    ok = (pe <= pos_tol) & (re <= rot_tol)
-    return IKResult(
-        q=q.reshape(batch + (n,)),
-        success=ok.reshape(batch),
-        pos_error=pe.reshape(batch),
-        rot_error=re.reshape(batch),
-        iterations=n_iter,
-    )
+    q0 = _ik_seeds(s, q_seed, key, batch).reshape((-1, n))
+    n_iter, qs = _ik_two_phase(s, q0, tp, tr, n_t, iters)
+    q, ok, pe, ang = _ik_pick(s, qs, tp, tr, q_seed, n_t)
+    return IKResult(q=q.reshape(batch + (n,)), success=ok.reshape(batch),
+                    pos_error=pe.reshape(batch), rot_error=ang.reshape(batch),
+                    iterations=n_iter)
 
 
 # --------------------------------------------------------------------------------------

@@ -71,6 +71,7 @@ _EXPORTS = {
     "ring_deformation": "chompjax.ring_energy",
     "validate": "chompjax.physics",
     "refinement_check": "chompjax.physics",
+    "ending_strain_floor": "chompjax.ending_floor",
     "load_scenario": "chompjax.scenario",
     "Planner": "chompjax.task",
 }

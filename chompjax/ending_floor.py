@@ -1,0 +1,79 @@
+"""The least stretch that sec. 4.2's ending condition forces on a firmly held ring.
+
+The assembly ends (sec. 4.2, :func:`chompjax.task.ring_inserted`) when the chord between
+the outside grasp points gL_out-gR_out no longer crosses the cylinder. Each gripper holds
+a piece of ring of length g_w along the assembly direction x (assumption 1, the firm
+grasp), so the inside grasp points are g_w behind the outside ones, and s_in, half of the
+free ring, must reach from them round the back of the cylinder. With the grasp points at
+(x_L, +y) and (x_R, -y), the outside chord clear of the cylinder of radius R and |y| >=
+y_min (the holders clear of it), s_in is the belt over the back of the circle of the
+ring's centre line, radius r = R + t/2: two tangents and the arc between their contact
+points (:func:`belt_length`) from the inside points (x - g_w, +-y), and s_out is the
+straight chord. Its strain over the strand's rest length
+(pi (d_ring + t) - 2 g_w) / 2, and the perimeter's over pi (d_ring + t), are the least any
+held plan that ends by sec. 4.2 can reach (:func:`ending_strain_floor`), whatever the
+task planner does before. Units: metres.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["belt_length", "ending_strain_floor"]
+
+
+def belt_length(p1: np.ndarray, p2: np.ndarray, r: float) -> np.ndarray:
+    """Length [m] of the belt from p1 (y > 0) round the back (x < 0 side) of the circle of
+    radius ``r`` about the origin to p2 (y < 0), (..., 2) points: two tangents and the arc
+    between their contact points (eq. 12's shape in the xy plane; NaN for a point inside
+    the circle)."""
+    p1, p2 = np.asarray(p1, float), np.asarray(p2, float)
+    d1, d2 = np.hypot(p1[..., 0], p1[..., 1]), np.hypot(p2[..., 0], p2[..., 1])
+    with np.errstate(invalid="ignore"):
+        c1 = np.arctan2(p1[..., 1], p1[..., 0]) + np.arccos(r / d1)
+        c2 = np.arctan2(p2[..., 1], p2[..., 0]) - np.arccos(r / d2)
+        arc = r * np.maximum(2 * np.pi - (c1 - c2), 0.0)
+        out = np.sqrt(d1 * d1 - r * r) + np.sqrt(d2 * d2 - r * r) + arc
+    return np.where((d1 >= r) & (d2 >= r), out, np.nan)
+
+
+def ending_strain_floor(R: float, d_ring: float, thickness: float, g_w: float,
+                        y_min: float, y_span: float = 0.06, n: int = 601) -> dict:
+    """The least strains [-] of a firmly held ring at the ending condition of sec. 4.2.
+
+    Args:
+        R: cylinder radius [m]; d_ring, thickness: the ring's inner diameter and cross
+            section [m]; g_w: length of ring each gripper holds [m].
+        y_min: the least |y| [m] of the grasp points at the end (holder or finger clear of
+            the cylinder); |y| is searched over [y_min, y_min + y_span] at ``n`` points.
+
+    Returns:
+        ``strand``: s_in's strain at the best end pose (the outside chord on a tangent to
+        the cylinder, turned by ``theta_deg`` about its axis, the grasp points at
+        ``x_out`` (left, right) [m] and |y| = ``y``); ``perimeter``: the whole ring's
+        strain there (s_out the straight chord).
+    """
+    for name, v in (("R", R), ("d_ring", d_ring), ("thickness", thickness), ("y_min", y_min)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number [m], got {v!r}")
+    if not (math.isfinite(g_w) and 0 <= g_w < 0.5 * math.pi * d_ring):
+        raise ValueError(f"g_w must be in [0, pi d_ring / 2) m, got {g_w!r}")
+    r = R + 0.5 * thickness
+    L = math.pi * (d_ring + thickness)
+    rest_strand = 0.5 * (L - 2 * g_w)
+    # the outside chord on a line tangent to the cylinder (the least advance that ends
+    # the assembly), turned by theta about the axis; the grasp points at |y| on it
+    y = np.linspace(y_min, y_min + y_span, n)[:, None]
+    th = np.radians(np.linspace(-60.0, 60.0, 241))[None, :]
+    x1 = (R - y * np.sin(th)) / np.cos(th)                  # the left's outside point
+    x2 = (R + y * np.sin(th)) / np.cos(th)                  # the right's
+    l_in = belt_length(np.stack([x1 - g_w, y + 0 * th], -1),
+                       np.stack([x2 - g_w, -y + 0 * th], -1), r)
+    per = l_in + 2 * g_w + np.hypot(x1 - x2, 2 * y)
+    i, j = np.unravel_index(int(np.nanargmin(l_in)), l_in.shape)
+    return {"strand": float(l_in[i, j] / rest_strand - 1),
+            "perimeter": float(per[i, j] / L - 1), "y": float(y[i, 0]),
+            "theta_deg": float(np.degrees(th[0, j])),
+            "x_out": (float(x1[i, j]), float(x2[i, j]))}

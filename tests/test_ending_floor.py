@@ -1,0 +1,53 @@
+"""The least stretch of sec. 4.2's ending (chompjax.ending_floor) against references
+computed another way: the convex hull's perimeter and eq. 12's wrapped spring."""
+
+import numpy as np
+import pytest
+
+from chompjax.ending_floor import belt_length, ending_strain_floor
+from chompjax.replay_checks import convex_hull_perimeter
+
+
+@pytest.mark.parametrize("p1,p2", [((30e-3, 57e-3), (30e-3, -57e-3)),
+                                   ((-10e-3, 60e-3), (45e-3, -70e-3)),
+                                   ((5e-3, 60e-3), (20e-3, -55e-3))])
+def test_belt_is_the_hull_perimeter_less_the_front(p1, p2):
+    # with a point far in front, the hull is the belt round the back plus two long sides
+    r, far = 0.0515, np.array([5.0, 0.0])
+    hull = convex_hull_perimeter(np.array([p1, p2, far]), r, n_circle=20000)
+    front = np.linalg.norm(far - p1) + np.linalg.norm(far - p2)
+    assert belt_length(np.array(p1), np.array(p2), r) == pytest.approx(hull - front, abs=2e-5)
+
+
+def test_belt_of_a_point_inside_the_circle_is_nan():
+    assert np.isnan(belt_length(np.array([0.0, 0.01]), np.array([0.0, -0.06]), 0.05))
+
+
+@pytest.mark.parametrize("p1,p2", [((30e-3, 57e-3), (30e-3, -57e-3)),
+                                   ((-20e-3, 60e-3), (10e-3, -66e-3))])
+def test_belt_is_eq_12s_wrapped_spring(p1, p2):
+    # the ring model's own tangent-arc-tangent path (eq. 12, JAX), routed round the back
+    import jax.numpy as jnp
+
+    from chompjax import ring_energy as re
+
+    r = 0.0515
+    a, b = jnp.asarray([*p1, -0.01]), jnp.asarray([*p2, -0.01])
+    model = float(re._wrap(a, b, r, via=-1.0)["length"])
+    assert belt_length(np.array(p1), np.array(p2), r) == pytest.approx(model, abs=1e-6)
+
+
+def test_floor_grows_with_the_holder_clearance_and_is_symmetric():
+    a = ending_strain_floor(0.05, 0.0998, 0.003, 0.02, y_min=0.057)
+    b = ending_strain_floor(0.05, 0.0998, 0.003, 0.02, y_min=0.065)
+    assert b["strand"] > a["strand"] > 0.5
+    assert a["theta_deg"] == pytest.approx(0.0, abs=0.6)
+    assert a["x_out"][0] == pytest.approx(0.05, abs=1e-6)
+
+
+@pytest.mark.parametrize("kw,match", [(dict(R=0.0), "R must"), (dict(g_w=-1.0), "g_w must"),
+                                      (dict(y_min=float("nan")), "y_min must")])
+def test_floor_rejects_bad_input(kw, match):
+    args = dict(R=0.05, d_ring=0.0998, thickness=0.003, g_w=0.02, y_min=0.057) | kw
+    with pytest.raises(ValueError, match=match):
+        ending_strain_floor(**args)

@@ -10,7 +10,7 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
 * ``P_i`` in Algorithm 1 is the OTHER (fixed) gripper's grasp point; ``x_{i-1}``,
   ``y_{i-1}`` are the moving gripper's own current coordinates.
 * ``z_{i+1} = z_i - dz`` uses the other gripper's height ``z_i``; the descent stops at
-  ``z_min``.
+  ``z_min`` (within ``Z_TOL``, the IK's tolerance).
 * Line 11, ``x_{i+1} | D = ||P_{i+1} - P_i||``: the root ahead of the other gripper,
   ``x_{i+1} = x_i + sqrt(max(D^2 - (y_{i+1} - y_i)^2 - (z_{i+1} - z_i)^2, 0))``.
 * Collision at a key pose: the moving arm's spheres (at the IK solution) closer than
@@ -85,6 +85,11 @@ from chompjax.scenario import Scenario, TaskParams
 
 ARMS = ("left", "right")
 MAX_RETRIES = 3
+#: heights within this of ``task.z_min`` count as there [m]: the IK's position tolerance
+#: (a trajectory ends within it of its key pose). Measured (Baxter with a holder, z_min =
+#: -3 mm): a gripper that ended at -2.9 mm was sent 7 mm further down, and the ring no
+#: longer counted as caught.
+Z_TOL = 1e-3
 
 
 # --------------------------------------------------------------------------------------
@@ -154,14 +159,15 @@ def strand_over_top(a_out, b_out, radius: float, margin: float):
 
 def ring_caught(pL, pR, task: TaskParams) -> bool:
     """Catch state (see the module docstring): both grasp points at least
-    ``task.catch_depth`` below the top face (always True with the catch phase off).
+    ``task.catch_depth`` below the top face, within ``Z_TOL`` (always True with the catch
+    phase off).
 
     The key-pose rules of the catch phase only let a gripper below the top face while
     s_in is behind the cylinder and s_out over its top, so this state, read off the
     current grasp points, means the strand s_in has been lowered behind the cylinder."""
     if task.catch_depth <= 0.0:
         return True
-    return bool(pL[2] <= -task.catch_depth + 1e-9 and pR[2] <= -task.catch_depth + 1e-9)
+    return bool(pL[2] <= -task.catch_depth + Z_TOL and pR[2] <= -task.catch_depth + Z_TOL)
 
 
 def initial_D(pL, pR, d_ring: float, task: TaskParams) -> float:
@@ -174,7 +180,8 @@ def initial_D(pL, pR, d_ring: float, task: TaskParams) -> float:
 def key_pose_candidates(p_move, p_other, d_ring: float, task: TaskParams, D0: float):
     """Algorithm 1's candidates in search order: (K, 3) points and their (D, alpha)."""
     z_o = p_other[2]
-    z = z_o - task.dz if z_o > task.z_min else z_o
+    # a gripper parked at z_min ends within the IK tolerance of it, not exactly on it
+    z = z_o - task.dz if z_o > task.z_min + Z_TOL else z_o
     sgn = np.sign(p_other[1]) or 1.0
     alphas = np.arange(0.0, np.pi / 2 + 1e-9, task.d_alpha)
     Ds = np.arange(D0, task.D_max * d_ring + 1e-9, task.dD * d_ring)
@@ -497,7 +504,9 @@ class Planner:
         # the arm, or the ring, through the cylinder)
         side = 1.0 if arm == "left" else -1.0
         ok &= side * pts[:, 1] > 0.0
-        if ring_caught(pL, pR, task):
+        # once caught, the ring stays caught (the ring state), even if a gripper ends a
+        # fraction of a millimetre above the catch depth
+        if ring_caught(pL, pR, task) or (state is not None and bool(state.in_caught)):
             adv = pts[:, 0] - p_move[0]
             ahead = (adv >= task.dX) & (adv <= task.dX_max)
             ahead[-1] = True                # the fall-back has no dX condition

@@ -15,16 +15,17 @@ def test_horizontal_cylinder_is_planned_as_well():
     assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
 
 
-def test_baxter_nitrile_claims_no_insertion_the_physics_rejects(tmp_path):
-    """The paper's Baxter experiment: every planned step is collision-free in MuJoCo and
-    keeps the catch along its path, and the planner calls the ring inserted only if the
-    physics replay finds it round the cylinder (a plan that knocked s_out off the back
+def test_baxter_with_holders_inserts_in_physics(tmp_path):
+    """The paper's Baxter experiment with a holder on each gripper (Fig. 14): every planned
+    step is collision-free in MuJoCo and keeps the catch along its path, the planner calls
+    the ring inserted, and the physics replay (MuJoCo's elastic ring) finds it round the
+    cylinder, stretched at most 40 % while held (a plan that knocked s_out off the back
     of the top face used to be called inserted while its ring flew off)."""
     from chompjax import physics, report
 
     plan = plan_scenario("baxter-nitrile")
-    assert plan.steps
     assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
-    if plan.inserted:
-        report.write_plan(plan, str(tmp_path))
-        assert physics.validate(str(tmp_path), write=False)["inserted_physics"]
+    assert plan.inserted
+    report.write_plan(plan, str(tmp_path))
+    v = physics.validate(str(tmp_path), write=False)
+    assert v["inserted_physics"] and v["max_strain_while_held"] <= 0.40

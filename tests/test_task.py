@@ -86,6 +86,17 @@ def test_catch_geometry():
     assert ring_caught([0, 0, -0.011], [0, 0, -0.02], task)
     assert not ring_caught([0, 0, -0.011], [0, 0, -0.005], task)
     assert ring_caught([0, 0, 0.05], [0, 0, 0.05], TaskParams(catch_depth=0.0))   # off
+    # a gripper that ends within the IK's tolerance above the catch depth is there
+    shallow = TaskParams(catch_depth=0.003, z_min=-0.003)
+    assert ring_caught([0, 0, -0.0029], [0, 0, -0.0033], shallow)
+    assert not ring_caught([0, 0, -0.0015], [0, 0, -0.0033], shallow)
+    # ... and one parked at z_min within that tolerance descends no further
+    pts, _, _ = key_pose_candidates(np.zeros(3), np.array([0.0, -0.03, -0.0029]), 0.05,
+                                    shallow, 0.05)
+    assert np.allclose(pts[:, 2], -0.0029)
+    pts, _, _ = key_pose_candidates(np.zeros(3), np.array([0.0, -0.03, -0.0015]), 0.05,
+                                    shallow, 0.05)
+    assert np.allclose(pts[:, 2], -0.0015 - shallow.dz)
 
 
 def test_plan_outputs(pr2_plan_dir, pr2_plan):

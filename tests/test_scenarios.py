@@ -23,7 +23,9 @@ def test_baxter_with_holders_inserts_in_physics(tmp_path):
     of the top face used to be called inserted while its ring flew off)."""
     from chompjax import physics, report
 
-    plan = plan_scenario("baxter-nitrile")
+    # the scenario's own planner settings: at n = 100 the holders' paths 0-3 mm from the
+    # cylinder fail the 10x sphere re-check between waypoints
+    plan = plan_scenario("baxter-nitrile", n=300, max_iters=200)
     assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
     assert plan.inserted
     report.write_plan(plan, str(tmp_path))

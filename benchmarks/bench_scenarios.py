@@ -11,7 +11,9 @@ planned in-process (``chompjax.task.Planner`` with the MuJoCo verifier) and repl
 strain while held (perimeter, and the more stretched strand), the taut-loop minimum (the
 strain of the convex hull of the disk of radius R + t/2 and two grasp pieces of width g_w
 touching it side by side at the sides: the least any held insertion can stretch the
-ring), the ratio, and each failure's reason. Targets: >= 80 % of the draws planner-
+ring), the ratio, the floor of sec. 4.2's ending with the scenario's holder
+(``chompjax.ending_strain_floor``: what ending with the outside chord clear of the top
+face forces), and each failure's reason. Targets: >= 80 % of the draws planner-
 inserted, >= 90 % of those inserted in physics, median peak strain <= 2x the taut-loop
 minimum.
 
@@ -38,6 +40,7 @@ from _common import markdown_table, publish  # noqa: E402
 import chompjax  # noqa: E402,F401
 from chompjax import physics, report, verify  # noqa: E402
 from chompjax import replay_checks as rc  # noqa: E402
+from chompjax.ending_floor import ending_strain_floor  # noqa: E402
 from chompjax import ring_energy as re  # noqa: E402
 from chompjax.scenario import builtin_scenarios, load_scenario, with_planner  # noqa: E402
 from chompjax.task import Planner  # noqa: E402
@@ -73,10 +76,10 @@ def scenario_text(d: dict) -> str:
     for side, sgn in (("left", 1.0), ("right", -1.0)):
         m = regex.search(rf"^{side} = \[(.*)\]$", text, regex.M)
         x, y, z = (float(v) for v in m.group(1).split(","))
-        # beside the back edge of the new cylinder, as far out from its side as the base
-        # scenario's start is from its own, offset by the draw
+        # where the base scenario's start is relative to its cylinder's back edge and
+        # side, on the new cylinder, offset by the draw
         y_new = sgn * (d["R"] + abs(y) - R0 + max(0.0, d["dy"]))
-        start[side] = [-d["R"] + d["dx"], y_new, z]
+        start[side] = [-d["R"] + (x + R0) + d["dx"], y_new, z]
     text = _set(text, "ring", "preset", f'"{d["preset"]}"')
     text = _set(text, "ring", "d_ring", f"{d_ring:.5f}")
     text = _set(text, "ring", "thickness", f"{float(ring.thickness):.4f}")
@@ -97,6 +100,15 @@ def taut_loop_minimum(ring: re.Ring, R: float) -> float:
     return rc.convex_hull_perimeter(pts, R + t / 2) / (math.pi * (float(ring.d_ring) + t)) - 1
 
 
+def ending_floor(sc) -> float:
+    """Perimeter strain the sec. 4.2 ending forces with the scenario's grasp (the grasp
+    points at least R + holder radius + clearance from the axis; chompjax.ending_floor)."""
+    r = float(sc.holder.radius) if sc.holder is not None else 0.0
+    R = float(sc.cylinder.radius)
+    return ending_strain_floor(R, float(sc.ring.d_ring), float(sc.ring.thickness),
+                               float(sc.ring.g_w), R + r + float(sc.task.clearance))["perimeter"]
+
+
 def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None) -> dict:
     path = os.path.join(folder, "scenario.toml")
     with open(path, "w", encoding="utf-8") as f:
@@ -111,7 +123,8 @@ def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None) -> dict
         return {"planner": False, "physics": None, "reason": f"rejected: {err}"[:90]}
     out = os.path.join(folder, "plan")
     row = {"planner": bool(plan.inserted), "steps": len(plan.steps),
-           "plan_s": time.perf_counter() - t0, "minimum": taut_loop_minimum(sc.ring, d["R"])}
+           "plan_s": time.perf_counter() - t0, "minimum": taut_loop_minimum(sc.ring, d["R"]),
+           "floor": ending_floor(sc)}
     if not plan.steps:
         return {**row, "physics": None, "reason": "no step planned"}
     report.write_plan(plan, out)
@@ -159,7 +172,8 @@ def main(argv=None) -> int:
                          r["planner"], r["physics"], pct(r.get("strain")),
                          pct(r.get("strand")), pct(r.get("minimum")),
                          f"{r['strain'] / r['minimum']:.1f}" if r.get("strain") and
-                         r.get("minimum", 0) > 1e-3 else "-", r.get("within", "-"),
+                         r.get("minimum", 0) > 1e-3 else "-", pct(r.get("floor")),
+                         r.get("within", "-"),
                          r["reason"]])
             print(f"[{k + 1}/{a.draws}] {time.perf_counter() - t0:.0f} s:", rows[-1],
                   flush=True)
@@ -172,7 +186,7 @@ def main(argv=None) -> int:
     section = markdown_table(
         ["draw", "robot", "R [mm]", "d_ring / 2R", "ring", "tilt [deg]", "planner inserted",
          "physics inserted", "peak strain [%]", "strand [%]", "taut-loop min [%]",
-         "peak / min", "x_d within tol.", "reason"], rows)
+         "peak / min", "ending floor [%]", "x_d within tol.", "reason"], rows)
     targets = [[">= 80 % planner-inserted", f"{100 * f_plan:.0f} %", f_plan >= 0.8],
                [">= 90 % of those inserted in physics", f"{100 * f_phys:.0f} %",
                 f_phys >= 0.9],

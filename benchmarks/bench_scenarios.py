@@ -40,8 +40,8 @@ from _common import markdown_table, publish  # noqa: E402
 import chompjax  # noqa: E402,F401
 from chompjax import physics, report, verify  # noqa: E402
 from chompjax import replay_checks as rc  # noqa: E402
-from chompjax.ending_floor import ending_strain_floor  # noqa: E402
 from chompjax import ring_energy as re  # noqa: E402
+from chompjax.ending_floor import ending_strain_floor  # noqa: E402
 from chompjax.scenario import builtin_scenarios, load_scenario, with_planner  # noqa: E402
 from chompjax.task import Planner  # noqa: E402
 

@@ -128,7 +128,8 @@ def _cmd_sweep(args) -> int:
                         sweep.tables_markdown(rows, paper).encode())
     figs = [] if args.no_plots else sweep.plot_paths(summ["paths"], out, sc.cylinder.radius)
     info = {k: v for k, v in summ.items() if k != "paths"}
-    info["figures"] = figs
+    # the folder's own file names (summary.json travels with the folder)
+    info["csv"], info["figures"] = os.path.basename(summ["csv"]), figs
     report.atomic_write(os.path.join(out, "summary.json"),
                         (json.dumps(info, indent=2) + "\n").encode())
     print(f"{summ['members_run']} members in {summ['seconds']:.1f} s on {summ['devices']} "

@@ -29,7 +29,7 @@ def test_baxter_with_holders_inserts_in_physics(tmp_path):
     assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
     assert plan.inserted
     report.write_plan(plan, str(tmp_path))
-    # played twice as fast as planned, to halve the replay's time (measured on the shipped
-    # plan: inserted at 27.98 % against 27.95 % at real time, examples/validation)
-    v = physics.validate(str(tmp_path), write=False, realtime_factor=2.0)
+    # played three times as fast as planned, for the suite's time (measured on this plan:
+    # inserted at 27.95 % at real time, examples/validation, 28.07 % at 2x, 28.09 % at 3x)
+    v = physics.validate(str(tmp_path), write=False, realtime_factor=3.0)
     assert v["inserted_physics"] and v["max_strain_while_held"] <= 0.40

@@ -22,18 +22,18 @@ from chompjax.scenario import load_scenario
 from chompjax.task import Planner
 
 XS = (-0.019, 0.0, 0.015)
-ROBOT_CHECK: dict = {}
 
 
-def feasible(pl: Planner, x: float, y: float, z: float) -> tuple:
-    """(IK ok, MuJoCo contact-free, spheres clear by task.clearance) at (x, +-y, z)."""
+def feasible(pl: Planner, check, x: float, y: float, z: float) -> tuple:
+    """(IK ok, MuJoCo contact-free, spheres clear by task.clearance) at (x, +-y, z);
+    ``check`` is the plan's MuJoCo robot check (:func:`chompjax.verify._robot_check`)."""
     q = {}
     for arm, sgn in (("left", 1.0), ("right", -1.0)):
         qa, ok = pl.solve_ik(arm, np.array([[x, sgn * y, z]]), pl.robot.home(arm))
         if not ok[0]:
             return False, False, False
         q[arm] = qa[0]
-    mj = verify.check_start(ROBOT_CHECK[id(pl)], q["left"], q["right"])
+    mj = verify.check_start(check, q["left"], q["right"])
     c = pl.sc.task.clearance
     spheres = (min(float(pl.arm_clearance(a, q[a])) for a in q) >= c
                and float(pl.arm_arm_clearance("left", q["left"], q["right"])) >= c)
@@ -42,14 +42,14 @@ def feasible(pl: Planner, x: float, y: float, z: float) -> tuple:
 
 def main(name: str = "baxter-nitrile", z: float = -0.003) -> None:
     pl = Planner(load_scenario(name))
-    ROBOT_CHECK[id(pl)] = verify._robot_check(pl.robot, pl.cyl)
+    check = verify._robot_check(pl.robot, pl.cyl)
     d = pl.d_ring
     ys = np.arange(float(pl.cyl.radius) + 0.001, float(pl.cyl.radius) + 0.030, 0.001)
     print(f"{name}: d_ring {d * 1e3:.1f} mm, R {pl.cyl.radius * 1e3:.1f} mm, z {z * 1e3:.1f} mm")
     print("| x [mm] | smallest D, MuJoCo meshes | smallest D, spheres >= clearance |")
     print("|---|---|---|")
     for x in XS:
-        rows = [(y, *feasible(pl, x, y, z)) for y in ys]
+        rows = [(y, *feasible(pl, check, x, y, z)) for y in ys]
         mj = next((2 * y for y, ik, m, _ in rows if ik and m), None)
         sp = next((2 * y for y, ik, _, s in rows if ik and s), None)
         f = lambda D: "-" if D is None else f"{D * 1e3:.0f} mm = {D / d:.2f} d_ring"

@@ -37,7 +37,7 @@ def plan_dir(pr2_plan_dir, tmp_path_factory):
 def pr2_validation(plan_dir):
     # at 5x the plan's speed the ring's dynamics differ (with the backtrack optimiser's
     # pr2-paper plan the ring flew off at 5x and was inserted at 1x, measured); at the
-    # paper's pace the replay is quasi-static, as the ring model is (see below)
+    # paper's pace the replay is quasi-static, as the ring model is (test_stretch_agrees...)
     return physics.validate(plan_dir, realtime_factor=REAL_TIME, settle_s=SETTLE)
 
 
@@ -111,22 +111,18 @@ def test_prediction_is_the_plans_x_d_with_its_ring_state(plan_dir, pr2_validatio
     assert np.asarray(v["series"]["taut"])[caught[:n]].sum() > 50   # the caught part
 
 
-@pytest.fixture(scope="module")
-def pr2_validation_paper_pace(pr2_validation):
-    # the CI plan has n = 100 waypoints, 1 s per step at dt = 0.01; played at the paper's
-    # 3 s per step (sec. 7: n = 300) the replay is quasi-static as the model is. Measured:
-    # at 1 s per step the error reaches 17.2 mm early in step 9 (tolerance there about
-    # 16 mm), as s_out comes off the top face; at 3 s per step 12.7 mm, within tolerance
-    # everywhere, as the n = 300 plan at its own pace (12.6 mm)
-    return pr2_validation
-
-
-def test_stretch_agrees_with_x_d_in_every_step(pr2_validation_paper_pace):
+def test_stretch_agrees_with_x_d_in_every_step(pr2_validation):
     """The simulated stretch agrees with x_d (the firm-grasp model the plan was made with)
     within the stated tolerance (10 mm + 15 % |x_d|) at every taut sample of every step,
     including the stretched last steps, where s_out hangs slack in front and s_in carries
-    the stretch."""
-    v = pr2_validation_paper_pace
+    the stretch.
+
+    The CI plan has n = 100 waypoints, 1 s per step at dt = 0.01; played at the paper's
+    3 s per step (``REAL_TIME``) the replay is quasi-static as the model is. Measured: at
+    1 s per step the error reaches 17.2 mm early in step 9 (tolerance there about 16 mm),
+    as s_out comes off the top face; at 3 s per step 12.7 mm, within tolerance everywhere,
+    as the n = 300 plan at its own pace (12.6 mm)."""
+    v = pr2_validation
     sim = np.asarray(v["series"]["stretch_sim_m"])
     pred = np.asarray(v["series"]["x_d_pred_m"])
     taut = np.asarray(v["series"]["taut"])

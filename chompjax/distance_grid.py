@@ -29,6 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from chompjax import collision_sdf as sdf
+
 #: nodes of the arm-arm grid (static: one compiled solver per robot); the cells are cubes
 #: sized so that the box fits (:func:`grid_layout`)
 GRID_NODES = 64000
@@ -78,19 +80,12 @@ def grid_layout(lo, hi, nodes: int = GRID_NODES) -> tuple:
         h *= 1.02
 
 
-def _union_distance(nodes, centres, radii):
-    """phi at nodes (..., 3): min over spheres of ``||p - c|| - r`` [m]."""
-    d = jnp.sqrt(jnp.sum((nodes[..., None, :] - centres) ** 2, axis=-1)) - radii
-    return jnp.min(d, axis=-1)
-
-
 @functools.partial(jax.jit, static_argnums=5)
 def _grid_values(centres, radii, origin, spacing, dims, nodes: int):
     k = jnp.arange(nodes)
     ijk = jnp.stack([k // (dims[1] * dims[2]), (k // dims[2]) % dims[1], k % dims[2]], -1)
     p = origin + spacing * ijk.astype(centres.dtype)
-    chunks = p.reshape(-1, 1000, 3)           # 1000 nodes at a time: (1000, F) in memory
-    return jax.lax.map(lambda c: _union_distance(c, centres, radii), chunks).reshape(-1)
+    return sdf.sphere_union_distance(p, centres, radii)
 
 
 def sphere_union_grid(centres, radii, lo, hi, nodes: int = GRID_NODES) -> DistanceGrid:

@@ -137,9 +137,17 @@ class ChompParams:
 def cast_floats(tree, dtype):
     """A pytree with its floating leaves cast to ``dtype`` (integer and bool leaves kept):
     a problem or its parameters in float32 for the solve."""
-    return jax.tree_util.tree_map(
-        lambda x: jnp.asarray(x).astype(dtype)
-        if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else x, tree)
+    return jax.tree_util.tree_map(lambda x: _cast_leaf(x, dtype), tree)
+
+
+def _cast_leaf(x, dtype):
+    """One leaf of :func:`cast_floats`: traced leaves by ``astype``, concrete ones on the
+    host (NumPy; an eager ``astype`` per leaf is one dispatched program each, 0.6 s of a
+    warm pr2-paper plan)."""
+    if isinstance(x, jax.core.Tracer):
+        return x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x
+    a = np.asarray(x)
+    return a.astype(dtype) if np.issubdtype(a.dtype, np.floating) else x
 
 
 def _is_number_like(v) -> bool:

@@ -364,11 +364,15 @@ def _cached_model(key: tuple, scene: sdf.Scene):
 # --------------------------------------------------------------------------------------
 def check_sdf_fine(robot, arm: str, scene, traj: np.ndarray, factor: int = 10) -> tuple:
     """(collision-free, min clearance [m]) of the arm's spheres at 10x resolution."""
-    q = jnp.asarray(resample(np.asarray(traj), factor))
-    c = sphere_centres(robot.chain(arm), q)
-    d = sdf.sphere_distance(scene, c, robot.chain(arm).sphere_radii)
-    m = float(jnp.min(d))
+    m = float(_fine_clearance(robot.chain(arm), scene,
+                              jnp.asarray(resample(np.asarray(traj), factor))))
     return m > 0.0, m
+
+
+@jax.jit
+def _fine_clearance(chain, scene, q):
+    """Least clearance [m] of ``chain``'s spheres to ``scene`` over the configurations q."""
+    return jnp.min(sdf.sphere_distance(scene, sphere_centres(chain, q), chain.sphere_radii))
 
 
 @functools.lru_cache(maxsize=8)
@@ -590,7 +594,8 @@ def sphere_gaps(robot, arm: str) -> np.ndarray:
 def near_samples(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.ndarray,
                  scene: sdf.Scene, factor: int = 10) -> tuple:
     """Which samples of ``traj`` (T, m) resampled at ``factor`` x MuJoCo must check:
-    (indices, the per-waypoint sphere clearance to the other arm [m]). A waypoint where
+    (indices, the per-waypoint sphere clearance to the other arm [m], and to ``scene``
+    [m]). A waypoint where
     a sphere comes within its gap bound (:func:`sphere_gaps`) of the scene or the other
     arm, and the samples of an interval where a sphere comes within its gap bound plus
     twice its surface's motion over the interval at either end. Elsewhere every link
@@ -615,18 +620,19 @@ def near_samples(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.ndar
     keep[::factor] = near_w
     for k in np.flatnonzero(near_i):
         keep[k * factor:(k + 1) * factor + 1] = True
-    return np.flatnonzero(keep), d_arm.min(axis=1)
+    return np.flatnonzero(keep), d_arm.min(axis=1), d_scene.min(axis=1)
 
 
 def check_step_robot(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.ndarray,
                      factor: int = 10, depth_tol: float = 1e-3, broad_phase: bool = True,
-                     scene: sdf.Scene | None = None) -> dict:
+                     scene: sdf.Scene | None = None, near: tuple | None = None) -> dict:
     """MuJoCo check of one step at ``factor`` x the time resolution, its first waypoint
     (the step's start pose) included: the moving arm against the cylinder, the body and
     the other arm.
 
     ``broad_phase``: only the samples of :func:`near_samples` (then ``scene``, the
-    planner's sphere scene, is required); False: every sample.
+    planner's sphere scene, is required, or ``near``, that function's result for these
+    arguments); False: every sample.
 
     Returns a dict: ``arm_collision_free`` (no arm-arm contact deeper than ``depth_tol``
     [m]), ``scene_collision_free`` (no moving-arm contact with the cylinder or the body
@@ -639,9 +645,9 @@ def check_step_robot(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.
     qs = resample(traj, factor) if len(traj) > 1 else traj
     idx, d_arm = np.arange(len(qs)), None
     if broad_phase and len(traj) > 1:
-        if scene is None:
+        if scene is None and near is None:
             raise ValueError("check_step_robot: broad_phase=True needs the sphere scene")
-        idx, d_arm = near_samples(check, arm, traj, q_other, scene, factor)
+        idx, d_arm = (near or near_samples(check, arm, traj, q_other, scene, factor))[:2]
     pose = (lambda q: (q, q_other)) if arm == "left" else (lambda q: (q_other, q))
     worst, n_arm, n_scene = None, 0, 0
     body = lambda g: check.model.body(check.model.geom_bodyid[g]).name
@@ -721,12 +727,35 @@ def verifier(planner, arm: str, traj: np.ndarray, q_other: np.ndarray) -> tuple:
     spheres against the exact cylinder SDF at 10x, and MuJoCo's check of the moving arm
     against the cylinder, the body and the other arm at 10x (:func:`check_step_robot`;
     a single configuration, the start pose, gets :func:`check_start`): (spheres
-    collision-free, MuJoCo collision-free, the MuJoCo check's dict)."""
-    ok_sdf, _ = check_sdf_fine(planner.robot, arm, planner.scene, traj)
+    collision-free, MuJoCo collision-free, the MuJoCo check's dict).
+
+    The sphere verdict is :func:`check_sdf_fine`'s, evaluated where it can fail: at the
+    waypoints, and at the 10x samples of the intervals :func:`near_samples` flags (an
+    unflagged interval's spheres are farther than twice their motion over it from the
+    cylinder at both ends). ``tests/test_verify.py`` compares it with the full check."""
     check = _robot_check(planner.robot, planner.cyl)
     if len(traj) == 1:
+        ok_sdf, _ = check_sdf_fine(planner.robot, arm, planner.scene, traj)
         ql, qr = (traj[0], q_other) if arm == "left" else (q_other, traj[0])
-        res = check_start(check, ql, qr)
-    else:
-        res = check_step_robot(check, arm, traj, q_other, scene=planner.scene)
-    return ok_sdf, res["scene_collision_free"] and res["arm_collision_free"], res
+        return ok_sdf, *_mujoco_verdict(check_start(check, ql, qr))
+    traj = np.asarray(traj, float)
+    near = near_samples(check, arm, traj, q_other, planner.scene)
+    ok_sdf = bool(np.all(near[2] > 0.0)) and _near_clearance(
+        planner.robot.chain(arm), planner.scene, resample(traj)[near[0]]) > 0.0
+    res = check_step_robot(check, arm, traj, q_other, near=near)
+    return ok_sdf, *_mujoco_verdict(res)
+
+
+def _mujoco_verdict(res: dict) -> tuple:
+    return res["scene_collision_free"] and res["arm_collision_free"], res
+
+
+def _near_clearance(chain, scene, qs: np.ndarray) -> float:
+    """Least sphere clearance [m] to ``scene`` over the configurations ``qs`` (K, n)
+    (+inf for none), padded to a power of two (>= 256) by repeats of the first: few
+    compiled shapes."""
+    if not len(qs):
+        return float("inf")
+    size = max(256, 1 << (len(qs) - 1).bit_length())
+    pad = np.concatenate([qs, np.repeat(qs[:1], size - len(qs), axis=0)])
+    return float(_fine_clearance(chain, scene, jnp.asarray(pad)))

@@ -774,3 +774,23 @@ def test_sphere_pair_distance_gradients():
           for h in np.eye(6) * 1e-6]
     np.testing.assert_allclose(np.asarray(g).ravel()[:3], np.asarray(fd)[:3], rtol=1e-6)
     check_grads(lambda a: cs.sphere_pair_distance(a, 0.05, cb[0], 0.02), (ca[0],), order=2)
+
+
+@pytest.mark.parametrize("dtype, tol", [(np.float64, 1e-12), (np.float32, 2e-5)])
+def test_sphere_union_distance_equals_the_pairwise_minimum(dtype, tol):
+    """The blocked matrix-product form (|p|^2 - 2 p.c + |c|^2) against the direct
+    min_f |p - c_f| - r_f, points on and off the spheres, a block size that leaves a
+    partial last block."""
+    rng = np.random.default_rng(3)
+    co, ro = rng.uniform(0.4, 1.0, (37, 3)), rng.uniform(0.01, 0.08, 37)
+    on = co[:5] + np.stack([ro[:5], 0 * ro[:5], 0 * ro[:5]], axis=1)     # on a surface
+    p = np.concatenate([rng.uniform(0.3, 1.1, (500, 3)), on]).astype(dtype)
+    ref = np.min(np.linalg.norm(p[:, None].astype(float) - co, axis=-1) - ro, axis=-1)
+    got = np.asarray(cs.sphere_union_distance(jnp.asarray(p), jnp.asarray(co, dtype),
+                                               jnp.asarray(ro, dtype), chunk=128))
+    assert got.shape == ref.shape and np.max(np.abs(got - ref)) < tol
+    c = jnp.asarray(p[:40].reshape(4, 10, 3))
+    r = jnp.full(10, 0.01, dtype)
+    set_d = np.asarray(cs.sphere_set_clearance(c, r, jnp.asarray(co, dtype),
+                                             jnp.asarray(ro, dtype)))
+    assert np.max(np.abs(set_d - (ref[:40].reshape(4, 10) - 0.01))) < tol

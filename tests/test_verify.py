@@ -85,3 +85,25 @@ def test_fast_check_agrees_with_the_full_check_on_the_plan(pr2_plan):
         assert b["min_arm_arm_distance"] <= a["min_arm_arm_distance"] + 1e-9
         assert a["min_arm_arm_distance"] - b["min_arm_arm_distance"] < 5e-3
     assert all(f["arm_collision_free"] and f["scene_collision_free"] for f in fast)
+
+
+def test_verifier_sphere_verdict_is_the_full_10x_check(pr2, pr2_plan, scene):
+    """The verifier evaluates the spheres at 10x only in the intervals the broad phase
+    flags; its verdict must be check_sdf_fine's (every sample), on a crafted path whose
+    spheres cross the cylinder only between waypoints and on each step of the plan."""
+    from chompjax.task import Planner
+
+    planner = Planner(pr2_plan.scenario)
+    qa = _ik(pr2, "left", [0.48, 0.03, CYL_TOP - 0.03])
+    qb = _ik(pr2, "left", [0.70, 0.03, CYL_TOP - 0.03], qa)
+    qr = _ik(pr2, "right", [0.58, -0.12, CYL_TOP + 0.05])
+    through = np.stack([qa, qb])
+    assert all(verify.check_sdf_fine(pr2, "left", scene, through[k:k + 1])[0] for k in (0, 1))
+    assert not verify.check_sdf_fine(pr2, "left", scene, through)[0]
+    assert not verify.verifier(planner, "left", through, qr)[0]
+    q = {a: np.asarray(pr2_plan.q_init[a]) for a in verify.ARMS}
+    for st in pr2_plan.steps:
+        other = "right" if st.arm == "left" else "left"
+        full = verify.check_sdf_fine(pr2, st.arm, planner.scene, st.trajectory)[0]
+        assert verify.verifier(planner, st.arm, st.trajectory, q[other])[0] == full
+        q[st.arm] = np.asarray(st.trajectory[-1])

@@ -541,18 +541,20 @@ def project_joint_limits(xi: jax.Array, lower, upper, bands: jax.Array,
 # --------------------------------------------------------------------------------------
 class _State(NamedTuple):
     xi: jax.Array            # current iterate (n, m)
-    u: jax.Array             # U, clearance and gradient at xi
-    clear: jax.Array
+    u: jax.Array             # U, its costs and gradient at xi
+    costs: Costs
     g: jax.Array
     step: jax.Array          # step multiplier of the backtracking variant (1 for chomp)
     opt_state: Any
     it: jax.Array
     best_xi: jax.Array
     best_u: jax.Array
+    best_costs: Costs
     found: jax.Array
     done: jax.Array
     converged: jax.Array
     clipped: jax.Array
+    fresh: jax.Array         # xi not yet evaluated (the loop's first pass evaluates it)
 
 
 def min_clearance(problem: MotionProblem, xi: jax.Array) -> jax.Array:
@@ -569,12 +571,13 @@ class _Setup(NamedTuple):
 
 
 def _setup(problem: MotionProblem, params: ChompParams, terms: tuple) -> _Setup:
-    """The metric's bands, the eq. 2 update chain and U's value-and-gradient of a solve."""
+    """The metric's bands, the eq. 2 update chain and U's value-and-gradient of a solve
+    (the value's aux: its :class:`Costs`)."""
     bands = metric_bands(params.n, params.smoothness, problem.q_start.dtype)
 
     def value(xi):
         c = objective(problem, params, xi, terms)
-        return c.objective, c.min_clearance
+        return c.objective, c
 
     # the metric A carries 1/dt (1/dt^3 for acceleration): fold it in so that eta is
     # independent of the time step
@@ -584,48 +587,67 @@ def _setup(problem: MotionProblem, params: ChompParams, terms: tuple) -> _Setup:
 
 
 def _iteration(problem: MotionProblem, params: ChompParams, su: _Setup, s: _State) -> _State:
-    """One iteration of eq. 2 (with the backtracking variant's accept / reject)."""
+    """One iteration of eq. 2 (with the backtracking variant's accept / reject); on the
+    first pass (``s.fresh``) only the evaluation of the start (:func:`_first`). U and its
+    gradient appear once in the compiled solve, in the loop body (compile time)."""
     backtrack = params.optimizer == "backtrack"
     # the step multiplier scales the gradient (eq. 2 is linear in it), so the max_step
     # safeguard sees the step actually taken
     upd, opt_state = su.opt.update(s.step * s.g * su.grad_scale, s.opt_state, s.xi)
     clipped = opt_state[-1].bound
-    xi = project_joint_limits(s.xi + upd, problem.chain.lower, problem.chain.upper, su.bands)
-    (u, clear), g = su.vg(xi)
-    free_was, free = s.clear > 0.0, clear > 0.0
+    moved = project_joint_limits(s.xi + upd, problem.chain.lower, problem.chain.upper,
+                                 su.bands)
+    xi = jnp.where(s.fresh, s.xi, moved)
+    (u, costs), g = su.vg(xi)
+    clear = costs.min_clearance
+    free_was, free = s.costs.min_clearance > 0.0, clear > 0.0
     reject = backtrack & free_was & (~free | (u > s.u))
     it = s.it + 1
     converged = ((~reject & (jnp.abs(u - s.u) <= params.rel_tol * jnp.abs(s.u)) & free)
                  | (reject & (s.step <= 1.0 / STEP_RANGE))) & (it >= params.min_iters)
-    keep = lambda new, old: jnp.where(reject, old, new)
+    keep = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(reject, b, a),
+                                                   new, old)
     better = ~reject & free & (u < s.best_u)
+    pick = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b),
+                                                   new, old)
     # halve after a rejected step; double after an accepted, unclipped one taken from a
     # collision-free iterate, up to STEP_RANGE (a step-length search along eq. 2)
     grow = ~reject & free_was & ~clipped
     step = jnp.clip(jnp.where(reject, 0.5 * s.step, jnp.where(grow, 2.0 * s.step, s.step)),
                     1.0 / STEP_RANGE, STEP_RANGE)
-    return _State(keep(xi, s.xi), keep(u, s.u), keep(clear, s.clear), keep(g, s.g),
-                  step.astype(s.step.dtype), opt_state, it,
-                  jnp.where(better, xi, s.best_xi), jnp.where(better, u, s.best_u),
-                  s.found | free, converged | (it >= params.max_iters), converged,
-                  s.clipped + clipped.astype(jnp.int32))
+    nxt = _State(keep(xi, s.xi), keep(u, s.u), keep(costs, s.costs), keep(g, s.g),
+                 step.astype(s.step.dtype), opt_state, it,
+                 pick(xi, s.best_xi), pick(u, s.best_u), pick(costs, s.best_costs),
+                 s.found | free, converged | (it >= params.max_iters), converged,
+                 s.clipped + clipped.astype(jnp.int32), jnp.asarray(False))
+    first = _first(s, u, costs, g)
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(s.fresh, a, b), first, nxt)
+
+
+def _first(s: _State, u, costs: Costs, g) -> _State:
+    """The state after evaluating the start ``s.xi``: U, its costs and gradient there, no
+    iteration counted, the start the best iterate if it is collision-free."""
+    free = costs.min_clearance > 0.0
+    return s._replace(u=u, costs=costs, g=g, best_u=jnp.where(free, u, s.best_u),
+                      best_costs=costs, found=free, fresh=jnp.asarray(False))
 
 
 def solve_init(problem: MotionProblem, params: ChompParams, terms: tuple = (),
                xi_init: jax.Array | None = None) -> _State:
     """The state of a :func:`solve` before its first iteration (from the straight line or
-    ``xi_init``); with :func:`solve_continue` and :func:`solve_result` a solve can run in
-    pieces (a batched sweep drops the members that are done between pieces)."""
+    ``xi_init``; the loop's first pass evaluates it); with :func:`solve_continue` and
+    :func:`solve_result` a solve can run in pieces (a batched sweep drops the members that
+    are done between pieces)."""
     q0, q1 = problem.q_start, problem.q_goal
     xi0 = straight_line(q0, q1, params.n) if xi_init is None else xi_init.astype(q0.dtype)
     su = _setup(problem, params, terms)
-    (u0, clear0), g0 = su.vg(xi0)
-    free0 = clear0 > 0.0
+    shape = jax.eval_shape(su.vg, xi0)[0][1]
+    zero = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shape)
     inf = jnp.asarray(jnp.inf, xi0.dtype)
     false = jnp.asarray(False)
-    return _State(xi0, u0, clear0, g0, jnp.asarray(1.0, xi0.dtype), su.opt.init(xi0),
-                  jnp.asarray(0), xi0, jnp.where(free0, u0, inf), free0, false, false,
-                  jnp.asarray(0))
+    return _State(xi0, inf, zero, jnp.zeros_like(xi0), jnp.asarray(1.0, xi0.dtype),
+                  su.opt.init(xi0), jnp.asarray(0), xi0, inf, zero, false, false, false,
+                  jnp.asarray(0), jnp.asarray(True))
 
 
 def solve_continue(problem: MotionProblem, params: ChompParams, terms: tuple, state: _State,
@@ -641,10 +663,11 @@ def solve_continue(problem: MotionProblem, params: ChompParams, terms: tuple, st
 def solve_result(problem: MotionProblem, params: ChompParams, terms: tuple,
                  state: _State) -> MotionResult:
     """The :class:`MotionResult` of a solve's state: the best collision-free iterate (the
-    last one if none was collision-free) and its costs."""
+    last one if none was collision-free) and its costs (kept from its evaluation)."""
     q0, q1 = problem.q_start, problem.q_goal
     xi = jnp.where(state.found, state.best_xi, state.xi)
-    costs = objective(problem, params, xi, terms)
+    costs = jax.tree_util.tree_map(lambda a, b: jnp.where(state.found, a, b),
+                                   state.best_costs, state.costs)
     return MotionResult(
         trajectory=full_trajectory(xi, q0, q1),
         objective=costs.objective,

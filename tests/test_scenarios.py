@@ -1,19 +1,15 @@
-"""Whole assemblies of the other built-in scenarios: Baxter's in this module's own
-pytest-xdist group, the horizontal cylinder on the worker of the pr2-paper plan (same
-compiled programs)."""
+"""Whole assemblies of the other built-in scenarios (their own pytest-xdist group: they
+share no plan with the pr2-paper tests)."""
 
 import os
 
-import pytest
 from conftest import plan_scenario
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-# same robot and shapes as the session's pr2-paper plan: on its worker (xdist group) the
-# compiled programs are reused, not compiled a second time beside it
-@pytest.mark.xdist_group("pr2_plan")
 def test_horizontal_cylinder_is_planned_as_well():
+    # same robot and shapes as pr2-paper: the compiled step planner is reused
     plan = plan_scenario(os.path.join(REPO, "examples", "pr2-horizontal.toml"))
     assert plan.inserted and len(plan.steps) <= 10
     assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)

@@ -740,6 +740,30 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     lo, hi = np.asarray(chain.lower), np.asarray(chain.upper)
     qa = _check_q(names, lo, hi, q_start, "q_start", label)
     qb = _check_q(names, lo, hi, q_goal, "q_goal", label)
+    _check_motion_args(scene, seeds, ompl_time, sigma, batch)
+    params = default_params() if params is None else params
+    key = jax.random.PRNGKey(0) if key is None else key
+    padded = pad_scene(scene)
+    problem64, terms, mask = _motion_problem(robot, arms, chain, padded, qa, qb, params,
+                                             tuple(terms), dtype, allowed, joint_positions)
+    xi0 = initial_trajectories(chain, padded, qa, qb, params.n, int(seeds), key, sigma=sigma,
+                               margin=float(np.max(params.eps)))
+    ompl_found = None
+    if ompl_time > 0:
+        path = _ompl_path(robot, arms, scene, chain, qa, qb, params.n, ompl_time, key,
+                          joint_positions, allowed)
+        ompl_found = path is not None
+        if ompl_found:
+            xi0 = xi0.at[0].set(jnp.asarray(path, xi0.dtype))
+    problem = _functional.cast_floats(problem64, dtype)
+    res, fine, _ = _solve_rounds(problem, params, terms, xi0.astype(dtype),
+                                 int(seeds) if batch is None else int(batch), problem64, mask)
+    return _motion_plan(robot, arms, chain, names, res, fine, mask, qa, qb, float(params.dt),
+                        ignored, ompl_found)
+
+
+def _check_motion_args(scene, seeds, ompl_time, sigma, batch) -> None:
+    """:func:`plan_motion`'s argument checks (a ValueError naming the bad value)."""
     if not isinstance(scene, sdf.Scene):
         raise ValueError(f"scene must be a chompjax Scene (make_scene, scene_from_moveit), "
                          f"got {type(scene).__name__}")
@@ -751,18 +775,21 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         raise ValueError(f"sigma must be finite and > 0 [rad], got {sigma!r}")
     if batch is not None and not (isinstance(batch, (int, np.integer)) and batch >= 1):
         raise ValueError(f"batch must be None or an integer >= 1, got {batch!r}")
-    params = default_params() if params is None else params
-    key = jax.random.PRNGKey(0) if key is None else key
-    padded = pad_scene(scene)
+
+
+def _motion_problem(robot, arms, chain, padded, qa, qb, params, terms: tuple, dtype, allowed,
+                    joint_positions) -> tuple:
+    """(the float64 :class:`MotionProblem`, the cost terms, the dense pair mask or None):
+    the scene, the fixed spheres (the arms not planned, at ``joint_positions``) and the
+    self pairs; several arms get their self and arm-arm pairs as one dense term (tens of
+    thousands of pairs: an index list in the problem would be ~10x slower on a CPU)."""
+    label = arms[0] if len(arms) == 1 else arms
     others = (None if joint_positions is None
               else _other_arm_spheres(robot, arms, _joint_positions(joint_positions)))
     fc, fr = _fixed_spheres(robot, chain, (qa, qb), others)
     pairs = _self_pairs(robot, label, chain, (qa, qb), allowed)
-    terms = tuple(terms)
     mask = None
     if len(arms) > 1:
-        # several arms: their self and arm-arm pairs as one dense term (tens of thousands
-        # of pairs: an index list in the problem would be ~10x slower on a CPU)
         mask = jnp.asarray(pair_mask(pairs, len(chain.sphere_radii)))
         pair_term = PairCollisionTerm(params.w_c, mask, params.cost_params)
         terms = terms + (_functional.cast_floats(pair_term, dtype),)
@@ -771,23 +798,27 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         chain, padded, jnp.asarray(qa), jnp.asarray(qb),
         fixed_centres=jnp.asarray(fc), fixed_radii=jnp.asarray(fr),
         self_pairs=jnp.asarray(pairs))
-    problem = _functional.cast_floats(problem64, dtype)
-    xi0 = initial_trajectories(chain, padded, qa, qb, params.n, int(seeds), key, sigma=sigma,
-                               margin=float(np.max(params.eps)))
-    ompl_found = None
-    if ompl_time > 0:
-        from chompjax.ompl_seed import ompl_start
-        from chompjax.verify import state_validity
+    return problem64, terms, mask
 
-        valid = state_validity(robot, arms, scene, joint_positions=joint_positions,
-                               allowed_collision=allowed)
-        path = ompl_start(valid, chain, qa, qb, params.n, time_limit=float(ompl_time),
-                          seed=int(jax.random.randint(key, (), 0, 2**30)))
-        ompl_found = path is not None
-        if ompl_found:
-            xi0 = xi0.at[0].set(jnp.asarray(path, xi0.dtype))
-    res, fine, _ = _solve_rounds(problem, params, terms, xi0.astype(dtype),
-                                 int(seeds) if batch is None else int(batch), problem64, mask)
+
+def _ompl_path(robot, arms, scene, chain, qa, qb, n: int, ompl_time: float, key,
+               joint_positions, allowed):
+    """OMPL RRT-Connect's shortcut path (n, m) on the URDF's collision meshes within
+    ``ompl_time`` [s], or None (:func:`chompjax.ompl_seed.ompl_start`)."""
+    from chompjax.ompl_seed import ompl_start
+    from chompjax.verify import state_validity
+
+    valid = state_validity(robot, arms, scene, joint_positions=joint_positions,
+                           allowed_collision=allowed)
+    return ompl_start(valid, chain, qa, qb, n, time_limit=float(ompl_time),
+                      seed=int(jax.random.randint(key, (), 0, 2**30)))
+
+
+def _motion_plan(robot, arms, chain, names, res, fine, mask, qa, qb, dt: float, ignored,
+                 ompl_found) -> MotionPlan:
+    """The :class:`MotionPlan` of the best start of ``res`` (:func:`_select`): its exact
+    ends, clearances (several arms: the pairs' clearance at the waypoints too) and
+    velocity check."""
     free = np.asarray(res.collision_free)
     objective = np.asarray(res.objective)
     clear = np.asarray(res.min_clearance)
@@ -798,7 +829,6 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     i = _select(free, fine, objective, clear)
     traj = np.asarray(res.trajectory[i], dtype=np.float64)
     traj[0], traj[-1] = qa, qb  # exactly the given ends (not their float32 rounding)
-    dt = float(params.dt)
     viol, min_dur = velocity_violations(traj, dt, velocity_limits(robot, arms), names)
     return MotionPlan(
         trajectory=traj,

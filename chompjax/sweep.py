@@ -252,116 +252,138 @@ def run_chunk(planner: Planner, members: list, perturbation: float = 0.002,
     Returns one result row per member and, if ``keep_paths``, each member's grasp-point
     paths per step (cylinder frame) for plots.
     """
-    sc = planner.sc
+    sc, task = planner.sc, planner.sc.task
     form = members[0]["cost_form"]
     assert all(m["cost_form"] == form for m in members)
-    B = len(members)
-    pad = (-B) % jax.device_count()
-    members_p = members + [members[-1]] * pad
+    members_p = members + [members[-1]] * ((-len(members)) % jax.device_count())
     Bp = len(members_p)
-    task = sc.task
-    # starts: run 0 unperturbed, run r > 0 perturbed by a normal offset seeded by r (the
-    # same for every weight combination, so weights are compared on equal starts)
-    q = {arm: np.zeros((Bp, 7)) for arm in ARMS}
-    for arm, p0 in (("left", sc.start_left), ("right", sc.start_right)):
-        offs = np.array([np.random.default_rng(1000 * m["run"] + (arm == "right")).normal(
-            0, perturbation, 3) for m in members_p])
-        offs[[m["run"] == 0 for m in members_p]] = 0.0
-        # seeded from the unperturbed start, so every run starts in the same IK branch
-        q0, ok0 = planner.solve_ik(arm, np.asarray(p0), planner.robot.home(arm))
-        sol = planner.robot.ik(arm, planner.cyl.to_world(np.asarray(p0) + offs),
-                               planner.rot_world[arm], q_seed=q0[0], n_seeds=32, iters=200)
-        qs, ok = np.asarray(sol.q), np.asarray(sol.success)
-        if not (ok0.all() and ok.all()):
-            bad = [member_key(m) for m, o in zip(members_p, ok) if not o]
-            raise ValueError(f"perturbed start of the {arm} arm out of reach for {bad[:3]}")
-        q[arm] = np.array(qs)
-    params = [dataclasses.replace(sc.planner, w_c=m["w_c"], w_s=m["w_s"], w_e=m["w_e"],
-                                  cost_form=form) for m in members_p]
-    params_b = _shard(_stack(params))
+    q = _member_starts(planner, members_p, perturbation)
+    params_b = _shard(_stack([dataclasses.replace(sc.planner, w_c=m["w_c"], w_s=m["w_s"],
+                                                  w_e=m["w_e"], cost_form=form)
+                              for m in members_p]))
+    acc = _totals(Bp)
     active = np.ones(Bp, bool)
-    inserted = np.zeros(Bp, bool)
-    free_all = np.ones(Bp, bool)
-    steps = np.zeros(Bp, int)
-    sums = {k: np.zeros(Bp) for k in ("collision_cost", "energy_cost", "smoothness_cost")}
-    max_xd = np.full(Bp, -np.inf)
-    iters, conv = np.zeros(Bp), np.zeros(Bp)
     # the ring's state (the catch) per member, advanced after each step as chompjax plan
     # does (Planner.advance_ring_state)
     state = [re.RingState.initial() for _ in range(Bp)]
-    path = {arm: np.zeros(Bp) for arm in ARMS}
     paths: dict = {}
     t0 = time.perf_counter()
     for i in range(1, task.max_steps + 1):
         if not active.any():
             break
         arm, other = ARMS[(i - 1) % 2], ARMS[i % 2]
-        # Algorithm 1 per member, exactly as chompjax plan does it (run 0 of a weight
-        # combination reproduces chompjax plan's key poses)
-        order = [[c[1] for c in planner.key_pose_search(
-                     arm, {"left": q["left"][b], "right": q["right"][b]},
-                     state[b])[:MAX_RETRIES]]
-                 if active[b] else [] for b in range(Bp)]
-        ok = np.zeros(Bp, bool)
-        res = None
-        # a trajectory in collision is discarded and the member's next feasible key pose
-        # is tried, as in chompjax plan; every retry round is one batched solve
-        for attempt in range(MAX_RETRIES):
-            need = np.array([active[b] and not ok[b] and attempt < len(order[b])
-                             for b in range(Bp)])
-            if not need.any():
-                break
-            goals = [order[b][attempt] if need[b] else q[arm][b] for b in range(Bp)]
-            problems = [planner.problem(arm, q[arm][b], goals[b], q[other][b], state[b])
-                        for b in range(Bp)]
-            r = jax.device_get(batched_solve(_shard_problem(stack_problems(problems)),
-                                             params_b))
-            take = need & np.asarray(r.collision_free)
-            res = r if res is None else jax.tree_util.tree_map(
-                lambda new, old: np.where(take.reshape((-1,) + (1,) * (np.ndim(new) - 1)),
-                                          new, old), r, res)
-            ok |= take
+        res, ok = _step_with_retries(planner, arm, other, q, state, active, params_b)
         traj = np.asarray(res.trajectory)
         for b in np.flatnonzero(ok):
             q[arm][b] = traj[b, -1]
             state[b] = planner.advance_ring_state(state[b], {a: q[a][b] for a in ARMS})
         # grasp-point paths of the moving arm (world, for path lengths)
-        p, _ = grasp_frame(planner.robot.chain(arm), jnp.asarray(traj))
-        p = np.asarray(p)
-        seg = np.linalg.norm(np.diff(p, axis=1), axis=-1).sum(axis=1)
-        path[arm] += np.where(ok, seg, 0.0)
+        p = np.asarray(grasp_frame(planner.robot.chain(arm), jnp.asarray(traj))[0])
         if keep_paths:
             paths[i] = (arm, planner.cyl.to_cyl(p), ok.copy())
-        for k, f in (("collision_cost", "obstacle_cost"), ("energy_cost", "energy_cost"),
-                     ("smoothness_cost", "smoothness_cost")):
-            sums[k] += np.where(ok, np.asarray(getattr(res, f)), 0.0)
-        max_xd = np.where(ok, np.maximum(max_xd, np.asarray(res.max_deformation)), max_xd)
-        iters += np.where(ok, np.asarray(res.iterations), 0)
-        conv += ok & np.asarray(res.converged)
-        steps += ok
-        free_all &= ~(active & ~ok)
+        _accumulate(acc, arm, res, ok, active, p)
         now_in = np.array([ok[b] and planner.inserted({"left": q["left"][b],
                                                        "right": q["right"][b]})
                            for b in range(Bp)])
-        inserted |= now_in
+        acc["inserted"] |= now_in
         active &= ok & ~now_in
         if show_progress:
             _progress(i, task.max_steps, f"step {i} ({arm}), {int(active.sum())} active", t0)
     if show_progress and active.any():
         _progress(task.max_steps, task.max_steps, "done", t0)
-    elapsed = (time.perf_counter() - t0) / B
-    rows = []
-    for b, m in enumerate(members):
-        rows.append({**m, "collision_cost": sums["collision_cost"][b],
-                     "energy_cost": sums["energy_cost"][b],
-                     "smoothness_cost": sums["smoothness_cost"][b],
-                     "inserted": bool(inserted[b]), "steps": int(steps[b]),
-                     "collision_free": bool(free_all[b]), "path_left_m": path["left"][b],
-                     "path_right_m": path["right"][b], "max_deformation_m": max_xd[b],
-                     "iterations": float(iters[b]),
-                     "converged_steps": float(conv[b] / max(steps[b], 1)),
-                     "time_s": elapsed})
-    return rows, paths
+    return _rows(members, acc, (time.perf_counter() - t0) / len(members)), paths
+
+
+def _member_starts(planner: Planner, members: list, perturbation: float) -> dict:
+    """Each member's start configuration per arm, arm -> (B, 7) [rad]: run 0 at the
+    scenario's start, run r > 0 with the grasp point moved by a normal offset (std
+    ``perturbation`` [m]) seeded by r (the same for every weight combination, so weights
+    are compared on equal starts), IK seeded from the unperturbed start (one IK branch)."""
+    sc = planner.sc
+    q = {}
+    for arm, p0 in (("left", sc.start_left), ("right", sc.start_right)):
+        offs = np.array([np.random.default_rng(1000 * m["run"] + (arm == "right")).normal(
+            0, perturbation, 3) for m in members])
+        offs[[m["run"] == 0 for m in members]] = 0.0
+        q0, ok0 = planner.solve_ik(arm, np.asarray(p0), planner.robot.home(arm))
+        sol = planner.robot.ik(arm, planner.cyl.to_world(np.asarray(p0) + offs),
+                               planner.rot_world[arm], q_seed=q0[0], n_seeds=32, iters=200)
+        qs, ok = np.asarray(sol.q), np.asarray(sol.success)
+        if not (ok0.all() and ok.all()):
+            bad = [member_key(m) for m, o in zip(members, ok) if not o]
+            raise ValueError(f"perturbed start of the {arm} arm out of reach for {bad[:3]}")
+        q[arm] = np.array(qs)
+    return q
+
+
+def _step_with_retries(planner: Planner, arm: str, other: str, q: dict, state: list,
+                       active: np.ndarray, params_b) -> tuple:
+    """One step of every active member: Algorithm 1's key poses per member, exactly as
+    chompjax plan finds them (run 0 of a weight combination reproduces its key poses); a
+    trajectory in collision is discarded and the member's next key pose tried, each retry
+    round one batched solve. Returns (the batched StepResult, ok (B,) bool)."""
+    Bp = len(active)
+    order = [[c[1] for c in planner.key_pose_search(
+                 arm, {"left": q["left"][b], "right": q["right"][b]}, state[b])[:MAX_RETRIES]]
+             if active[b] else [] for b in range(Bp)]
+    ok = np.zeros(Bp, bool)
+    res = None
+    for attempt in range(MAX_RETRIES):
+        need = np.array([active[b] and not ok[b] and attempt < len(order[b])
+                         for b in range(Bp)])
+        if not need.any():
+            break
+        goals = [order[b][attempt] if need[b] else q[arm][b] for b in range(Bp)]
+        problems = [planner.problem(arm, q[arm][b], goals[b], q[other][b], state[b])
+                    for b in range(Bp)]
+        r = jax.device_get(batched_solve(_shard_problem(stack_problems(problems)), params_b))
+        take = need & np.asarray(r.collision_free)
+        res = r if res is None else jax.tree_util.tree_map(
+            lambda new, old: np.where(take.reshape((-1,) + (1,) * (np.ndim(new) - 1)),
+                                      new, old), r, res)
+        ok |= take
+    return res, ok
+
+
+def _totals(B: int) -> dict:
+    """A chunk's per-member sums, all zero: costs, steps, path lengths, x_d, flags."""
+    acc = {k: np.zeros(B) for k in ("collision_cost", "energy_cost", "smoothness_cost",
+                                    "path_left_m", "path_right_m", "iterations", "converged")}
+    acc.update(steps=np.zeros(B, int), max_deformation_m=np.full(B, -np.inf),
+               inserted=np.zeros(B, bool), collision_free=np.ones(B, bool))
+    return acc
+
+
+def _accumulate(acc: dict, arm: str, res, ok: np.ndarray, active: np.ndarray,
+                p: np.ndarray) -> None:
+    """Add one step's results of the members that took it (``ok``) to ``acc``; ``p``
+    (B, T, 3): the moving gripper's path [m]."""
+    seg = np.linalg.norm(np.diff(p, axis=1), axis=-1).sum(axis=1)
+    acc[f"path_{arm}_m"] += np.where(ok, seg, 0.0)
+    for k, f in (("collision_cost", "obstacle_cost"), ("energy_cost", "energy_cost"),
+                 ("smoothness_cost", "smoothness_cost")):
+        acc[k] += np.where(ok, np.asarray(getattr(res, f)), 0.0)
+    acc["max_deformation_m"] = np.where(
+        ok, np.maximum(acc["max_deformation_m"], np.asarray(res.max_deformation)),
+        acc["max_deformation_m"])
+    acc["iterations"] += np.where(ok, np.asarray(res.iterations), 0)
+    acc["converged"] += ok & np.asarray(res.converged)
+    acc["steps"] += ok
+    acc["collision_free"] &= ~(active & ~ok)
+
+
+def _rows(members: list, acc: dict, time_s: float) -> list:
+    """One result row per member (the padding members dropped)."""
+    keys = ("collision_cost", "energy_cost", "smoothness_cost", "path_left_m",
+            "path_right_m", "max_deformation_m")
+    return [{**m, **{k: acc[k][b] for k in keys[:3]},
+             "inserted": bool(acc["inserted"][b]), "steps": int(acc["steps"][b]),
+             "collision_free": bool(acc["collision_free"][b]),
+             **{k: acc[k][b] for k in keys[3:]},
+             "iterations": float(acc["iterations"][b]),
+             "converged_steps": float(acc["converged"][b] / max(acc["steps"][b], 1)),
+             "time_s": time_s}
+            for b, m in enumerate(members)]
 
 
 def read_done(csv_path: str) -> set:

@@ -510,6 +510,28 @@ class RobotCheck:
         keep = code > 0
         return code[keep], d.contact.dist[keep], g[keep]
 
+    def penetrations_along(self, qs: np.ndarray, q_other, moving: str):
+        """:meth:`penetrations` at each configuration of the moving arm in ``qs`` (K, n),
+        the other arm fixed at ``q_other``: yields (code, dist, geom) for the samples with
+        counted contacts only. The fixed joints are set once (31.8 against 44 us a
+        sample)."""
+        m, d = self.moving[moving], self.moving_data[moving]
+        other = "right" if moving == "left" else "left"
+        d.qpos[:] = self.base
+        d.qpos[self.adr[other]] = q_other
+        adr, codes = np.asarray(self.adr[moving]), self.codes[moving]
+        for q in qs:
+            d.qpos[adr] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            if d.ncon == 0:
+                continue
+            g = d.contact.geom
+            code = codes[g[:, 0], g[:, 1]]
+            keep = code > 0
+            if keep.any():
+                yield code[keep], d.contact.dist[keep], g[keep]
+
     def _always_touching(self, arm: str) -> set:
         """Moving-arm / body pairs in contact at each of ALWAYS_SAMPLES random
         configurations of ``arm`` within its limits (the other arm at its home pose)."""
@@ -651,10 +673,7 @@ def check_step_robot(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.
     pose = (lambda q: (q, q_other)) if arm == "left" else (lambda q: (q_other, q))
     worst, n_arm, n_scene = None, 0, 0
     body = lambda g: check.model.body(check.model.geom_bodyid[g]).name
-    for q in qs[idx]:
-        code, dist, geom = check.penetrations(*pose(q), moving=arm)
-        if not code.size:
-            continue
+    for code, dist, geom in check.penetrations_along(qs[idx], q_other, arm):
         arm_arm = code == 2
         if arm_arm.any():
             k = np.flatnonzero(arm_arm)[np.argmin(dist[arm_arm])]

@@ -500,15 +500,10 @@ class RobotCheck:
     def penetrations(self, q_left, q_right, moving: str) -> tuple:
         """The moving arm's counted contacts at one configuration, as arrays: kind codes
         (1 scene or body, 2 arm-arm), signed distances [m], geom pairs (k, 2)."""
-        m, d = self.moving[moving], self.moving_data[moving]
-        self._pose(m, d, q_left, q_right)
-        mujoco.mj_collision(m, d)
-        if d.ncon == 0:
-            return np.zeros(0, np.int8), np.zeros(0), np.zeros((0, 2), int)
-        g = d.contact.geom
-        code = self.codes[moving][g[:, 0], g[:, 1]]
-        keep = code > 0
-        return code[keep], d.contact.dist[keep], g[keep]
+        q, q_other = (q_left, q_right) if moving == "left" else (q_right, q_left)
+        for hit in self.penetrations_along(np.asarray(q)[None], q_other, moving):
+            return hit
+        return np.zeros(0, np.int8), np.zeros(0), np.zeros((0, 2), int)
 
     def penetrations_along(self, qs: np.ndarray, q_other, moving: str):
         """:meth:`penetrations` at each configuration of the moving arm in ``qs`` (K, n),

@@ -28,6 +28,7 @@ Usage::
 
     python benchmarks/bench_sweep.py                     # appends to RESULTS.md
     python benchmarks/bench_sweep.py --no-append --ns 100 --batches 1,27
+    python benchmarks/bench_sweep.py --assembly          # whole assemblies, three ways
 """
 
 from __future__ import annotations
@@ -205,8 +206,82 @@ def _run(args, timeout):
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+#: the members of ``--assembly``: the paper's w_e (and 0) x w_s x w_c, eq. 17, 1 run (36;
+#: with 12 members the two workers' start-up, ~20 s each, outweighed their gain)
+ASSEMBLY_GRID = ["--runs", "1", "--forms", "proposed"]
+#: the untimed pass before the timed ones: one member with w_e = 0 and one with w_e > 0
+#: (two programs), so every way finds the single-member programs in the persistent cache
+WARM_GRID = ["--w-e", "0,0.001", "--w-s", "1e-5", "--w-c", "1", "--runs", "1",
+             "--forms", "proposed"]
+#: (label, chompjax sweep arguments) of the ways ``--assembly`` compares
+ASSEMBLY_MODES = (("loop (members, 1 process)", ["--mode", "members", "--workers", "1"]),
+                  ("2 worker processes", ["--mode", "members", "--workers", "2"]),
+                  ("batched (one vmapped solve per step)", ["--mode", "batched"]))
+
+
+def _sweep_cli(extra: list, out: str, grid: list) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "chompjax.cli", "sweep", "--out", out, "--no-plots",
+                    *grid, *extra], check=True, capture_output=True, text=True, timeout=3600)
+    return time.perf_counter() - t0
+
+
+def assembly_main(args) -> None:
+    """Whole assemblies of the same members run the three ways of ``chompjax sweep``,
+    each as the CLI in a fresh process, after an untimed pass of each on two members
+    (WARM_GRID: the loop's and the workers' programs are then in the persistent cache;
+    the batched solve's depend on the batch size, so its timed run compiles them)."""
+    from chompjax import sweep
+
+    t_start, load0 = time.perf_counter(), "%.2f %.2f %.2f" % os.getloadavg()
+    rows, res = [], {}
+    with tempfile.TemporaryDirectory(prefix="chompjax-sweep-modes-") as tmp:
+        for label, extra in ASSEMBLY_MODES:
+            print(f"[{time.perf_counter() - t_start:6.0f} s] warm-up: {label}", flush=True)
+            _sweep_cli(extra, os.path.join(tmp, "warm"), WARM_GRID)
+        for k, (label, extra) in enumerate(ASSEMBLY_MODES):
+            out = os.path.join(tmp, f"mode{k}")
+            wall = _sweep_cli(extra, out, ASSEMBLY_GRID)
+            res[label] = (wall, {sweep.member_key(r): r for r in
+                                 sweep.read_rows(os.path.join(out, "sweep.csv"))})
+            print(f"[{time.perf_counter() - t_start:6.0f} s] {label}: {wall:.1f} s", flush=True)
+    loop_wall, ref = res[ASSEMBLY_MODES[0][0]]
+    for label, (wall, got) in res.items():
+        de = max(abs(got[k]["energy_cost"] - r["energy_cost"]) / max(abs(r["energy_cost"]),
+                                                                     1e-12)
+                 for k, r in ref.items())
+        same = sum(got[k]["steps"] == r["steps"] for k, r in ref.items())
+        rows.append([label, f"{wall:.1f}", f"{wall / len(ref):.2f}", f"{loop_wall / wall:.2f}x",
+                     sum(r["inserted"] for r in got.values()), f"{same}/{len(ref)}",
+                     f"{de:.1e}"])
+    fastest = min(res, key=lambda k: res[k][0])
+    targets = [["the fastest way is chompjax sweep's default (--mode members, one worker "
+                "per core)", fastest, fastest == ASSEMBLY_MODES[1][0]],
+               ["batched no slower per member than the loop",
+                f"{loop_wall / res[ASSEMBLY_MODES[2][0]][0]:.2f}x",
+                res[ASSEMBLY_MODES[2][0]][0] <= loop_wall]]
+    publish("Weight sweep: whole assemblies, loop vs two workers vs batched (CPU)", [
+        f"pr2-paper, the scenario's n and max_iters; {len(ref)} members "
+        f"(`chompjax sweep {' '.join(ASSEMBLY_GRID)}`), each way as the CLI in a fresh "
+        "process (wall time with its start-up) after an untimed pass of each on two "
+        "members (the loop's and the workers' programs in the persistent compilation "
+        "cache; the batched solve's programs depend on the batch size and are compiled "
+        "in its timed run). Loop and workers: each member is chompjax plan's assembly loop in the "
+        "planner's float32; batched: the members advance together, one jit(vmap) solve "
+        "per step. 'Agreement' against the loop: members with the same number of steps, "
+        "largest relative difference of the summed energy cost.",
+        markdown_table(["way", "wall [s]", "per member [s]", "speed vs loop",
+                        "inserted", "same steps", "energy cost rel. diff"], rows)],
+        target_headers=["Target", "Measured", "Met"], targets=targets,
+        total_s=time.perf_counter() - t_start, load_at_start=load0,
+        append=not args.no_append)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--assembly", action="store_true",
+                    help="whole assemblies: the loop, two worker processes and the batched "
+                         "sweep side by side (instead of the one-step solver comparison)")
     ap.add_argument("--ns", default="100,300")
     ap.add_argument("--batches", default="1,27,81")
     ap.add_argument("--iters", type=int, default=20)
@@ -223,6 +298,8 @@ def main(argv=None):
         return worker(args.worker, args.iters, batches)
     if args.cache_worker is not None:
         return cache_worker(args.cache_worker, args.cache_n, args.iters, args.cache_batch)
+    if args.assembly:
+        return assembly_main(args)
 
     t_start = time.perf_counter()
     load0 = "%.2f %.2f %.2f" % os.getloadavg()

@@ -120,7 +120,8 @@ def _cmd_sweep(args) -> int:
           f"{len(grid.cost_forms)} cost forms x {grid.runs} runs; runs > 0 start from the "
           f"start grasp points perturbed by N(0, {grid.perturbation} m)), n = {sc.planner.n}, "
           f"output -> {out}", flush=True)
-    summ = sweep.run_sweep(sc, grid, out, chunk_size=args.chunk_size, resume=args.resume,
+    summ = sweep.run_sweep(sc, grid, out, mode=args.mode, workers=args.workers,
+                           chunk_size=args.chunk_size, resume=args.resume,
                            plot_paths=not args.no_plots)
     rows = sweep.read_rows(summ["csv"])
     paper = args.paper_csv or sweep.fd.PAPER_CSV
@@ -132,8 +133,10 @@ def _cmd_sweep(args) -> int:
     info["csv"], info["figures"] = os.path.basename(summ["csv"]), figs
     report.atomic_write(os.path.join(out, "summary.json"),
                         (json.dumps(info, indent=2) + "\n").encode())
-    print(f"{summ['members_run']} members in {summ['seconds']:.1f} s on {summ['devices']} "
-          f"device(s), peak RSS {summ['peak_rss_mib']:.0f} MiB; wrote {out}/sweep.csv, "
+    where = (f"{summ['workers']} worker process(es)" if summ["mode"] == "members"
+             else f"{summ['devices']} device(s)")
+    print(f"{summ['members_run']} members in {summ['seconds']:.1f} s on {where}, peak RSS "
+          f"{summ['peak_rss_mib']:.0f} MiB; wrote {out}/sweep.csv, "
           f"tables.md {' '.join(figs)}")
     for f in sweep.findings(rows):
         mark = "n/a" if f.holds is None else ("yes" if f.holds else "NO ")
@@ -295,7 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_plan)
     from chompjax.sweep import PAPER_W_C, PAPER_W_E, PAPER_W_S
 
-    s = sub.add_parser("sweep", help="weight sweep as one batched solve (Tables 1-3)",
+    s = sub.add_parser("sweep", help="weight sweep of Tables 1-3 (w_e x w_s x w_c x forms x runs)",
                        formatter_class=_Defaults)
     s.add_argument("scenario", nargs="?", default="pr2-paper",
                    help="built-in scenario name or TOML file")
@@ -318,8 +321,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="CHOMP iterations per step (default: the scenario's)")
     s.add_argument("--max-steps", type=int,
                    help="give up an assembly after this many steps (default: the scenario's)")
+    s.add_argument("--mode", choices=("members", "batched"), default="members",
+                   help="members: each member is chompjax plan's assembly loop, one at a "
+                        "time per worker process (the faster on a CPU); batched: the "
+                        "members of a chunk advance together, one vmapped solve per step")
+    s.add_argument("--workers", type=int, default=0,
+                   help="worker processes of --mode members (0: one per core)")
     s.add_argument("--chunk-size", type=int, default=0,
-                   help="members per batched solve (0: one chunk per cost form)")
+                   help="members per batched solve of --mode batched (0: one chunk per "
+                        "cost form)")
     s.add_argument("--resume", action="store_true", help="skip rows already in sweep.csv")
     s.add_argument("--no-plots", action="store_true",
                    help="write sweep.csv, tables.md and summary.json but no figures")

@@ -38,6 +38,7 @@ from chompjax import collision_sdf as sdf
 from chompjax import findings as fd
 from chompjax import functional as fn
 from chompjax import ring_energy as re
+from chompjax import sweep_members as sm
 from chompjax.functional import ChompParams
 from chompjax.kinematics import grasp_frame
 from chompjax.ring_step import StepProblem, motion_problem, solve_step, step_result, step_terms
@@ -336,7 +337,13 @@ def _step_with_retries(planner: Planner, arm: str, other: str, q: dict, state: l
         goals = [order[b][attempt] if need[b] else q[arm][b] for b in range(Bp)]
         problems = [planner.problem(arm, q[arm][b], goals[b], q[other][b], state[b])
                     for b in range(Bp)]
-        r = jax.device_get(batched_solve(_shard_problem(stack_problems(problems)), params_b))
+        # in the planner's floating type, as chompjax plan solves (task._solve)
+        dt = jnp.dtype(params_b.dtype)
+        r = jax.device_get(batched_solve(
+            _shard_problem(fn.cast_floats(stack_problems(problems), dt)),
+            fn.cast_floats(params_b, dt)))
+        r = jax.tree_util.tree_map(
+            lambda x: np.asarray(x, np.float64) if np.asarray(x).dtype.kind == "f" else x, r)
         take = need & np.asarray(r.collision_free)
         res = r if res is None else jax.tree_util.tree_map(
             lambda new, old: np.where(take.reshape((-1,) + (1,) * (np.ndim(new) - 1)),
@@ -416,28 +423,70 @@ def append_rows(csv_path: str, rows: list) -> None:
         os.fsync(f.fileno())
 
 
-def run_sweep(sc: Scenario, grid: SweepGrid, out_dir: str, *, chunk_size: int = 0,
-              resume: bool = False, show_progress: bool = True,
-              plot_paths: bool = True) -> dict:
-    """Run a sweep, appending each finished chunk to ``out_dir/sweep.csv``.
+def run_sweep(sc: Scenario, grid: SweepGrid, out_dir: str, *, mode: str = "members",
+              workers: int = 0, chunk_size: int = 0, resume: bool = False,
+              show_progress: bool = True, plot_paths: bool = True) -> dict:
+    """Run a sweep, appending finished members to ``out_dir/sweep.csv``.
 
     Args:
+      mode: "members" (default): each member is ``chompjax plan``'s assembly loop, one
+        member at a time in ``workers`` processes (:mod:`chompjax.sweep_members`; the
+        faster on a CPU, ``benchmarks/bench_sweep.py --assembly``); "batched": the
+        members of a chunk advance together, one vmapped solve per step (:func:`run_chunk`).
+      workers: processes of the "members" mode (0: one per core).
       chunk_size: members per batched solve (0: all members of one cost form).
       resume: skip members already in sweep.csv.
 
     Returns:
       a summary with the number of members run, seconds, peak RSS [MiB].
     """
+    if mode not in SWEEP_MODES:
+        raise ValueError(f"sweep mode must be one of {SWEEP_MODES}, got {mode!r}")
+    if workers < 0 or chunk_size < 0:
+        raise ValueError(f"workers and chunk_size must be >= 0, got {workers}, {chunk_size}")
     os.makedirs(out_dir, exist_ok=True)
     csv_path = os.path.join(out_dir, "sweep.csv")
     if not resume and os.path.exists(csv_path):
         os.remove(csv_path)
     done = read_done(csv_path) if resume else set()
-    planner = Planner(sc)
     todo = [m for m in grid.members() if member_key(m) not in done]
     t0 = time.perf_counter()
+    run = _run_members if mode == "members" else _run_batched
+    all_paths = run(sc, grid, todo, csv_path, workers or sm.default_workers(), chunk_size,
+                    show_progress, plot_paths)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    rss += resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    return {"members_run": len(todo), "seconds": time.perf_counter() - t0,
+            "peak_rss_mib": rss, "csv": csv_path, "paths": all_paths,
+            "devices": jax.device_count(), "mode": mode,
+            "workers": (workers or sm.default_workers()) if mode == "members" else 1}
+
+
+#: how a sweep runs its members (:func:`run_sweep`)
+SWEEP_MODES = ("members", "batched")
+
+
+def _run_members(sc, grid, todo, csv_path, workers, chunk_size, show_progress,
+                 plot_paths) -> dict:
+    """The "members" mode: rows appended as members finish (resume per member)."""
+    all_paths, t0 = {}, time.perf_counter()
+    for k, (m, row, paths) in enumerate(sm.run_members(sc, todo, grid.perturbation,
+                                                       workers), 1):
+        append_rows(csv_path, [row])
+        if plot_paths:
+            all_paths[member_key(m)] = paths
+        if show_progress:
+            sys.stderr.write(f"{sm.eta_line(k, len(todo), t0)}: {member_key(m)} "
+                             f"{'inserted' if row['inserted'] else 'NOT inserted'} in "
+                             f"{row['steps']} steps ({row['time_s']:.1f} s)\n")
+    return all_paths
+
+
+def _run_batched(sc, grid, todo, csv_path, workers, chunk_size, show_progress,
+                 plot_paths) -> dict:
+    """The "batched" mode: chunks of one cost form, rows appended per chunk."""
+    planner = Planner(sc)
     all_paths = {}
-    n_run = 0
     for form in grid.cost_forms:
         ms = [m for m in todo if m["cost_form"] == form]
         size = chunk_size or len(ms) or 1
@@ -448,14 +497,11 @@ def run_sweep(sc: Scenario, grid: SweepGrid, out_dir: str, *, chunk_size: int = 
             rows, paths = run_chunk(planner, chunk, grid.perturbation, show_progress,
                                     keep_paths=plot_paths)
             append_rows(csv_path, rows)
-            n_run += len(chunk)
             if plot_paths:
                 for b, m in enumerate(chunk):
                     all_paths[member_key(m)] = {i: (a, p[b], o[b]) for i, (a, p, o)
                                                 in paths.items()}
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return {"members_run": n_run, "seconds": time.perf_counter() - t0, "peak_rss_mib": rss,
-            "csv": csv_path, "paths": all_paths, "devices": jax.device_count()}
+    return all_paths
 
 
 def read_rows(csv_path: str) -> list:

@@ -636,13 +636,19 @@ class Planner:
             self.grasp_cyl("right", q["right"]), self.cyl.radius, self.cyl.height)
 
     def plan(self, progress: Callable[[str], None] | None = None,
-             verify: Callable | None = None) -> AssemblyPlan:
-        """Run the assembly loop: left arm first, alternating, until inserted."""
+             verify: Callable | None = None, q_start: dict | None = None,
+             params=None) -> AssemblyPlan:
+        """Run the assembly loop: left arm first, alternating, until inserted.
+
+        ``q_start`` (arm -> (7,) [rad]; default :meth:`start_configuration`) and ``params``
+        (:class:`~chompjax.functional.ChompParams`; default the scenario's) are for sweeps
+        (:mod:`chompjax.sweep_members`)."""
         say = progress or (lambda s: None)
         t_all = time.perf_counter()
-        q = self.start_configuration()
+        q = self.start_configuration() if q_start is None else dict(q_start)
+        q = {k: np.array(v, np.float64) for k, v in q.items()}
         plan = AssemblyPlan(self.sc, self.robot, {k: v.copy() for k, v in q.items()})
-        params = self.sc.planner
+        params = self.sc.planner if params is None else params
         ring_state = re.RingState.initial()
         if verify is not None:
             plan.start_check = _detail(verify(self, "left", q["left"][None], q["right"]))

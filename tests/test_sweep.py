@@ -1,4 +1,5 @@
-"""Weight sweeps: batched solves, CSV/resume, findings, several devices."""
+"""Weight sweeps: members in worker processes, batched solves, CSV/resume, findings,
+several devices."""
 
 import csv
 import os
@@ -10,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from chompjax import sweep
+from chompjax import sweep, sweep_members
 from chompjax.scenario import load_scenario, with_planner
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -45,12 +46,49 @@ def reduced_sweep(tmp_path_factory):
     grid = sweep.SweepGrid(w_e=(0.0, 0.001), w_s=(1e-5,), w_c=(1.0,), runs=1,
                            cost_forms=("proposed",))
     out = str(tmp_path_factory.mktemp("sweep"))
-    summ = sweep.run_sweep(sc, grid, out, show_progress=False)
-    return out, summ, sweep.read_rows(summ["csv"])
+    summ = sweep.run_sweep(sc, grid, out, workers=1, show_progress=False)
+    return out, summ, sweep.read_rows(summ["csv"]), sc, grid
+
+
+def test_a_sweep_member_is_the_plan_of_its_weights(reduced_sweep):
+    """Run 0 with the scenario's own weights (w_e 0.001, w_s 1e-5, w_c 1, eq. 17) is
+    chompjax plan's assembly: the same steps, costs and largest x_d."""
+    from chompjax.task import Planner
+
+    _, _, rows, sc, _ = reduced_sweep
+    row = {r["w_e"]: r for r in rows}[0.001]
+    assert (sc.planner.w_e, sc.planner.w_s, sc.planner.w_c) == (0.001, 1e-5, 1.0)
+    plan = Planner(sc).plan()
+    assert row["steps"] == len(plan.steps) and row["inserted"] == plan.inserted
+    for key, field in (("energy_cost", "energy_cost"), ("collision_cost", "obstacle_cost")):
+        assert row[key] == pytest.approx(sum(float(s.result[field]) for s in plan.steps),
+                                         rel=1e-6)
+    assert row["max_deformation_m"] == pytest.approx(
+        max(float(s.result["max_deformation"]) for s in plan.steps), rel=1e-6)
+
+
+def test_two_worker_processes_give_the_rows_of_one(reduced_sweep, tmp_path):
+    """The default way (members one at a time, a worker process per core): the same rows
+    as in this process, and each row appended as its member finishes."""
+    _, _, rows, sc, grid = reduced_sweep
+    summ = sweep.run_sweep(sc, grid, str(tmp_path), workers=2, show_progress=False,
+                           plot_paths=False)
+    assert summ["mode"] == "members" and summ["workers"] == 2
+    got = {sweep.member_key(r): r for r in sweep.read_rows(summ["csv"])}
+    assert set(got) == {sweep.member_key(r) for r in rows}
+    for r in rows:
+        g = got[sweep.member_key(r)]
+        for k in sweep.CSV_FIELDS[5:-1]:
+            assert (g[k] == r[k]) if isinstance(r[k], bool) else \
+                g[k] == pytest.approx(r[k], rel=1e-9), k
+    with pytest.raises(ValueError, match="sweep mode must be one of"):
+        sweep.run_sweep(sc, grid, str(tmp_path), mode="fancy")
+    with pytest.raises(ValueError, match="workers"):
+        next(sweep_members.run_members(sc, [], workers=0))
 
 
 def test_reduced_sweep_rows_and_findings(reduced_sweep):
-    out, summ, rows = reduced_sweep
+    out, summ, rows, _, _ = reduced_sweep
     assert len(rows) == 2 and summ["members_run"] == 2
     for r in rows:
         assert np.isfinite(r["energy_cost"]) and np.isfinite(r["collision_cost"])
@@ -107,7 +145,7 @@ def test_resume_after_kill_and_four_devices_give_the_same_rows(tmp_path):
     # 4 one-member chunks: the kill lands after the first row and before the last
     grid = ["--w-e", "0,0.002", "--w-s", "1e-5,2e-5", "--w-c", "1", "--runs", "1",
             "--forms", "original", *TINY]
-    args = [*grid, "--chunk-size", "1", "--out", str(out)]
+    args = [*grid, "--mode", "batched", "--chunk-size", "1", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "chompjax.cli", "sweep", *args], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     csv_path = out / "sweep.csv"
@@ -127,7 +165,7 @@ def test_resume_after_kill_and_four_devices_give_the_same_rows(tmp_path):
     assert len(rows) == 4 and len(set(keys)) == 4
     assert f"{4 - done} members" in res.stdout
     # the same sweep at once on four (host) devices: the same rows as the resumed one
-    four = _run([*grid, "--out", str(tmp_path / "four")],
+    four = _run([*grid, "--mode", "batched", "--out", str(tmp_path / "four")],
                 env={"XLA_FLAGS": os.environ.get("XLA_FLAGS", "")
                      + " --xla_force_host_platform_device_count=4"})
     assert four.returncode == 0, four.stderr

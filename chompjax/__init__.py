@@ -10,7 +10,9 @@ Public API (imported on first use, so ``import chompjax`` stays light)::
 Importing chompjax switches on float64 (``jax_enable_x64``). It does not touch JAX's
 persistent compilation cache: :func:`enable_compilation_cache` turns it on (the ``chompjax``
 command does, in ``$CHOMPJAX_CACHE_DIR``, default ``~/.cache/chompjax/xla``), so a second
-``chompjax plan`` or ``chompjax sweep`` starts without recompiling the step planner.
+``chompjax plan`` or ``chompjax sweep`` starts without recompiling the step planner, and
+keeps the largest programs exported beside it (:mod:`chompjax.exported`) so that it does not
+trace them again either.
 """
 
 import os
@@ -27,7 +29,8 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
     read-only home).
 
     Not turned on by ``import chompjax``: a library should not change global JAX state.
-    The test suite turns it on in a fresh folder of its own. (With jax/jaxlib 0.10.2 a
+    The exported programs of :mod:`chompjax.exported` are kept in ``path/exported``. The
+    test suite turns it on in a fresh folder of its own. (With jax/jaxlib 0.10.2 a
     full pytest run crashed, SIGSEGV at the same test, both with a fresh cache, in
     ``deserialize_executable``, and without one, in ``backend_compile_and_load``: the
     cache was not the cause; dropping the compiled programs after each test module,
@@ -43,6 +46,9 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
         return None
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    from chompjax import exported
+
+    exported.set_store(os.path.join(path, "exported"))
     return path
 
 

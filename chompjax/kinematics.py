@@ -30,6 +30,7 @@ import numpy as np
 
 from chompjax import robots as _robots
 from chompjax import spheres as _spheres
+from chompjax.exported import exported_jit
 
 HINGE, SLIDE, FIXED = 0, 1, 2
 
@@ -550,6 +551,15 @@ def solve_ik(
 # --------------------------------------------------------------------------------------
 # Collision sphere fitting
 # --------------------------------------------------------------------------------------
+@exported_jit(name="solve_ik")
+def _ik_program(chain, target_pos, target_rot, q_seed, key, pos_tol, rot_tol, *,
+                full_pose: bool, iters: int, n_seeds: int) -> IKResult:
+    """:func:`solve_ik` with the tolerances traced and the loop sizes static: the
+    program :meth:`Robot.ik` runs, kept exported between runs (chompjax.exported)."""
+    return solve_ik(chain, target_pos, target_rot, q_seed, key, full_pose=full_pose,
+                    iters=iters, n_seeds=n_seeds, pos_tol=pos_tol, rot_tol=rot_tol)
+
+
 def _quat_to_mat(quat) -> np.ndarray:
     m = np.zeros(9)
     mujoco.mju_quat2Mat(m, np.asarray(quat, dtype=np.float64))
@@ -672,9 +682,8 @@ class Robot:
             raise ValueError(f"target_rot must be finite with shape (..., 3, 3), got {tr.shape}")
         seed = self.home(arm) if q_seed is None else np.asarray(self._check_q(arm, q_seed))
         key = jax.random.PRNGKey(0) if key is None else key
-        return solve_ik(c, jnp.asarray(tp), jnp.asarray(tr), jnp.asarray(seed), key,
-                        full_pose=full, iters=iters, n_seeds=n_seeds,
-                        pos_tol=pos_tol, rot_tol=rot_tol)
+        return _ik_program(c, jnp.asarray(tp), jnp.asarray(tr), jnp.asarray(seed), key,
+                           pos_tol, rot_tol, full_pose=full, iters=iters, n_seeds=n_seeds)
 
     def self_pairs(self, arm: str, srdf: str | None = None, n_samples: int = 1000,
                    always: float = 0.95, seed: int = 0) -> np.ndarray:

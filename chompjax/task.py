@@ -78,6 +78,7 @@ import numpy as np
 from chompjax import collision_sdf as sdf
 from chompjax import distance_grid as dg
 from chompjax import ring_energy as re
+from chompjax.exported import exported_jit
 from chompjax.functional import cast_floats
 from chompjax.kinematics import Robot, load_robot, sphere_centres
 from chompjax.ring_step import StepProblem, solve_step
@@ -710,12 +711,16 @@ class Planner:
         return plan
 
 
+#: the step solver as one program, kept exported between runs (chompjax.exported)
+_solve_program = exported_jit(solve_step, name="solve_step")
+
+
 def _solve(prob: StepProblem, params):
     """:func:`solve_step` in ``params.dtype`` (the problem and weights cast to it)."""
     if params.dtype == "float64":
-        return jax.device_get(solve_step(prob, params))
+        return jax.device_get(_solve_program(prob, params))
     dt = jnp.dtype(params.dtype)
-    return jax.device_get(solve_step(cast_floats(prob, dt), cast_floats(params, dt)))
+    return jax.device_get(_solve_program(cast_floats(prob, dt), cast_floats(params, dt)))
 
 
 def _detail(verify_result) -> dict:

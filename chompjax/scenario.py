@@ -60,6 +60,12 @@ class TaskParams:
       dz: descent per step; z_min: lowest key-pose height (relative to the top face).
       d_alpha: alpha increment; dD: D increment as a fraction of d_ring.
       D_init, D_max: first and largest D as fractions of d_ring (0.2, 1.2).
+      D_extend: when no candidate up to D_max is feasible, the search goes on in grids of
+        the same size beyond D_max, up to this D [d_ring], before Algorithm 1's fall-back
+        (not in the paper; 0: off). Measured (bench_scenarios draw 0: PR2, R 45 mm, a
+        ring 0.956 of the cylinder): beside the cylinder the grippers are 113-123 mm
+        apart and D_max d_ring = 113 mm, so no caught step can advance dX and only the
+        fall-backs' 5 mm moves remain.
       dx, dy: fall-back move (position controller tolerance).
       clearance: least sphere clearance of the arm at a key pose.
       guard_height: the planning obstacle is the cylinder extended this far above its
@@ -96,6 +102,7 @@ class TaskParams:
     dD: float = 0.1
     D_init: float = 0.2
     D_max: float = 1.2
+    D_extend: float = 0.0
     dx: float = 0.005
     dy: float = 0.005
     clearance: float = 0.005
@@ -299,6 +306,9 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
     if task.D_max <= task.D_init:
         raise ValueError(f"scenario field task.D_max ({task.D_max}) must exceed task.D_init "
                          f"({task.D_init})")
+    if task.D_extend != 0.0 and task.D_extend <= task.D_max:
+        raise ValueError(f"scenario field task.D_extend ({task.D_extend}) must be 0 (off) or "
+                         f"exceed task.D_max ({task.D_max})")
     pl = dict(d.get("planner", {}))
     w = d.get("weights", {})
     _check_keys(w, ("w_c", "w_s", "w_e"), "weights")

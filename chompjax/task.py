@@ -178,14 +178,17 @@ def initial_D(pL, pR, d_ring: float, task: TaskParams) -> float:
     return (task.D_init if (above or ahead) else 1.0) * d_ring
 
 
-def key_pose_candidates(p_move, p_other, d_ring: float, task: TaskParams, D0: float):
-    """Algorithm 1's candidates in search order: (K, 3) points and their (D, alpha)."""
+def key_pose_candidates(p_move, p_other, d_ring: float, task: TaskParams, D0: float,
+                        Ds=None):
+    """Algorithm 1's candidates in search order: (K, 3) points [m] and their (D [m],
+    alpha [rad]); ``Ds`` [m]: the D values (default D0 to D_max d_ring by dD d_ring)."""
     z_o = p_other[2]
     # a gripper parked at z_min ends within the IK tolerance of it, not exactly on it
     z = z_o - task.dz if z_o > task.z_min + Z_TOL else z_o
     sgn = np.sign(p_other[1]) or 1.0
     alphas = np.arange(0.0, np.pi / 2 + 1e-9, task.d_alpha)
-    Ds = np.arange(D0, task.D_max * d_ring + 1e-9, task.dD * d_ring)
+    if Ds is None:
+        Ds = np.arange(D0, task.D_max * d_ring + 1e-9, task.dD * d_ring)
     D, al = np.meshgrid(Ds, alphas, indexing="ij")
     D, al = D.ravel(), al.ravel()
     y = p_other[1] - D * np.cos(al) * sgn
@@ -193,6 +196,24 @@ def key_pose_candidates(p_move, p_other, d_ring: float, task: TaskParams, D0: fl
     x = p_other[0] + dx
     pts = np.column_stack([x, y, np.full_like(x, z)])
     return pts, D, al
+
+
+def _D_grids(d_ring: float, task: TaskParams) -> list:
+    """The D values [m] of a key-pose search, grid by grid: Algorithm 1's, D_init to D_max
+    (times d_ring, by dD), then, with ``task.D_extend``, grids of the same size beyond
+    D_max up to D_extend (each is searched only if the ones before it had nothing
+    feasible; the same size keeps one compiled IK)."""
+    step = task.dD * d_ring
+    base = np.arange(task.D_init * d_ring, task.D_max * d_ring + 1e-9, step)
+    grids = [base]
+    top = base[-1]
+    while task.D_extend > 0.0 and top + step <= task.D_extend * d_ring + 1e-9:
+        grids.append(np.minimum(top + step * np.arange(1, len(base) + 1),
+                                task.D_extend * d_ring))
+        top = grids[-1][-1]
+        if top >= task.D_extend * d_ring - 1e-9:
+            break
+    return grids
 
 
 def _bucket(k: int, least: int = 8) -> int:
@@ -302,6 +323,22 @@ class AssemblyPlan:
         return t, pos, names, np.array(step_idx)
 
 
+class SearchCounts:
+    """How many of a key-pose search's ``total`` candidates (the fall-back not counted)
+    are left after each of its filters, in order: what a search that finds none says."""
+
+    def __init__(self, total: int):
+        self.total, self.left = total, []
+
+    def keep(self, name: str, ok: np.ndarray) -> np.ndarray:
+        """Record the candidates ``ok`` (the fall-back last) left after filter ``name``."""
+        self.left.append((name, int(np.count_nonzero(ok[:-1]))))
+        return ok
+
+    def __str__(self) -> str:
+        return f"of {self.total} candidates: " + ", ".join(f"{k} {n}" for n, k in self.left)
+
+
 # --------------------------------------------------------------------------------------
 # The assembly loop
 # --------------------------------------------------------------------------------------
@@ -329,6 +366,7 @@ class Planner:
         self.d_ring = float(sc.ring.d_ring)
         # the held strand's direction (world), the same for both grippers (+x of the cylinder)
         self.strand_world = self.rot_world["left"] @ self.robot.strand_axis
+        self.search_counts = SearchCounts(0)     # the last key-pose search's filters
         self._check_inputs()
 
     # -- checks ------------------------------------------------------------------------
@@ -493,27 +531,13 @@ class Planner:
         D0 = initial_D(pL, pR, self.d_ring, task)
         # always the full grid from the smallest D (fixed shapes: one compiled IK), with
         # the D below this step's initial D masked out
-        pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task,
-                                           task.D_init * self.d_ring)
-        pts = np.vstack([pts, key_pose_fallback(p_move, task)])
-        qs, ok = self.solve_ik(arm, pts, q[arm], local=True)
-        ok = ok & np.append(Ds >= D0 - 1e-12, True)
-        ok = ok & (self.arm_clearance(arm, qs) >= task.clearance)
-        # the two arms apart: sphere clearance at the candidate IK solutions (batched)
-        ok &= self.arm_arm_clearance(arm, qs, q[other]) >= task.clearance
-        # each gripper keeps to its own side of the cylinder (crossing over would pass
-        # the arm, or the ring, through the cylinder)
-        side = 1.0 if arm == "left" else -1.0
-        ok &= side * pts[:, 1] > 0.0
-        # once caught, the ring stays caught (the ring state), even if a gripper ends a
-        # fraction of a millimetre above the catch depth
-        if ring_caught(pL, pR, task) or (state is not None and bool(state.in_caught)):
-            adv = pts[:, 0] - p_move[0]
-            ahead = (adv >= task.dX) & (adv <= task.dX_max)
-            ahead[-1] = True                # the fall-back has no dX condition
-            ok &= ahead
-        else:
-            ok &= self.catch_ok(pts, other, q[other])
+        grids = _D_grids(self.d_ring, task)
+        for Dg in grids:
+            pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task, D0, Dg)
+            pts = np.vstack([pts, key_pose_fallback(p_move, task)])
+            ok, qs = self._filter(arm, q, state, pts, Ds, D0, pL, pR)
+            if ok[:-1].any():
+                break
         order = np.flatnonzero(ok[:-1])               # the fall-back stays last
         if task.key_pose == "least_stretch" and len(order) > 1:
             order = order[np.argsort(self.candidate_deformation(arm, pts[order], q, state),
@@ -526,6 +550,38 @@ class Planner:
             out.append((pts[k], qs[k], float(Ds[k]) if not fb else float("nan"),
                         float(als[k]) if not fb else float("nan"), bool(fb)))
         return out
+
+    def _filter(self, arm: str, q: dict, state, pts, Ds, D0: float, pL, pR):
+        """The feasible candidates of a key-pose search (``pts`` (K, 3) with the fall-back
+        last, their D ``Ds`` [m]): (ok (K,) bool, IK solutions (K, 7)); the counts per
+        filter in ``self.search_counts``."""
+        other = "right" if arm == "left" else "left"
+        task = self.sc.task
+        p_move = self.grasp_cyl(arm, q[arm])
+        qs, ik = self.solve_ik(arm, pts, q[arm], local=True)
+        count = SearchCounts(len(pts) - 1)
+        ok = count.keep("reachable at D >= the step's initial D",
+                        ik & np.append(Ds >= D0 - 1e-12, True))
+        ok = count.keep("clear of the cylinder",
+                        ok & (self.arm_clearance(arm, qs) >= task.clearance))
+        # the two arms apart: sphere clearance at the candidate IK solutions (batched)
+        ok = count.keep("clear of the other arm",
+                        ok & (self.arm_arm_clearance(arm, qs, q[other]) >= task.clearance))
+        # each gripper keeps to its own side of the cylinder (crossing over would pass
+        # the arm, or the ring, through the cylinder)
+        side = 1.0 if arm == "left" else -1.0
+        ok = count.keep("on its own side", ok & (side * pts[:, 1] > 0.0))
+        # once caught, the ring stays caught (the ring state), even if a gripper ends a
+        # fraction of a millimetre above the catch depth
+        if ring_caught(pL, pR, task) or (state is not None and bool(state.in_caught)):
+            adv = pts[:, 0] - p_move[0]
+            ahead = (adv >= task.dX) & (adv <= task.dX_max)
+            ahead[-1] = True                # the fall-back has no dX condition
+            ok = count.keep("advancing dX to dX_max", ok & ahead)
+        else:
+            ok = count.keep("keeping the catch rules", ok & self.catch_ok(pts, other, q[other]))
+        self.search_counts = count
+        return ok, qs
 
     def candidate_deformation(self, arm: str, pts, q: dict, state) -> np.ndarray:
         """x_d [m] (``task.ring_model``) with the moving gripper's grasp points at each
@@ -659,7 +715,8 @@ class Planner:
             t0 = time.perf_counter()
             cands = self.key_pose_search(arm, q, ring_state)
             if not cands:
-                say(f"step {i}: {arm} arm: no feasible key pose; stopping")
+                say(f"step {i}: {arm} arm: no feasible key pose ({self.search_counts}); "
+                    "stopping")
                 break
             chosen = None
             for attempt, (P, q_goal, D, al, fb) in enumerate(cands[:MAX_RETRIES], start=1):

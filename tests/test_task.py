@@ -8,7 +8,7 @@ import pytest
 
 from chompjax import report
 from chompjax import ring_energy as re
-from chompjax.scenario import TaskParams, load_scenario
+from chompjax.scenario import TaskParams, load_scenario, with_planner
 from chompjax.task import (
     chord_axis_distance,
     grasp_rotation_cyl,
@@ -288,3 +288,52 @@ def test_baxter_scenarios_share_the_nitrile_plan():
         assert s.start_left == strip[0].start_left and s.start_right == strip[0].start_right
         assert float(s.ring.d_ring) == float(strip[0].ring.d_ring)
         assert float(s.ring.youngs_modulus) == float(strip[0].ring.youngs_modulus)
+
+
+def test_a_search_without_key_poses_says_which_filter_left_none(tmp_path):
+    """A 40 mm ring held 70 mm apart (pr2-paper's 15 mm gap beside a 20 mm cylinder):
+    after two fall-backs no candidate within D_max = 1.3 d_ring of the other gripper is
+    clear of the cylinder, and the planner says which filter left none."""
+    from chompjax.task import Planner
+
+    src = open(load_scenario("pr2-paper").source).read()
+    src = (src.replace("radius = 0.05\n", "radius = 0.02\n", 1)
+           .replace("left = [-0.05, 0.065, 0.01]", "left = [-0.02, 0.035, 0.01]")
+           .replace("right = [-0.05, -0.065, 0.01]", "right = [-0.02, -0.035, 0.01]")
+           .replace('preset = "pr2-paper"', 'preset = "pr2-paper"\nd_ring = 0.0396'))
+    path = tmp_path / "small.toml"
+    path.write_text(src)
+    pl = Planner(with_planner(load_scenario(str(path)), n=100, max_iters=150))
+    said = []
+    plan = pl.plan(progress=said.append)
+    assert not plan.inserted
+    counts = dict(pl.search_counts.left)
+    assert list(counts) == ["reachable at D >= the step's initial D", "clear of the cylinder",
+                            "clear of the other arm", "on its own side",
+                            "keeping the catch rules"]
+    left = list(counts.values())
+    assert left == sorted(left, reverse=True) and left[-1] == 0 and left[0] > 0
+    assert "no feasible key pose (of 84 candidates: " in said[-1], said
+    assert "clear of the cylinder" in said[-1]
+
+
+def test_the_search_beyond_D_max_keeps_the_grid_size_and_stops_at_D_extend(tmp_path):
+    import dataclasses
+
+    from chompjax.task import _D_grids
+
+    task = load_scenario("pr2-paper").task
+    d = 0.1
+    base, *more = _D_grids(d, dataclasses.replace(task, D_extend=0.0))
+    assert not more and base[0] == pytest.approx(task.D_init * d)
+    assert base[-1] == pytest.approx(task.D_max * d)
+    grids = _D_grids(d, dataclasses.replace(task, D_extend=2.0))
+    assert len(grids) > 1 and all(len(g) == len(base) for g in grids)   # one IK shape
+    ext = np.concatenate(grids[1:])
+    assert ext.min() > task.D_max * d and ext.max() == pytest.approx(2.0 * d)
+    assert np.all(np.diff(np.concatenate(grids)) >= -1e-12)             # D grows
+    src = open(load_scenario("pr2-paper").source).read()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(src.replace("D_extend = 2.0", "D_extend = 1.1"))
+    with pytest.raises(ValueError, match=r"task.D_extend \(1.1\) must be 0 \(off\) or exceed"):
+        load_scenario(str(bad))

@@ -3,10 +3,11 @@ the second ``chompjax plan`` run (persistent compile cache warm) and the first r
 empty cache (a fresh machine).
 
 Breakdown of the warm plan (verification included): key-pose IK (``Planner.solve_ik``),
-CHOMP (``solve_step``), verification (``verify.verifier``), and the rest (task-level
-Python, kinematics and dispatch). Its output has a line ``warm plan: X s``. Targets
-(issue "Speed"): warm plan <= 3 s with verification <= 20 % of it, second ``chompjax
-plan`` <= 12 s wall, first run (empty cache) <= 60 s of planning.
+CHOMP (``solve_step``, run as ``task._solve_program``), verification
+(``verify.verifier``), and the rest (task-level Python, kinematics and dispatch). Its
+output has a line ``warm plan: X s``. Targets (issue "Speed"): warm plan <= 3 s with
+verification <= 20 % of it, second ``chompjax plan`` <= 12 s wall, first run (empty cache)
+<= 60 s of planning.
 
     python benchmarks/bench_plan.py                    # appends to RESULTS.md
     python benchmarks/bench_plan.py --no-append --no-cli
@@ -64,9 +65,9 @@ def warm_plan(name: str, repeats: int):
     plan = planner.plan(verify=verify.verifier)
     first = time.perf_counter() - t0
     timer = _Timer()
-    real_ik, real_solve = task.Planner.solve_ik, task.solve_step
+    real_ik, real_solve = task.Planner.solve_ik, task._solve_program
     task.Planner.solve_ik = timer.wrap("key-pose IK", real_ik)
-    task.solve_step = timer.wrap("CHOMP", real_solve, block=True)
+    task._solve_program = timer.wrap("CHOMP", real_solve, block=True)
     check = timer.wrap("verification", verify.verifier)
     try:
         walls = []
@@ -76,7 +77,7 @@ def warm_plan(name: str, repeats: int):
             plan = planner.plan(verify=check)
             walls.append(time.perf_counter() - t0)
     finally:
-        task.Planner.solve_ik, task.solve_step = real_ik, real_solve
+        task.Planner.solve_ik, task._solve_program = real_ik, real_solve
     wall = min(walls)
     parts = dict(timer.t)
     parts["task Python, kinematics, dispatch"] = walls[-1] - sum(parts.values())

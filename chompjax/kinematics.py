@@ -189,7 +189,7 @@ def link_frames(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     return f[..., :3], f[..., 3]
 
 
-@jax.jit
+@exported_jit(name="grasp_frame")
 def grasp_frame(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Position (..., 3) [m] and rotation (..., 3, 3) of the grasp frame (jitted: task-level
     callers get one compiled call, not a dispatch per op of the unrolled chain)."""

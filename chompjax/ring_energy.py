@@ -92,6 +92,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from chompjax.collision_sdf import safe_norm, safe_sqrt
+from chompjax.exported import exported_jit
 
 __all__ = [
     "DEFAULT_GRIPPER_WIDTH",
@@ -745,13 +746,13 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
     )
 
 
-@functools.partial(jax.jit, static_argnames=("model",))
+@exported_jit(name="ring_shape_full")
 def _shape_full(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, model="paper") -> RingShape:
     return _shape(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, polylines=True,
                   model=model)
 
 
-@functools.partial(jax.jit, static_argnames=("model",))
+@exported_jit(name="ring_shape_fast")
 def _shape_fast(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, model="paper") -> RingShape:
     # one compiled program per shape: called eagerly, _shape dispatched ~300 small
     # programs, each traced and loaded anew in every process (the CLI's start-up)

@@ -237,7 +237,7 @@ ARM_ARM_RADIUS = 0.05
 ARM_ARM_REACH = 0.10
 
 
-@jax.jit
+@exported_jit(name="near_boxes")
 def _near_boxes(chain, chain_o, q_start, q_goal, q_other, near):
     """Where the arms can meet: the bounding box [m] of ``chain``'s sphere centres, at 9
     configurations on the straight line q_start -> q_goal, that come within ``near`` [m]
@@ -254,7 +254,7 @@ def _near_boxes(chain, chain_o, q_start, q_goal, q_other, near):
     return lo, hi, (co - ro[:, None]).min(0), (co + ro[:, None]).max(0), co
 
 
-@jax.jit
+@exported_jit(name="arm_arm_clearance")
 def _arm_arm_clearance(chain, chain_o, q, q_other):
     """Least sphere-sphere clearance (...,) [m] of ``chain`` at q (..., m) to ``chain_o``
     at q_other (m,)."""
@@ -263,7 +263,7 @@ def _arm_arm_clearance(chain, chain_o, q, q_other):
                                     chain_o.sphere_radii).min(axis=-1)
 
 
-@jax.jit
+@exported_jit(name="arm_clearance")
 def _arm_clearance(chain, scene, q):
     """Smallest sphere clearance (...,) [m] of an arm at q (..., m) to a scene."""
     return sdf.sphere_distance(scene, sphere_centres(chain, q), chain.sphere_radii).min(axis=-1)

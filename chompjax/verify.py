@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 
 from chompjax import collision_sdf as sdf
+from chompjax.exported import exported_jit
 from chompjax.kinematics import sphere_centres
 
 ARMS = ("left", "right")
@@ -369,7 +370,7 @@ def check_sdf_fine(robot, arm: str, scene, traj: np.ndarray, factor: int = 10) -
     return m > 0.0, m
 
 
-@jax.jit
+@exported_jit(name="fine_clearance")
 def _fine_clearance(chain, scene, q):
     """Least clearance [m] of ``chain``'s spheres to ``scene`` over the configurations q."""
     return jnp.min(sdf.sphere_distance(scene, sphere_centres(chain, q), chain.sphere_radii))
@@ -569,7 +570,7 @@ class RobotCheck:
         return best
 
 
-@jax.jit
+@exported_jit(name="moving_spheres")
 def _moving_spheres(chain, scene, traj):
     """Sphere centres (T, S, 3) [m] of ``chain`` along ``traj``, their clearance to the
     scene (T, S) [m] and, per interval (T - 1, S), the largest motion [m] of a point of

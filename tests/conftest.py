@@ -27,6 +27,13 @@ from chompjax.kinematics import load_robot
 from chompjax.ring_step import StepProblem
 
 chompjax.enable_compilation_cache()
+# ... but not the exported-program store (chompjax.exported): every program of this run is
+# new to it, so exporting each first (an extra lowering and a file per signature) only
+# adds time; tests/test_exported.py turns it on in a folder of its own, and the CLI runs
+# the tests start keep it on (they inherit CHOMPJAX_CACHE_DIR)
+from chompjax import exported  # noqa: E402
+
+exported.set_store(None)
 
 # gripper pointing down: tool x -> world -z, tool z (the held strand) -> world x
 DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])

@@ -68,7 +68,7 @@ def test_exported_under_jit_and_grad_and_with_the_store_off(store):
     np.testing.assert_allclose(np.asarray(f(p, 1.0, power=1)["out"]), np.arange(3.0))
 
 
-def test_the_exported_step_solver_is_solve_step(pr2_step):
+def test_the_exported_step_solver_is_solve_step(pr2_step, store):
     from chompjax.ring_step import solve_step
     from chompjax.task import _solve_program
 
@@ -78,3 +78,4 @@ def test_the_exported_step_solver_is_solve_step(pr2_step):
         np.testing.assert_array_equal(np.asarray(getattr(a, name)),
                                       np.asarray(getattr(b, name)), err_msg=name)
     assert int(a.iterations) == int(b.iterations)
+    assert any(f.startswith("solve_step-") for f in os.listdir(store))

@@ -80,6 +80,7 @@ _EXPORTS = {
     "ending_strain_floor": "chompjax.ending_floor",
     "load_scenario": "chompjax.scenario",
     "Planner": "chompjax.task",
+    "exported_jit": "chompjax.exported",
 }
 __all__ = sorted(_EXPORTS) + ["__version__", "enable_compilation_cache"]
 

@@ -31,6 +31,7 @@ import numpy as np
 
 _DIR: list = [None]            # the store's folder, None: off
 _MEM: dict = {}                # signature hash -> (compiled call, output tree)
+_SEEN: dict = {}               # (name, tree, specs, statics) -> the same, without hashing
 
 
 def set_store(path: str | None) -> None:
@@ -43,7 +44,7 @@ def set_store(path: str | None) -> None:
 @functools.lru_cache(maxsize=1)
 def _source_hash() -> str:
     """Hash of every chompjax module's source and the JAX and jaxlib versions."""
-    h = hashlib.sha256(f"{jax.__version__}".encode())
+    h = hashlib.sha256(f"{jax.__version__} {jax.lib.__version__}".encode())
     here = os.path.dirname(os.path.abspath(__file__))
     for name in sorted(os.listdir(here)):
         if name.endswith(".py"):
@@ -60,6 +61,13 @@ def _spec(x) -> jax.ShapeDtypeStruct:
         return jax.ShapeDtypeStruct((), a.dtype, weak_type=not isinstance(x, bool))
     return jax.ShapeDtypeStruct(np.shape(x), jnp.asarray(x).dtype
                                 if not hasattr(x, "dtype") else x.dtype)
+
+
+def _leaf_key(x) -> tuple:
+    """A cheap hashable stand-in for :func:`_spec` of one leaf (the in-memory lookup)."""
+    if isinstance(x, (bool, int, float, complex)) and not isinstance(x, np.generic):
+        return ((), type(x))
+    return (np.shape(x), x.dtype if hasattr(x, "dtype") else type(x))
 
 
 def _signature(name: str, treedef, specs, static: dict) -> str:
@@ -90,10 +98,15 @@ def _write(path: str, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def _load(fun, name: str, treedef, specs, static: dict):
+def _load(fun, name: str, treedef, leaves, static: dict):
     """(compiled call, output tree) of a signature: from memory, the store, or exported."""
+    seen = (name, treedef, tuple(map(_leaf_key, leaves)), tuple(sorted(static.items())))
+    if seen in _SEEN:
+        return _SEEN[seen]
+    specs = [_spec(x) for x in leaves]
     key = _signature(name, treedef, specs, static)
     if key in _MEM:
+        _SEEN[seen] = _MEM[key]
         return _MEM[key]
     base = os.path.join(_DIR[0], f"{name}-{key}")
     exp = tree = None
@@ -106,7 +119,7 @@ def _load(fun, name: str, treedef, specs, static: dict):
         exp, tree = _export(fun, treedef, specs, static)
         _write(base + ".tree", pickle.dumps(tree))
         _write(base + ".jaxexport", bytes(exp.serialize()))
-    _MEM[key] = (jax.jit(exp.call), tree)
+    _MEM[key] = _SEEN[seen] = (jax.jit(exp.call), tree)
     return _MEM[key]
 
 
@@ -122,8 +135,7 @@ def exported_jit(fun=None, *, name: str | None = None):
         leaves, treedef = jax.tree_util.tree_flatten(args)
         if _DIR[0] is None or any(isinstance(x, jax.core.Tracer) for x in leaves):
             return _plain(fun, static)(*args)
-        specs = [_spec(x) for x in leaves]
-        compiled, tree = _load(fun, label, treedef, specs, static)
+        compiled, tree = _load(fun, label, treedef, leaves, static)
         return jax.tree_util.tree_unflatten(tree, compiled(*leaves))
 
     return call

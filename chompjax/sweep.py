@@ -303,9 +303,7 @@ def _member_starts(planner: Planner, members: list, perturbation: float) -> dict
     sc = planner.sc
     q = {}
     for arm, p0 in (("left", sc.start_left), ("right", sc.start_right)):
-        offs = np.array([np.random.default_rng(1000 * m["run"] + (arm == "right")).normal(
-            0, perturbation, 3) for m in members])
-        offs[[m["run"] == 0 for m in members]] = 0.0
+        offs = np.array([sm.start_offset(m["run"], arm, perturbation) for m in members])
         q0, ok0 = planner.solve_ik(arm, np.asarray(p0), planner.robot.home(arm))
         sol = planner.robot.ik(arm, planner.cyl.to_world(np.asarray(p0) + offs),
                                planner.rot_world[arm], q_seed=q0[0], n_seeds=32, iters=200)
@@ -451,23 +449,24 @@ def run_sweep(sc: Scenario, grid: SweepGrid, out_dir: str, *, mode: str = "membe
     done = read_done(csv_path) if resume else set()
     todo = [m for m in grid.members() if member_key(m) not in done]
     t0 = time.perf_counter()
-    run = _run_members if mode == "members" else _run_batched
-    all_paths = run(sc, grid, todo, csv_path, workers or sm.default_workers(), chunk_size,
-                    show_progress, plot_paths)
+    workers = (workers or sm.default_workers()) if mode == "members" else 1
+    if mode == "members":
+        all_paths = _run_members(sc, grid, todo, csv_path, workers, show_progress, plot_paths)
+    else:
+        all_paths = _run_batched(sc, grid, todo, csv_path, chunk_size, show_progress,
+                                 plot_paths)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     rss += resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     return {"members_run": len(todo), "seconds": time.perf_counter() - t0,
             "peak_rss_mib": rss, "csv": csv_path, "paths": all_paths,
-            "devices": jax.device_count(), "mode": mode,
-            "workers": (workers or sm.default_workers()) if mode == "members" else 1}
+            "devices": jax.device_count(), "mode": mode, "workers": workers}
 
 
 #: how a sweep runs its members (:func:`run_sweep`)
 SWEEP_MODES = ("members", "batched")
 
 
-def _run_members(sc, grid, todo, csv_path, workers, chunk_size, show_progress,
-                 plot_paths) -> dict:
+def _run_members(sc, grid, todo, csv_path, workers, show_progress, plot_paths) -> dict:
     """The "members" mode: rows appended as members finish (resume per member)."""
     all_paths, t0 = {}, time.perf_counter()
     for k, (m, row, paths) in enumerate(sm.run_members(sc, todo, grid.perturbation,
@@ -482,8 +481,7 @@ def _run_members(sc, grid, todo, csv_path, workers, chunk_size, show_progress,
     return all_paths
 
 
-def _run_batched(sc, grid, todo, csv_path, workers, chunk_size, show_progress,
-                 plot_paths) -> dict:
+def _run_batched(sc, grid, todo, csv_path, chunk_size, show_progress, plot_paths) -> dict:
     """The "batched" mode: chunks of one cost form, rows appended per chunk."""
     planner = Planner(sc)
     all_paths = {}

@@ -37,18 +37,25 @@ def member_params(params: ChompParams, m: dict) -> ChompParams:
                                w_e=float(m["w_e"]), cost_form=str(m["cost_form"]))
 
 
+def start_offset(run: int, arm: str, perturbation: float) -> np.ndarray:
+    """The offset (3,) [m] of run ``run``'s start grasp point of ``arm``: zero for run 0,
+    else normal with std ``perturbation`` seeded by the run and the arm (the same for
+    every weight combination, so weights are compared on equal starts)."""
+    if int(run) == 0:
+        return np.zeros(3)
+    return np.random.default_rng(1000 * int(run) + (arm == "right")).normal(0, perturbation, 3)
+
+
 def member_start(planner: Planner, m: dict, perturbation: float) -> dict:
     """Member ``m``'s start configuration, arm -> (7,) [rad]: run 0 is ``chompjax
     plan``'s (:meth:`Planner.start_configuration`); run r > 0 moves each start grasp point
-    by a normal offset of std ``perturbation`` [m] seeded by r and the arm (the same
-    offsets as :func:`chompjax.sweep._member_starts`), IK seeded from the run-0 start."""
+    by :func:`start_offset`, IK seeded from the run-0 start."""
     q0 = planner.start_configuration()
     if int(m["run"]) == 0:
         return q0
     q = {}
     for arm, p0 in (("left", planner.sc.start_left), ("right", planner.sc.start_right)):
-        off = np.random.default_rng(1000 * int(m["run"]) + (arm == "right")).normal(
-            0, perturbation, 3)
+        off = start_offset(m["run"], arm, perturbation)
         sol = planner.robot.ik(arm, planner.cyl.to_world(np.asarray(p0) + off)[None],
                                planner.rot_world[arm], q_seed=q0[arm], n_seeds=32, iters=200)
         if not bool(np.asarray(sol.success)[0]):

@@ -531,11 +531,13 @@ class Planner:
         D0 = initial_D(pL, pR, self.d_ring, task)
         # always the full grid from the smallest D (fixed shapes: one compiled IK), with
         # the D below this step's initial D masked out
-        grids = _D_grids(self.d_ring, task)
-        for Dg in grids:
+        # once caught, the ring stays caught (the ring state), even if a gripper ends a
+        # fraction of a millimetre above the catch depth
+        caught = ring_caught(pL, pR, task) or (state is not None and bool(state.in_caught))
+        for Dg in _D_grids(self.d_ring, task):
             pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task, D0, Dg)
             pts = np.vstack([pts, key_pose_fallback(p_move, task)])
-            ok, qs = self._filter(arm, q, state, pts, Ds, D0, pL, pR)
+            ok, qs = self._filter(arm, q, pts, Ds >= D0 - 1e-12, p_move, caught)
             if ok[:-1].any():
                 break
         order = np.flatnonzero(ok[:-1])               # the fall-back stays last
@@ -551,17 +553,17 @@ class Planner:
                         float(als[k]) if not fb else float("nan"), bool(fb)))
         return out
 
-    def _filter(self, arm: str, q: dict, state, pts, Ds, D0: float, pL, pR):
+    def _filter(self, arm: str, q: dict, pts, D_ok, p_move, caught: bool):
         """The feasible candidates of a key-pose search (``pts`` (K, 3) with the fall-back
-        last, their D ``Ds`` [m]): (ok (K,) bool, IK solutions (K, 7)); the counts per
-        filter in ``self.search_counts``."""
+        last; ``D_ok`` (K - 1,): D at least the step's initial D; ``p_move`` the moving
+        grasp point; ``caught``: the advance rule instead of the catch rules): (ok (K,)
+        bool, IK solutions (K, 7)); the counts per filter in ``self.search_counts``."""
         other = "right" if arm == "left" else "left"
         task = self.sc.task
-        p_move = self.grasp_cyl(arm, q[arm])
         qs, ik = self.solve_ik(arm, pts, q[arm], local=True)
         count = SearchCounts(len(pts) - 1)
         ok = count.keep("reachable at D >= the step's initial D",
-                        ik & np.append(Ds >= D0 - 1e-12, True))
+                        ik & np.append(D_ok, True))
         ok = count.keep("clear of the cylinder",
                         ok & (self.arm_clearance(arm, qs) >= task.clearance))
         # the two arms apart: sphere clearance at the candidate IK solutions (batched)
@@ -571,9 +573,7 @@ class Planner:
         # the arm, or the ring, through the cylinder)
         side = 1.0 if arm == "left" else -1.0
         ok = count.keep("on its own side", ok & (side * pts[:, 1] > 0.0))
-        # once caught, the ring stays caught (the ring state), even if a gripper ends a
-        # fraction of a millimetre above the catch depth
-        if ring_caught(pL, pR, task) or (state is not None and bool(state.in_caught)):
+        if caught:
             adv = pts[:, 0] - p_move[0]
             ahead = (adv >= task.dX) & (adv <= task.dX_max)
             ahead[-1] = True                # the fall-back has no dX condition
@@ -702,8 +702,8 @@ class Planner:
         (:mod:`chompjax.sweep_members`)."""
         say = progress or (lambda s: None)
         t_all = time.perf_counter()
-        q = self.start_configuration() if q_start is None else dict(q_start)
-        q = {k: np.array(v, np.float64) for k, v in q.items()}
+        q = {k: np.array(v, np.float64) for k, v in
+             (self.start_configuration() if q_start is None else q_start).items()}
         plan = AssemblyPlan(self.sc, self.robot, {k: v.copy() for k, v in q.items()})
         params = self.sc.planner if params is None else params
         ring_state = re.RingState.initial()

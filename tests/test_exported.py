@@ -31,9 +31,11 @@ def store(tmp_path):
     old = exported._DIR[0]
     exported.set_store(str(tmp_path / "exported"))
     exported._MEM.clear()
+    exported._SEEN.clear()
     yield tmp_path / "exported"
     exported.set_store(old)
     exported._MEM.clear()
+    exported._SEEN.clear()
 
 
 def test_exported_equals_jit_is_stored_and_loaded_without_exporting(store, monkeypatch):
@@ -48,6 +50,7 @@ def test_exported_equals_jit_is_stored_and_loaded_without_exporting(store, monke
     assert len(files) == 2 and files[0].startswith("fun-")
     # a new process: nothing in memory; the stored program is loaded, not exported again
     exported._MEM.clear()
+    exported._SEEN.clear()
     monkeypatch.setattr(exported, "_export", lambda *a: pytest.fail("exported again"))
     again = f(p, 2.0, power=3)
     np.testing.assert_array_equal(np.asarray(again["out"]), np.asarray(want["out"]))

@@ -46,6 +46,7 @@ import optax
 from chompjax import collision_sdf as sdf
 from chompjax.distance_grid import DistanceGrid, grid_distance_xyz
 from chompjax.kinematics import ArmChain, link_transforms, sphere_centres, sphere_centres_xyz
+from chompjax.pair_blocks import PairBlocks, block_clearance
 
 SMOOTHNESS = ("velocity", "acceleration")
 OPTIMIZERS = ("chomp", "backtrack", "momentum", "adam")
@@ -163,7 +164,7 @@ def _is_number_like(v) -> bool:
 @functools.partial(
     jax.tree_util.register_dataclass,
     data_fields=["chain", "scene", "q_start", "q_goal", "fixed_centres", "fixed_radii",
-                 "self_pairs", "fixed_grid"],
+                 "self_pairs", "fixed_grid", "self_blocks"],
     meta_fields=[],
 )
 @dataclasses.dataclass(frozen=True)
@@ -181,6 +182,9 @@ class MotionProblem:
       fixed_grid: fixed bodies as a precomputed distance field
         (:class:`chompjax.distance_grid.DistanceGrid`, e.g. the other arm's spheres), or
         None; looked up once per sphere and waypoint, whatever the bodies' count.
+      self_blocks: more self-collision pairs as
+        :class:`chompjax.pair_blocks.PairBlocks` (dense link-pair blocks: faster than a
+        long ``self_pairs`` list on a CPU), or None.
     """
 
     chain: ArmChain
@@ -192,6 +196,7 @@ class MotionProblem:
     self_pairs: jax.Array = dataclasses.field(
         default_factory=lambda: jnp.zeros((0, 2), jnp.int32))
     fixed_grid: DistanceGrid | None = None
+    self_blocks: PairBlocks | None = None
 
 
 class Kinematics(NamedTuple):
@@ -306,6 +311,8 @@ def clearances(problem: MotionProblem, x: tuple, radii) -> jax.Array:
                                            problem.fixed_radii.astype(d.dtype)))
     if problem.self_pairs.shape[0]:
         d = jnp.minimum(d, _self_distance(x, radii, problem.self_pairs))
+    if problem.self_blocks is not None:
+        d = jnp.minimum(d, block_clearance(problem.self_blocks, x, radii))
     if problem.fixed_grid is not None:
         d = jnp.minimum(d, grid_distance_xyz(problem.fixed_grid, x) - radii)
     return d
@@ -646,8 +653,8 @@ def solve_init(problem: MotionProblem, params: ChompParams, terms: tuple = (),
     inf = jnp.asarray(jnp.inf, xi0.dtype)
     false = jnp.asarray(False)
     return _State(xi0, inf, zero, jnp.zeros_like(xi0), jnp.asarray(1.0, xi0.dtype),
-                  su.opt.init(xi0), jnp.asarray(0), xi0, inf, zero, false, false, false,
-                  jnp.asarray(0), jnp.asarray(True))
+                  su.opt.init(xi0), jnp.asarray(0, jnp.int32), xi0, inf, zero, false, false,
+                  false, jnp.asarray(0, jnp.int32), jnp.asarray(True))
 
 
 def solve_continue(problem: MotionProblem, params: ChompParams, terms: tuple, state: _State,
@@ -658,6 +665,26 @@ def solve_continue(problem: MotionProblem, params: ChompParams, terms: tuple, st
     stop = None if iters is None else state.it + iters
     cond = (lambda s: ~s.done) if stop is None else (lambda s: ~s.done & (s.it < stop))
     return jax.lax.while_loop(cond, lambda s: _iteration(problem, params, su, s), state)
+
+
+def solve_first(problem: MotionProblem, params: ChompParams, terms: tuple, states: _State,
+                skip: jax.Array) -> _State:
+    """Iterate a batch of solves (``states`` with a leading start axis, from
+    ``jax.vmap(solve_init)``) in lockstep until one of them not in ``skip`` (bool, one per
+    start) has converged collision-free, or all are done: restarts that stop at the
+    first success, as MoveIt's CHOMP does, instead of waiting for the slowest start.
+    Called again with the winners in ``skip`` it goes on from where it stopped."""
+    su = _setup(problem, params, terms)
+    step = jax.vmap(lambda s: _iteration(problem, params, su, s))
+
+    def body(s: _State) -> _State:
+        new = step(s)
+        hold = lambda a, b: jnp.where(s.done.reshape(s.done.shape + (1,) * (a.ndim - 1)),
+                                      b, a)
+        return jax.tree_util.tree_map(hold, new, s)
+
+    cond = lambda s: ~jnp.all(s.done) & ~jnp.any(s.converged & s.found & ~skip)
+    return jax.lax.while_loop(cond, body, states)
 
 
 def solve_result(problem: MotionProblem, params: ChompParams, terms: tuple,

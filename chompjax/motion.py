@@ -33,6 +33,7 @@ from chompjax import functional as _functional
 from chompjax import kinematics as _kinematics
 from chompjax import robots as _robots
 from chompjax.kinematics import FIXED, ArmChain, sphere_centres
+from chompjax.pair_blocks import pair_blocks
 
 __all__ = ["MotionPlan", "VelocityViolation", "combined_chain", "default_params",
            "initial_trajectories", "pad_scene", "plan_motion", "split_robot_state",
@@ -90,6 +91,9 @@ class MotionPlan:
       ignored_joints: the joints of ``joint_positions`` the robot does not have (sorted),
         as MoveIt ignores them.
       ompl_found: whether OMPL found the start it was asked for (None: not asked).
+      shrunk_spheres: how many collision spheres touch the scene or the fixed bodies at
+        the start or goal (valid there on the meshes: the spheres over-cover the links
+        by a few mm) and were shrunk to clear them there by 1 mm for this plan.
     """
 
     trajectory: np.ndarray
@@ -110,6 +114,7 @@ class MotionPlan:
     arms: tuple = ()
     ignored_joints: tuple = ()
     ompl_found: bool | None = None
+    shrunk_spheres: int = 0
 
     @property
     def duration(self) -> float:
@@ -489,81 +494,8 @@ def _self_pairs(robot, arm, chain: ArmChain, qs, allowed=None) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------
-# Sphere pairs as a dense term (several arms: self and arm-arm collision)
+# Checks at 10x resolution
 # --------------------------------------------------------------------------------------
-BIG = 1.0e3  # [m] the "distance" of a sphere pair not checked
-
-
-def pair_clearance(mask: jax.Array, x: tuple, radii: jax.Array) -> jax.Array:
-    """Signed clearance (..., S) [m] of each sphere to the spheres it is paired with in
-    ``mask`` (S, S) bool (symmetric): ``min_j ||c_s - c_j|| - r_s - r_j``; BIG for a
-    sphere in no pair. Dense over all S x S pairs (no gather or scatter: on a CPU about
-    10x faster than an index list of the same pairs)."""
-    dx = [x[k][..., :, None] - x[k][..., None, :] for k in range(3)]     # 3 x (..., S, S)
-    gap = sdf.safe_sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
-    gap = gap - radii[:, None] - radii[None, :]
-    return jnp.min(jnp.where(mask, gap, jnp.asarray(BIG, gap.dtype)), axis=-1)
-
-
-@functools.partial(jax.tree_util.register_dataclass, data_fields=["weight", "mask", "cost"],
-                   meta_fields=[])
-@dataclasses.dataclass(frozen=True)
-class PairCollisionTerm:
-    """The obstacle functional (eq. 15) of sphere pairs of the moving chain, a cost term
-    (:func:`chompjax.functional.objective`): ``sum_t sum_s c(d_s) ||xdot_s|| dt`` [m^2]
-    with ``d_s`` from :func:`pair_clearance` (c of eq. 16 or 17). With several arms it
-    carries their self-collision and arm-arm pairs.
-
-    Attributes:
-      weight: its weight in U (plan_motion uses w_c, the obstacle term's).
-      mask: (S, S) bool, symmetric: the sphere pairs that may collide.
-      cost: :class:`chompjax.collision_sdf.CollisionCostParams` (eps, d_clear [m], form).
-    """
-
-    weight: Any
-    mask: jax.Array
-    cost: Any
-
-    def __call__(self, kin) -> jax.Array:
-        d = pair_clearance(self.mask, kin.centres, kin.radii)
-        return _functional.obstacle_integral(kin.centres, d, self.cost, kin.dt)
-
-
-def pair_mask(pairs: np.ndarray, n_spheres: int) -> np.ndarray:
-    """(S, S) bool, symmetric, of the index pairs (P, 2)."""
-    m = np.zeros((n_spheres, n_spheres), bool)
-    if len(pairs):
-        m[pairs[:, 0], pairs[:, 1]] = True
-        m[pairs[:, 1], pairs[:, 0]] = True
-    np.fill_diagonal(m, False)
-    return m
-
-
-@functools.partial(jax.jit, static_argnames=("factor",))
-def fine_pair_clearance(chain: ArmChain, mask: jax.Array, traj: jax.Array,
-                        factor: int = 10) -> jax.Array:
-    """Smallest :func:`pair_clearance` [m] along ``traj`` (S, T, m) at ``factor`` x the
-    resolution (the waypoints included), one start and offset at a time (memory of one
-    (T, S, S) block)."""
-    radii = chain.sphere_radii.astype(traj.dtype)
-
-    def clear(q):
-        c = sphere_centres(chain, q)
-        return jnp.min(pair_clearance(mask, (c[..., 0], c[..., 1], c[..., 2]), radii))
-
-    s = jnp.arange(factor, dtype=traj.dtype) / factor
-
-    def one(xs):
-        tr, si = xs
-        return clear(tr[:-1] + si * (tr[1:] - tr[:-1]))
-
-    n_s = traj.shape[0]
-    tr = jnp.repeat(traj, factor, axis=0)
-    per = jax.lax.map(one, (tr, jnp.tile(s, n_s))).reshape(n_s, factor)
-    last = jax.lax.map(clear, traj[:, -1:])
-    return jnp.minimum(jnp.min(per, axis=1), last)
-
-
 @functools.partial(jax.jit, static_argnames=("factor",))
 def fine_clearance(chain: ArmChain, scene: sdf.Scene, traj: jax.Array,
                    factor: int = 10) -> jax.Array:
@@ -594,24 +526,42 @@ def fine_problem_clearance(problem, traj: jax.Array, factor: int = 10) -> jax.Ar
 
 
 @jax.jit
-def _solve_batch(problem, params, terms, xi0):
-    solve = lambda xi: _functional.solve(problem, params, terms, xi)
-    return jax.vmap(solve)(xi0)
+def _batch_init(problem, params, terms, xi0):
+    return jax.vmap(lambda xi: _functional.solve_init(problem, params, terms, xi))(xi0)
 
 
-def _solve_rounds(problem, params, terms, xi0, batch: int, fine_problem, mask=None):
-    """Solve the starts ``xi0`` (S, n, m) in vmapped rounds of ``batch`` until a round
-    has a start collision-free at 10x resolution (against everything in ``fine_problem``,
-    the problem in float64, and the sphere pairs of ``mask``); returns the batched
+@jax.jit
+def _batch_first(problem, params, terms, states, skip):
+    """:func:`chompjax.functional.solve_first` and the batch's results."""
+    states = _functional.solve_first(problem, params, terms, states, skip)
+    result = jax.vmap(lambda st: _functional.solve_result(problem, params, terms, st))(states)
+    return states, result
+
+
+def _solve_round(problem, params, terms, xi0, fine_problem):
+    """One vmapped round from the starts ``xi0`` (B, n, m): iterated until a start's best
+    iterate is collision-free at 10x resolution (against everything in ``fine_problem``,
+    the problem in float64), or all are done; its results and fine clearances."""
+    states = _batch_init(problem, params, terms, xi0)
+    skip = np.zeros(xi0.shape[0], bool)
+    while True:
+        states, res = _batch_first(problem, params, terms, states, jnp.asarray(skip))
+        fine = np.asarray(fine_problem_clearance(
+            fine_problem, jnp.asarray(res.trajectory, jnp.float64)))
+        done = np.asarray(states.done)
+        if np.any(np.asarray(res.collision_free) & (fine > 0.0)) or done.all():
+            return res, fine
+        skip |= np.asarray(states.converged) & np.asarray(states.found)
+
+
+def _solve_rounds(problem, params, terms, xi0, batch: int, fine_problem):
+    """Solve the starts ``xi0`` (S, n, m) in rounds of ``batch`` (:func:`_solve_round`)
+    until a round has a start collision-free at 10x resolution; returns the batched
     results of the rounds run (stacked), their fine clearances (float64) and the number
     of rounds."""
     out, fine = [], []
     for r0 in range(0, xi0.shape[0], batch):
-        res = _solve_batch(problem, params, terms, xi0[r0 : r0 + batch])
-        traj = jnp.asarray(res.trajectory, jnp.float64)
-        f = np.asarray(fine_problem_clearance(fine_problem, traj))
-        if mask is not None:
-            f = np.minimum(f, np.asarray(fine_pair_clearance(fine_problem.chain, mask, traj)))
+        res, f = _solve_round(problem, params, terms, xi0[r0 : r0 + batch], fine_problem)
         out.append(res)
         fine.append(f)
         if np.any(np.asarray(res.collision_free) & (f > 0.0)):
@@ -744,8 +694,9 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     params = default_params() if params is None else params
     key = jax.random.PRNGKey(0) if key is None else key
     padded = pad_scene(scene)
-    problem64, terms, mask = _motion_problem(robot, arms, chain, padded, qa, qb, params,
-                                             tuple(terms), dtype, allowed, joint_positions)
+    problem64, terms, shrunk = _motion_problem(robot, arms, chain, padded, qa, qb, params,
+                                               tuple(terms), dtype, allowed, joint_positions)
+    chain = problem64.chain
     xi0 = initial_trajectories(chain, padded, qa, qb, params.n, int(seeds), key, sigma=sigma,
                                margin=float(np.max(params.eps)))
     ompl_found = None
@@ -757,9 +708,10 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
             xi0 = xi0.at[0].set(jnp.asarray(path, xi0.dtype))
     problem = _functional.cast_floats(problem64, dtype)
     res, fine, _ = _solve_rounds(problem, params, terms, xi0.astype(dtype),
-                                 int(seeds) if batch is None else int(batch), problem64, mask)
-    return _motion_plan(robot, arms, chain, names, res, fine, mask, qa, qb, float(params.dt),
-                        ignored, ompl_found)
+                                 int(seeds) if batch is None else int(batch), problem64)
+    return dataclasses.replace(
+        _motion_plan(robot, arms, names, res, fine, qa, qb, float(params.dt), ignored,
+                     ompl_found), shrunk_spheres=shrunk)
 
 
 def _check_motion_args(scene, seeds, ompl_time, sigma, batch) -> None:
@@ -777,28 +729,45 @@ def _check_motion_args(scene, seeds, ompl_time, sigma, batch) -> None:
         raise ValueError(f"batch must be None or an integer >= 1, got {batch!r}")
 
 
+END_GAP = 1.0e-3  # [m] clearance at the start and goal of a sphere shrunk there
+
+
+def _end_radii(problem, qs, gap: float = END_GAP) -> tuple[np.ndarray, int]:
+    """Sphere radii (S,) [m] with each sphere that comes closer than ``gap`` to the scene
+    or the fixed bodies at a configuration of ``qs`` (the start and goal, valid on the
+    meshes: the spheres over-cover the links by a few mm) shrunk until it clears there
+    by ``gap`` (at least 1 mm of radius left), and how many were shrunk."""
+    bare = dataclasses.replace(problem, self_pairs=jnp.zeros((0, 2), jnp.int32),
+                               self_blocks=None)
+    d = np.min([np.asarray(_functional.body_clearance(bare, jnp.asarray(q))) for q in qs],
+               axis=0)
+    r = np.asarray(problem.chain.sphere_radii, dtype=np.float64)
+    cut = np.clip(gap - d, 0.0, None)
+    shrunk = np.maximum(r - cut, 1.0e-3)
+    return np.where(d < 0.0, shrunk, r), int(np.sum(d < 0.0))
+
+
 def _motion_problem(robot, arms, chain, padded, qa, qb, params, terms: tuple, dtype, allowed,
                     joint_positions) -> tuple:
-    """(the float64 :class:`MotionProblem`, the cost terms, the dense pair mask or None):
-    the scene, the fixed spheres (the arms not planned, at ``joint_positions``) and the
-    self pairs; several arms get their self and arm-arm pairs as one dense term (tens of
-    thousands of pairs: an index list in the problem would be ~10x slower on a CPU)."""
+    """(the float64 :class:`MotionProblem`, the cost terms, the number of spheres shrunk
+    at the ends (:func:`_end_radii`)): the scene, the fixed spheres (the arms not planned,
+    at ``joint_positions``) and the self pairs (several arms: their self and arm-arm
+    pairs), as link-pair blocks (:mod:`chompjax.pair_blocks`: tens of thousands of pairs
+    as an index list would be several times slower on a CPU)."""
     label = arms[0] if len(arms) == 1 else arms
     others = (None if joint_positions is None
               else _other_arm_spheres(robot, arms, _joint_positions(joint_positions)))
     fc, fr = _fixed_spheres(robot, chain, (qa, qb), others)
+    problem64 = _functional.MotionProblem(chain, padded, jnp.asarray(qa), jnp.asarray(qb),
+                                          fixed_centres=jnp.asarray(fc),
+                                          fixed_radii=jnp.asarray(fr))
+    radii, shrunk = _end_radii(problem64, (qa, qb))
+    chain = dataclasses.replace(chain, sphere_radii=jnp.asarray(radii))
     pairs = _self_pairs(robot, label, chain, (qa, qb), allowed)
-    mask = None
-    if len(arms) > 1:
-        mask = jnp.asarray(pair_mask(pairs, len(chain.sphere_radii)))
-        pair_term = PairCollisionTerm(params.w_c, mask, params.cost_params)
-        terms = terms + (_functional.cast_floats(pair_term, dtype),)
-        pairs = np.zeros((0, 2), np.int32)
-    problem64 = _functional.MotionProblem(
-        chain, padded, jnp.asarray(qa), jnp.asarray(qb),
-        fixed_centres=jnp.asarray(fc), fixed_radii=jnp.asarray(fr),
-        self_pairs=jnp.asarray(pairs))
-    return problem64, terms, mask
+    layout = _self_pairs(robot, label, chain, (), allowed)  # none dropped: one layout
+    problem64 = dataclasses.replace(problem64, chain=chain,
+                                    self_blocks=pair_blocks(pairs, chain.sphere_link, layout))
+    return problem64, terms, shrunk
 
 
 def _ompl_path(robot, arms, scene, chain, qa, qb, n: int, ompl_time: float, key,
@@ -814,18 +783,13 @@ def _ompl_path(robot, arms, scene, chain, qa, qb, n: int, ompl_time: float, key,
                       seed=int(jax.random.randint(key, (), 0, 2**30)))
 
 
-def _motion_plan(robot, arms, chain, names, res, fine, mask, qa, qb, dt: float, ignored,
+def _motion_plan(robot, arms, names, res, fine, qa, qb, dt: float, ignored,
                  ompl_found) -> MotionPlan:
     """The :class:`MotionPlan` of the best start of ``res`` (:func:`_select`): its exact
-    ends, clearances (several arms: the pairs' clearance at the waypoints too) and
-    velocity check."""
+    ends, clearances and velocity check."""
     free = np.asarray(res.collision_free)
     objective = np.asarray(res.objective)
     clear = np.asarray(res.min_clearance)
-    if mask is not None:  # the pairs' clearance at the waypoints
-        clear = np.minimum(clear, np.asarray(fine_pair_clearance(
-            chain, mask, jnp.asarray(res.trajectory, jnp.float64), factor=1)))
-        free = free & (clear > 0.0)
     i = _select(free, fine, objective, clear)
     traj = np.asarray(res.trajectory[i], dtype=np.float64)
     traj[0], traj[-1] = qa, qb  # exactly the given ends (not their float32 rounding)

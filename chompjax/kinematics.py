@@ -603,6 +603,7 @@ class Robot:
     package_dirs: tuple = ()
     holder: object = None          # chompjax.robots.Holder on each gripper, or None
     urdf_text: str = dataclasses.field(repr=False, default="")  # cleaned, holder added
+    sphere_fit: object = None      # chompjax.spheres.SphereFitParams of the spheres, or None
 
     @property
     def arms(self) -> tuple:
@@ -892,8 +893,10 @@ def _dae_geoms(urdf_text: str, model) -> dict:
 SPHERE_CACHE = os.path.join("~", ".cache", "chompjax", "spheres")
 
 
-def _fit_robot_spheres(text: str, mj_text: str, model, data, groups: dict, moving: set):
-    """Fit the spheres of every arm group and fixed body (cached per URDF content)."""
+def _fit_robot_spheres(text: str, mj_text: str, model, data, groups: dict, moving: set,
+                       params=None):
+    """Fit the spheres of every arm group and fixed body (cached per URDF content and
+    ``params``, a :class:`chompjax.spheres.SphereFitParams`; None: the default)."""
     links, parts, fixed = {}, {}, []
     for name, (gs, prt) in groups.items():
         links[name], parts[name] = gs, prt
@@ -904,7 +907,8 @@ def _fit_robot_spheres(text: str, mj_text: str, model, data, groups: dict, movin
         links[name], parts[name] = gs, {name: (list(range(len(gs))), "body")}
         fixed.append((b, name))
     cache = os.environ.get("CHOMPJAX_SPHERE_CACHE", SPHERE_CACHE)
-    fits = _spheres.fit_links(links, parts, cache_dir=cache or None, content=text + mj_text)
+    fits = _spheres.fit_links(links, parts, params or _spheres.SphereFitParams(),
+                              cache_dir=cache or None, content=text + mj_text)
     fc, fr = [], []
     for b, name in fixed:
         t = _pose(data, b)
@@ -930,7 +934,7 @@ def _body_geoms(text: str, model) -> dict:
 @functools.lru_cache(maxsize=16)
 def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tuple,
                  approach: tuple, name: str, package_dirs: tuple = (),
-                 ros_package_path: str = "", holder: tuple = ()) -> Robot:
+                 ros_package_path: str = "", holder: tuple = (), sphere_fit=None) -> Robot:
     del ros_package_path  # a cache key only: read_urdf reads the environment
     text = _robots.read_urdf(urdf_path, package_dirs)
     holder = _robots.Holder(*holder) if holder else None
@@ -965,7 +969,7 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
                    if model.jnt_bodyid[model.joint(jn).id] in moving
                    and not any(jn in names[a][0] for a in names))
     fits, fc, fr, coverage = _fit_robot_spheres(text, mj_text + (repr(inner) if inner else ""),
-                                                model, data, groups, moving)
+                                                model, data, groups, moving, sphere_fit)
     sphere_bodies = {}
     for arm in chains:
         chains[arm], sphere_bodies[arm] = _with_spheres(chains[arm], names[arm], fits)
@@ -985,13 +989,14 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
         package_dirs=package_dirs,
         holder=holder,
         urdf_text=text,
+        sphere_fit=sphere_fit,
     )
 
 
 def load_robot(name_or_urdf_path: str, arms: dict | None = None, package_dirs=None, *,
                fixed_joints: dict | None = None, torso_height: float | None = None,
                strand_axis=(1.0, 0.0, 0.0), approach_axis=(0.0, 0.0, 1.0),
-               holder=None) -> Robot:
+               holder=None, sphere_fit=None) -> Robot:
     """Load a robot for planning.
 
     Args:
@@ -1008,6 +1013,9 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, package_dirs=No
       approach_axis: for URDF paths, the grasp-frame axis pointing out of the gripper.
       holder: a :class:`chompjax.robots.Holder` fixed to every arm's tip link (the tip,
         i.e. the grasp frame, moves to the holder's cross-bar), or None.
+      sphere_fit: a :class:`chompjax.spheres.SphereFitParams` for the collision spheres
+        (e.g. a smaller ``excess`` for the arm links: tighter spheres, more of them, for
+        narrow passages), or None (the default fit).
 
     Raises:
       ValueError: unknown robot name, unknown links, bad parameters.
@@ -1054,7 +1062,15 @@ def load_robot(name_or_urdf_path: str, arms: dict | None = None, package_dirs=No
         _package_dirs_key(package_dirs),
         os.environ.get("ROS_PACKAGE_PATH", ""),
         _holder_key(holder),
+        _sphere_fit(sphere_fit),
     )
+
+
+def _sphere_fit(params):
+    if params is not None and not isinstance(params, _spheres.SphereFitParams):
+        raise ValueError(f"sphere_fit must be a chompjax.spheres.SphereFitParams or None, got "
+                         f"{type(params).__name__}")
+    return params
 
 
 def with_fixed_joints(robot: Robot, values: dict) -> Robot:
@@ -1093,7 +1109,8 @@ def with_fixed_joints(robot: Robot, values: dict) -> Robot:
     return _load_cached(robot.urdf_path, tuple(arms_key), tuple(sorted(fixed.items())),
                         tuple(float(v) for v in robot.strand_axis),
                         tuple(float(v) for v in robot.approach_axis), robot.name,
-                        robot.package_dirs, os.environ.get("ROS_PACKAGE_PATH", ""), ())
+                        robot.package_dirs, os.environ.get("ROS_PACKAGE_PATH", ""), (),
+                        robot.sphere_fit)
 
 
 def _holder_key(holder) -> tuple:

@@ -9,11 +9,18 @@ from several starts at once (one vmapped, jitted call):
   paper's perturbation: ``A`` is the smoothness metric, so the noise vanishes at the fixed
   ends and is largest mid-path);
 * even starts go through a via configuration (the straight line's midpoint plus noise,
-  kept only when its collision spheres clear the scene), piecewise linear in joint space.
+  kept only when its collision spheres clear the scene), piecewise linear in joint space;
+* starts 1, 4, 7, ... go through retreat configurations instead (the grasp frame backed
+  out of the goal and the start along the approach axis or up, :mod:`chompjax.retreat`),
+  the way a gripper leaves and enters a shelf.
 
-Of the optimised starts, the one with the lowest objective among those collision-free at
-10x the waypoint resolution (spheres against the exact SDF) is returned; failing that, the
+The starts run in vmapped rounds; a round stops as soon as one start is collision-free
+at 10x the waypoint resolution (:func:`chompjax.functional.solve_first`), and no later
+round runs. Of the optimised starts, the one with the lowest objective among those
+collision-free at 10x (spheres against the exact SDF) is returned; failing that, the
 collision-free one at the waypoints; failing that, the one with the largest clearance.
+Spheres that already touch the scene at the start or goal (valid on the meshes: the
+spheres over-cover the links) are shrunk to clear there (``plan.shrunk_spheres``).
 Velocities are checked against the URDF's ``<limit velocity>`` at the time step ``dt``.
 """
 
@@ -34,6 +41,7 @@ from chompjax import kinematics as _kinematics
 from chompjax import robots as _robots
 from chompjax.kinematics import FIXED, ArmChain, sphere_centres
 from chompjax.pair_blocks import pair_blocks
+from chompjax.retreat import retreat_starts
 
 __all__ = ["MotionPlan", "VelocityViolation", "combined_chain", "default_params",
            "initial_trajectories", "pad_scene", "plan_motion", "split_robot_state",
@@ -192,6 +200,20 @@ def initial_trajectories(chain: ArmChain, scene: sdf.Scene, q_start, q_goal, n: 
     noise_i, via_i = iter(range(1, 1 + n_noise)), iter(range(1 + n_noise, seeds))
     order = [0] + [next(noise_i) if i % 2 else next(via_i) for i in range(1, seeds)]
     return jnp.clip(xi[np.asarray(order)], chain.lower, chain.upper)
+
+
+def _with_retreats(xi0: jax.Array, retreats: np.ndarray) -> jax.Array:
+    """The starts ``xi0`` (S, n, m) with ``retreats`` (R, n, m) at the places 1, 4, 7, ...
+    (the others keep their order; the last ones drop out, S stays)."""
+    rest = list(range(1, xi0.shape[0]))
+    out = [xi0[0]]
+    for k in range(1, xi0.shape[0]):
+        r = (k - 1) // 3
+        if (k - 1) % 3 == 0 and r < len(retreats):
+            out.append(jnp.asarray(retreats[r], xi0.dtype))
+        else:
+            out.append(xi0[rest.pop(0)])
+    return jnp.stack(out)
 
 
 # --------------------------------------------------------------------------------------
@@ -622,7 +644,8 @@ def robot_at(robot, joint_positions) -> Any:
 def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
                 seeds: int = 16, key=None, terms: tuple = (), sigma: float = 0.6,
                 batch: int | None = 4, dtype=jnp.float32, allowed_collision=None,
-                joint_positions=None, ompl_time: float = 0.0) -> MotionPlan:
+                joint_positions=None, ompl_time: float = 0.0,
+                retreats: int = 4) -> MotionPlan:
     """Plan a collision-free joint motion of one arm, or of several arms at once, from
     ``q_start`` to ``q_goal``.
 
@@ -670,6 +693,10 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         :func:`chompjax.verify.state_validity`, shortcut): its path, when found, is start
         0 (in place of the straight line), as MoveIt's CHOMP adapter seeds CHOMP with an
         OMPL plan. Needs the ``motion`` extra (``ompl``).
+      retreats: how many of the starts go through retreat configurations (the grasp
+        frame backed out of the goal, and of the start, along the approach axis or up:
+        :func:`chompjax.retreat.retreat_starts`; one arm only; 0: none). They take the
+        places 1, 4, 7, ... of the starts.
 
     Returns:
       :class:`MotionPlan`.
@@ -690,7 +717,7 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     lo, hi = np.asarray(chain.lower), np.asarray(chain.upper)
     qa = _check_q(names, lo, hi, q_start, "q_start", label)
     qb = _check_q(names, lo, hi, q_goal, "q_goal", label)
-    _check_motion_args(scene, seeds, ompl_time, sigma, batch)
+    _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats)
     params = default_params() if params is None else params
     key = jax.random.PRNGKey(0) if key is None else key
     padded = pad_scene(scene)
@@ -699,6 +726,9 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     chain = problem64.chain
     xi0 = initial_trajectories(chain, padded, qa, qb, params.n, int(seeds), key, sigma=sigma,
                                margin=float(np.max(params.eps)))
+    if len(arms) == 1 and retreats:
+        xi0 = _with_retreats(xi0, retreat_starts(chain, padded, qa, qb, robot.approach_axis,
+                                                 params.n, int(retreats), key))
     ompl_found = None
     if ompl_time > 0:
         path = _ompl_path(robot, arms, scene, chain, qa, qb, params.n, ompl_time, key,
@@ -714,7 +744,7 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
                      ompl_found), shrunk_spheres=shrunk)
 
 
-def _check_motion_args(scene, seeds, ompl_time, sigma, batch) -> None:
+def _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats=0) -> None:
     """:func:`plan_motion`'s argument checks (a ValueError naming the bad value)."""
     if not isinstance(scene, sdf.Scene):
         raise ValueError(f"scene must be a chompjax Scene (make_scene, scene_from_moveit), "
@@ -727,9 +757,17 @@ def _check_motion_args(scene, seeds, ompl_time, sigma, batch) -> None:
         raise ValueError(f"sigma must be finite and > 0 [rad], got {sigma!r}")
     if batch is not None and not (isinstance(batch, (int, np.integer)) and batch >= 1):
         raise ValueError(f"batch must be None or an integer >= 1, got {batch!r}")
+    if not (isinstance(retreats, (int, np.integer)) and retreats >= 0):
+        raise ValueError(f"retreats must be an integer >= 0, got {retreats!r}")
 
 
 END_GAP = 1.0e-3  # [m] clearance at the start and goal of a sphere shrunk there
+
+
+@jax.jit
+def _ends_clearance(problem, qs):
+    """Each sphere's smallest clearance (S,) [m] over the configurations ``qs`` (E, m)."""
+    return jnp.min(_functional.body_clearance(problem, qs), axis=0)
 
 
 def _end_radii(problem, qs, gap: float = END_GAP) -> tuple[np.ndarray, int]:
@@ -739,8 +777,7 @@ def _end_radii(problem, qs, gap: float = END_GAP) -> tuple[np.ndarray, int]:
     by ``gap`` (at least 1 mm of radius left), and how many were shrunk."""
     bare = dataclasses.replace(problem, self_pairs=jnp.zeros((0, 2), jnp.int32),
                                self_blocks=None)
-    d = np.min([np.asarray(_functional.body_clearance(bare, jnp.asarray(q))) for q in qs],
-               axis=0)
+    d = np.asarray(_ends_clearance(bare, jnp.asarray(np.stack(qs))))
     r = np.asarray(problem.chain.sphere_radii, dtype=np.float64)
     cut = np.clip(gap - d, 0.0, None)
     shrunk = np.maximum(r - cut, 1.0e-3)

@@ -112,24 +112,16 @@ def path_waypoints(path: np.ndarray, n: int) -> np.ndarray:
 
 
 @jax.jit
-def _state_clearance(problem, mask, q):
-    d = jnp.min(_functional.body_clearance(problem, q[None]))
-    if mask is None:
-        return d
-    from chompjax.kinematics import sphere_centres
-    from chompjax.motion import pair_clearance
-
-    c = sphere_centres(problem.chain, q)
-    x = (c[..., 0], c[..., 1], c[..., 2])
-    return jnp.minimum(d, jnp.min(pair_clearance(mask, x, problem.chain.sphere_radii)))
+def _state_clearance(problem, q):
+    return jnp.min(_functional.body_clearance(problem, q[None]))
 
 
-def sphere_validity(problem, margin: float = 0.0, mask=None) -> Callable[[np.ndarray], bool]:
+def sphere_validity(problem, margin: float = 0.0) -> Callable[[np.ndarray], bool]:
     """State validity on the planner's sphere model: every sphere of ``problem`` (a
-    :class:`chompjax.functional.MotionProblem`) clears the scene, the fixed bodies, its
-    self pairs and the sphere pairs of ``mask`` ((S, S) bool, several arms' self and
-    arm-arm pairs; or None) by more than ``margin`` [m]."""
-    clear = functools.partial(_state_clearance, problem, mask)
+    :class:`chompjax.functional.MotionProblem`) clears the scene, the fixed bodies and
+    its self pairs (``self_pairs``, ``self_blocks``: several arms' self and arm-arm
+    pairs too) by more than ``margin`` [m]."""
+    clear = functools.partial(_state_clearance, problem)
     return lambda q: bool(clear(jnp.asarray(q)) > margin)
 
 

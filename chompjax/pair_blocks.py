@@ -54,13 +54,17 @@ def _runs(sphere_link) -> tuple:
 
 
 def _cells(pairs, group_of) -> dict:
-    """{(group a, group b): [(i, j), ...]} with a <= b (i in a, j in b)."""
-    cells: dict = {}
-    for i, j in pairs:
-        if i == j:
-            continue
-        i, j = (i, j) if (group_of[i], i) < (group_of[j], j) else (j, i)
-        cells.setdefault((int(group_of[i]), int(group_of[j])), []).append((int(i), int(j)))
+    """{(group a, group b): (i (k,), j (k,))} with a <= b (i in a, j in b)."""
+    i, j = pairs[:, 0], pairs[:, 1]
+    keep = i != j
+    i, j = i[keep], j[keep]
+    swap = (group_of[i] > group_of[j]) | ((group_of[i] == group_of[j]) & (i > j))
+    i, j = np.where(swap, j, i), np.where(swap, i, j)
+    ga, gb = group_of[i], group_of[j]
+    cells = {}
+    for a, b in set(zip(ga.tolist(), gb.tolist())):
+        sel = (ga == a) & (gb == b)
+        cells[(a, b)] = (i[sel], j[sel])
     return cells
 
 
@@ -90,7 +94,8 @@ def pair_blocks(pairs, sphere_link, layout=None) -> PairBlocks:
     for ga, gb in sorted(set(_cells(layout, group_of)) | set(cells)):
         (a0, a1), (b0, b1) = groups[ga], groups[gb]
         m = np.zeros((a1 - a0, b1 - b0), dtype=bool)
-        for i, j in cells.get((ga, gb), ()):
+        if (ga, gb) in cells:
+            i, j = cells[(ga, gb)]
             m[i - a0, j - b0] = True
         blocks.append((ga, gb))
         masks.append(jnp.asarray(m))

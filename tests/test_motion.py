@@ -249,3 +249,47 @@ def test_plan_motion_with_an_ompl_start(panda):
     assert plan.collision_free and chk.collision_free, (plan, chk)
     with pytest.raises(ValueError, match="ompl_time"):
         chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, ompl_time=-1.0)
+
+
+def test_retreat_configs_back_the_grasp_frame_out(panda):
+    """The retreat configurations put the grasp frame where they say (IK checked by
+    forward kinematics), keep its rotation, and the polyline start passes through them."""
+    from chompjax.kinematics import grasp_frame
+    from chompjax.retreat import DISTANCES, polyline, retreat_configs
+
+    chain = panda.chain("arm")
+    scene = chompjax.make_scene(boxes=[WALL])
+    qs, clear = retreat_configs(chain, scene, Q_B, panda.approach_axis, jax.random.PRNGKey(0))
+    assert qs.shape == (2 * len(DISTANCES), 7) and np.all(np.diff(clear) <= 0)
+    pos, rot = (np.asarray(a) for a in grasp_frame(chain, Q_B))
+    back = -rot @ np.asarray(panda.approach_axis)
+    want = [pos + d * u for u in (back, np.array([0.0, 0.0, 1.0])) for d in DISTANCES]
+    got_pos, got_rot = (np.asarray(a) for a in grasp_frame(chain, qs))
+    ok = np.isfinite(clear)
+    assert ok.sum() >= 3
+    # each solved retreat is one of the targets, within the IK tolerance, same rotation
+    err = np.linalg.norm(got_pos[ok][:, None] - np.asarray(want)[None], axis=-1).min(axis=1)
+    assert np.all(err < 3e-3), err
+    assert np.all(np.abs(got_rot[ok] - rot).max(axis=(1, 2)) < 0.06)
+    lo, hi = panda.joint_limits("arm")
+    assert np.all(qs >= lo - 1e-9) and np.all(qs <= hi + 1e-9)
+    path = polyline([Q_A, qs[0], Q_B], 23, times=[0.0, 0.5, 1.0])
+    np.testing.assert_allclose(path[11], qs[0], atol=1e-12)      # s = 12/24 = 0.5
+    assert path.shape == (23, 7)
+
+
+def test_sphere_fit_option_tightens_the_spheres():
+    """load_robot(sphere_fit=...): a smaller excess bound for the arm links gives more,
+    tighter spheres (the coverage report says how far they reach beyond the links)."""
+    from chompjax.spheres import SphereFitParams
+
+    default = chompjax.load_robot(URDF, arms=ARMS)
+    tight = chompjax.load_robot(URDF, arms=ARMS, sphere_fit=SphereFitParams(
+        excess=(("gripper", 5e-3, 0.3, 8e-3), ("arm", 10e-3, 0.3, 15e-3),
+                ("body", 40e-3, 0.5, 80e-3))))
+    assert len(tight.chain("arm").sphere_radii) > len(default.chain("arm").sphere_radii)
+    link = "panda_link4"
+    assert tight.coverage[link]["excess"] < default.coverage[link]["excess"]
+    assert tight.coverage[link]["excess"] <= 0.0155
+    with pytest.raises(ValueError, match="sphere_fit must be"):
+        chompjax.load_robot(URDF, arms=ARMS, sphere_fit={"excess": 0.01})

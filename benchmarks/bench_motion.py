@@ -264,9 +264,9 @@ def main_mbm(args) -> int:
         fams = [(r, f) for r, f in fams if f in args.families.split(",")]
     changes = {k: v for k, v in (("n", args.n), ("max_iters", args.max_iters)) if v}
     params = motion.default_params(**changes)
-    methods = {"chompjax": dict(params=params),
+    methods = {"chompjax": dict(params=params, retreats=args.retreats),
                f"chompjax + OMPL start ({args.ompl_time:g} s)":
-                   dict(params=params, ompl_time=args.ompl_time),
+                   dict(params=params, ompl_time=args.ompl_time, retreats=args.retreats),
                f"OMPL RRT-Connect ({args.ompl_time:g} s)": None}
     rows, robots = {}, {}
     for rname, fam in fams:
@@ -303,7 +303,9 @@ def main_mbm(args) -> int:
              f"contact on the URDF meshes at 10x its waypoints, within joint limits. False "
              f"free: called free, MuJoCo finds contact; false collision: the reverse. "
              f"plan_motion: n = {params.n}, max_iters = {params.max_iters}, 16 starts in "
-             f"rounds of 4. OMPL on the meshes (MuJoCo state checks), path shortcut.")
+             f"rounds of 4 ({args.retreats} through retreat configurations), a round "
+             f"stopped at its first success. OMPL on the meshes (MuJoCo state checks), "
+             f"path shortcut.")
     publish("MotionBenchMaker (bench_motion.py --mbm)", [total, table, notes],
             target_headers=["target", "goal", "measured (best method)", "met"],
             targets=targets, total_s=time.perf_counter() - t_all, load_at_start=load0,
@@ -318,6 +320,9 @@ def main(argv=None) -> int:
     ap.add_argument("--per-family", type=int, default=20, help="problems per MBM family")
     ap.add_argument("--families", default="", help="comma-separated MBM families (all)")
     ap.add_argument("--ompl-time", type=float, default=1.0, help="OMPL budget [s]")
+    ap.add_argument("--retreats", type=int, default=4,
+                    help="plan_motion starts through retreat configurations (0: none; "
+                         "default 4, plan_motion's)")
     ap.add_argument("--cache", default=None, help="where the sdist is kept "
                                                   "(~/.cache/chompjax/mbm)")
     ap.add_argument("--problems", type=int, default=40)

@@ -802,8 +802,9 @@ def _motion_problem(robot, arms, chain, padded, qa, qb, params, terms: tuple, dt
     chain = dataclasses.replace(chain, sphere_radii=jnp.asarray(radii))
     pairs = _self_pairs(robot, label, chain, (qa, qb), allowed)
     layout = _self_pairs(robot, label, chain, (), allowed)  # none dropped: one layout
-    problem64 = dataclasses.replace(problem64, chain=chain,
-                                    self_blocks=pair_blocks(pairs, chain.sphere_link, layout))
+    arm_of = np.repeat(np.arange(len(arms)), [len(robot.chain(a).sphere_radii) for a in arms])
+    problem64 = dataclasses.replace(problem64, chain=chain, self_blocks=pair_blocks(
+        pairs, chain.sphere_link, layout, coarse=arm_of))
     return problem64, terms, shrunk
 
 

@@ -32,9 +32,10 @@ class PairBlocks:
     Attributes:
       groups: ((start, stop), ...) the runs of consecutive spheres on one link, covering
         every sphere in order.
-      blocks: ((a, b), ...) group index pairs with a <= b that hold pairs.
-      masks: one (stop_a - start_a, stop_b - start_b) bool array per block: True where
-        the pair counts (a == b: the upper triangle at most).
+      blocks: (((a0, a1), (b0, b1)), ...) the sphere ranges of each block (a0 <= b0;
+        each range is one group, or several consecutive ones: a block between two arms).
+      masks: one (a1 - a0, b1 - b0) bool array per block: True where the pair counts
+        (one range twice: the upper triangle at most).
     """
 
     groups: tuple
@@ -53,17 +54,18 @@ def _runs(sphere_link) -> tuple:
     return tuple((int(a), int(b)) for a, b in zip(cut[:-1], cut[1:]) if b > a)
 
 
-def _cells(pairs, group_of) -> dict:
-    """{(group a, group b): (i (k,), j (k,))} with a <= b (i in a, j in b)."""
+def _cells(pairs, ki, kj) -> dict:
+    """{(key a, key b): (i (k,), j (k,))} of the pairs (P, 2) whose spheres have the block
+    keys ``ki``, ``kj`` (P,), with key a <= key b (i under a, j under b)."""
     i, j = pairs[:, 0], pairs[:, 1]
     keep = i != j
-    i, j = i[keep], j[keep]
-    swap = (group_of[i] > group_of[j]) | ((group_of[i] == group_of[j]) & (i > j))
+    i, j, ki, kj = i[keep], j[keep], ki[keep], kj[keep]
+    swap = (ki > kj) | ((ki == kj) & (i > j))
     i, j = np.where(swap, j, i), np.where(swap, i, j)
-    ga, gb = group_of[i], group_of[j]
+    ka, kb = np.where(swap, kj, ki), np.where(swap, ki, kj)
     cells = {}
-    for a, b in set(zip(ga.tolist(), gb.tolist())):
-        sel = (ga == a) & (gb == b)
+    for a, b in set(zip(ka.tolist(), kb.tolist())):
+        sel = (ka == a) & (kb == b)
         cells[(a, b)] = (i[sel], j[sel])
     return cells
 
@@ -76,12 +78,40 @@ def _index_pairs(pairs, n: int, name: str) -> np.ndarray:
     return pairs
 
 
-def pair_blocks(pairs, sphere_link, layout=None) -> PairBlocks:
+def _block_keys(groups, group_of, coarse) -> tuple:
+    """Each block key's sphere range (link groups 0..G-1, then one key per coarse label)
+    and a function of a pair list giving its two spheres' keys."""
+    span = list(groups)
+    if coarse is None:
+        return span, lambda ps: (group_of[ps[:, 0]], group_of[ps[:, 1]])
+    lab = np.asarray(coarse)
+    for a, b in groups:
+        if np.any(lab[a:b] != lab[a]):
+            raise ValueError(f"coarse labels must be constant on each link's spheres, not on "
+                             f"spheres {a}..{b - 1}")
+    labels = np.unique(lab)
+    for c in labels:
+        idx = np.flatnonzero(lab == c)
+        span.append((int(idx[0]), int(idx[-1]) + 1))
+    wide = len(groups) + np.searchsorted(labels, lab)
+
+    def keys(ps):
+        i, j = ps[:, 0], ps[:, 1]
+        cross = lab[i] != lab[j]
+        return (np.where(cross, wide[i], group_of[i]), np.where(cross, wide[j], group_of[j]))
+
+    return span, keys
+
+
+def pair_blocks(pairs, sphere_link, layout=None, coarse=None) -> PairBlocks:
     """The :class:`PairBlocks` of sphere index ``pairs`` (P, 2) of spheres whose links are
     ``sphere_link`` (S,) (a pair given twice, or as (j, i), counts once). ``layout``
     (P', 2), a superset of ``pairs``, fixes which blocks there are (default ``pairs``):
     problems whose pairs differ only by a few dropped ones then share one layout, and one
-    compiled program."""
+    compiled program. ``coarse`` (S,): labels constant on each link's spheres, each label's
+    spheres consecutive (e.g. the arm of each sphere); pairs of two labels form one block
+    per label pair (two arms: one block, not one per link pair, a smaller program), pairs
+    within a label one block per link pair."""
     n = len(np.asarray(sphere_link))
     pairs = _index_pairs(pairs, n, "pair")
     layout = pairs if layout is None else _index_pairs(layout, n, "layout")
@@ -89,15 +119,16 @@ def pair_blocks(pairs, sphere_link, layout=None) -> PairBlocks:
     group_of = np.zeros(n, dtype=np.int64)
     for g, (a, b) in enumerate(groups):
         group_of[a:b] = g
-    cells = _cells(pairs, group_of)
+    span, keys = _block_keys(groups, group_of, coarse)
+    cells = _cells(pairs, *keys(pairs))
     blocks, masks = [], []
-    for ga, gb in sorted(set(_cells(layout, group_of)) | set(cells)):
-        (a0, a1), (b0, b1) = groups[ga], groups[gb]
+    for ka, kb in sorted(set(_cells(layout, *keys(layout))) | set(cells)):
+        (a0, a1), (b0, b1) = span[ka], span[kb]
         m = np.zeros((a1 - a0, b1 - b0), dtype=bool)
-        if (ga, gb) in cells:
-            i, j = cells[(ga, gb)]
+        if (ka, kb) in cells:
+            i, j = cells[(ka, kb)]
             m[i - a0, j - b0] = True
-        blocks.append((ga, gb))
+        blocks.append(((a0, a1), (b0, b1)))
         masks.append(jnp.asarray(m))
     return PairBlocks(groups, tuple(blocks), tuple(masks))
 
@@ -108,14 +139,20 @@ def block_clearance(blocks: PairBlocks, x: tuple, radii) -> jax.Array:
     (``||c_i - c_j|| - r_i - r_j``), +inf for a sphere in no pair."""
     lead = x[0].shape[:-1]
     parts: list = [[] for _ in blocks.groups]
-    for (ga, gb), mask in zip(blocks.blocks, blocks.masks):
-        (a0, a1), (b0, b1) = blocks.groups[ga], blocks.groups[gb]
+
+    def add(lo: int, v):
+        """Split a block's row or column minima over the groups its range covers."""
+        for g, (a, b) in enumerate(blocks.groups):
+            if a >= lo and b <= lo + v.shape[-1]:
+                parts[g].append(v[..., a - lo : b - lo])
+
+    for ((a0, a1), (b0, b1)), mask in zip(blocks.blocks, blocks.masks):
         dx = [c[..., a0:a1, None] - c[..., None, b0:b1] for c in x]
         gap = (sdf.safe_sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
                - radii[a0:a1, None] - radii[None, b0:b1])
         gap = jnp.where(mask, gap, jnp.inf)
-        parts[ga].append(jnp.min(gap, axis=-1))
-        parts[gb].append(jnp.min(gap, axis=-2))
+        add(a0, jnp.min(gap, axis=-1))
+        add(b0, jnp.min(gap, axis=-2))
     out = []
     for (a, b), ps in zip(blocks.groups, parts):
         if not ps:

@@ -58,6 +58,13 @@ def test_blocks_equal_brute_force_pairs(pr2_step):
         np.testing.assert_allclose(got[fin], want[fin], atol=1e-12)
     assert len(pair_blocks(pairs, chain.sphere_link, layout).blocks) >= \
         len(pair_blocks(pairs, chain.sphere_link).blocks)
+    # two halves of the arm as coarse labels: the pairs between them as one block
+    half = np.asarray(chain.sphere_link) >= np.median(np.asarray(chain.sphere_link))
+    two = pair_blocks(pairs, chain.sphere_link, coarse=half.astype(int))
+    assert len(two.blocks) < len(pair_blocks(pairs, chain.sphere_link).blocks)
+    got = np.asarray(block_clearance(two, (x[..., 0], x[..., 1], x[..., 2]), r))
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+    np.testing.assert_allclose(got[np.isfinite(want)], want[np.isfinite(want)], atol=1e-12)
 
 
 def test_blocks_refuse_bad_indices(pr2_step):

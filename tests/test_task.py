@@ -30,8 +30,10 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def test_pr2_paper_is_inserted(pr2_plan):
     steps = pr2_plan.steps
     assert pr2_plan.inserted
-    # the paper: 6 steps; the catch phase (4 descent steps behind the cylinder) adds some
-    assert 4 <= len(steps) <= 10
+    # the paper: 6 steps; the catch phase (4 descent steps behind the cylinder) adds some.
+    # The CI-sized planner (n = 100) takes 10 steps on one x86 CPU and 11 on another (the
+    # float32 step solve rounds differently with the vector width XLA compiles for)
+    assert 4 <= len(steps) <= 12
     assert [s.arm for s in steps] == ["left", "right"] * (len(steps) // 2) + \
         ["left"] * (len(steps) % 2)
     for s in steps:

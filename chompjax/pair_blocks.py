@@ -4,9 +4,10 @@ An arm's spheres are stored link by link, so its self-collision pairs (P, 2) fal
 few link-pair blocks. :func:`pair_blocks` groups them: each block is the full distance
 matrix between two runs of spheres, masked to the pairs that count. Its clearances
 (:func:`block_clearance`) are static slices, broadcasts and reductions: no gather or
-scatter, whose gradients XLA runs element by element on a CPU (MotionBenchMaker's Panda,
-142 spheres: its 2714 pairs are 6 blocks; ``benchmarks/bench_functional.py --pairs``
-times both forms).
+scatter, whose gradients XLA runs element by element on a CPU. ``python
+benchmarks/bench_pairs.py`` times both forms: a Panda's 3800 pairs in 15 blocks, U and
+its gradient 4.96x faster than with the index list (benchmarks/RESULTS.md). With
+``coarse`` labels (the arm of each sphere) the pairs between two arms are one block.
 """
 
 from __future__ import annotations

@@ -205,14 +205,10 @@ def initial_trajectories(chain: ArmChain, scene: sdf.Scene, q_start, q_goal, n: 
 def _with_retreats(xi0: jax.Array, retreats: np.ndarray) -> jax.Array:
     """The starts ``xi0`` (S, n, m) with ``retreats`` (R, n, m) at the places 1, 4, 7, ...
     (the others keep their order; the last ones drop out, S stays)."""
-    rest = list(range(1, xi0.shape[0]))
-    out = [xi0[0]]
-    for k in range(1, xi0.shape[0]):
-        r = (k - 1) // 3
-        if (k - 1) % 3 == 0 and r < len(retreats):
-            out.append(jnp.asarray(retreats[r], xi0.dtype))
-        else:
-            out.append(xi0[rest.pop(0)])
+    places = [1 + 3 * r for r in range(len(retreats)) if 1 + 3 * r < xi0.shape[0]]
+    others = iter(xi0[1:])
+    out = [xi0[0]] + [jnp.asarray(retreats[(k - 1) // 3], xi0.dtype) if k in places
+                      else next(others) for k in range(1, xi0.shape[0])]
     return jnp.stack(out)
 
 

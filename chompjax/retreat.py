@@ -18,7 +18,7 @@ from chompjax import collision_sdf as sdf
 from chompjax import kinematics as _kinematics
 from chompjax.kinematics import ArmChain, grasp_frame, sphere_centres
 
-__all__ = ["polyline", "retreat_configs"]
+__all__ = ["polyline", "retreat_configs", "retreat_starts"]
 
 DISTANCES = (0.12, 0.24)  # [m] how far the grasp frame backs out
 

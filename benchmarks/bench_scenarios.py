@@ -71,22 +71,27 @@ def scenario_text(d: dict) -> str:
     ring = re.RINGS[d["preset"]]
     d_ring = d["ratio"] * 2 * d["R"]
     a = math.radians(d["tilt_deg"])
-    R0 = float(regex.search(r"^radius = ([0-9.]+)$", text, regex.M).group(1))
-    start = {}
-    for side, sgn in (("left", 1.0), ("right", -1.0)):
-        m = regex.search(rf"^{side} = \[(.*)\]$", text, regex.M)
-        x, y, z = (float(v) for v in m.group(1).split(","))
-        # where the base scenario's start is relative to its cylinder's back edge and
-        # side, on the new cylinder, offset by the draw
-        y_new = sgn * (d["R"] + abs(y) - R0 + max(0.0, d["dy"]))
-        start[side] = [-d["R"] + (x + R0) + d["dx"], y_new, z]
     text = _set(text, "ring", "preset", f'"{d["preset"]}"')
     text = _set(text, "ring", "d_ring", f"{d_ring:.5f}")
     text = _set(text, "ring", "thickness", f"{float(ring.thickness):.4f}")
     text = _set(text, "cylinder", "radius", f"{d['R']:.4f}")
     text = _set(text, "cylinder", "axis", f"[0.0, {-math.sin(a):.4f}, {math.cos(a):.4f}]")
-    for side in ("left", "right"):
-        text = _set(text, "start", side, "[" + ", ".join(f"{v:.4f}" for v in start[side]) + "]")
+    # the built-ins' 12 steps fit their cylinders (catch steps, then advances of dX per
+    # step until the outside chord clears a 50 / 25 mm-radius top): draw 0 (seed 0, R = 45
+    # mm, pr2-paper's dX) ran out of them with a gripper 36 mm ahead of the axis, the
+    # outside chord not yet clear
+    text = _set(text, "task", "max_steps", "24")
+    # the catch depth and the lowest key pose in proportion to R, as pr2-paper's (10 and 20
+    # mm at R = 50 mm): Baxter's 3 mm, tuned to its 25 mm cylinder, left draw 5 (seed 0, R
+    # = 47 mm, n = 100) caught 4 mm below the top in the planner and wound 0 times round
+    # the cylinder in physics; at 10 / 20 mm it wound once (ring 21-33 mm below the top)
+    text = _set(text, "task", "catch_depth", f"{0.2 * d['R']:.4f}")
+    text = _set(text, "task", "z_min", f"{-0.4 * d['R']:.4f}")
+    # the start derived from the new cylinder and ring (chompjax.start_pose), moved by
+    # the draw (dy outward only: never into the other arm)
+    off = f"[{d['dx']:.4f}, {max(0.0, d['dy']):.4f}, 0.0]"
+    text = regex.sub(r"^\[start\]\n(?:(?!^\[).*\n)*", f"[start]\nauto = true\noffset = {off}\n\n",
+                     text, count=1, flags=regex.M)
     return text
 
 
@@ -109,24 +114,81 @@ def ending_floor(sc) -> float:
                                float(sc.ring.g_w), R + r + float(sc.task.clearance))["perimeter"]
 
 
+#: where the draws may move the cylinder's top centre [m] (x towards the robot first,
+#: then up), from the base scenario's: measured on draw 3 (seed 0, Baxter, R = 42 mm),
+#: Baxter's arms reach 96 and 55 of 126 points round the cylinder at the base scenario's
+#: [0.70, 0, 0], all 126 at [0.60, 0, 0.10]; and every tilted Baxter draw (>= 17 deg) has
+#: a start 15 cm up and none at the base height
+MOVES = tuple((dx, 0.0, dz) for dx in (0.0, -0.1) for dz in (0.0, 0.1, 0.2))
+
+
+def reach_points(R: float) -> np.ndarray:
+    """Points round the cylinder's top in the cylinder frame [m] (the left side; mirrored
+    for the right arm) where the key poses go: x from behind to ahead, |y| from R - 1 cm
+    to R + 4 cm, z from 2 cm below the top to 1 cm above it."""
+    xs, ys = np.linspace(-R - 0.01, R + 0.02, 7), np.linspace(R - 0.01, R + 0.04, 6)
+    return np.array([[x, y, z] for x in xs for y in ys for z in (-0.02, -0.005, 0.01)])
+
+
+def placed(text: str, folder: str):
+    """The draw's planner with the cylinder where both arms reach most of
+    :func:`reach_points` with the held orientation (the first of :data:`MOVES` of the
+    best score) and a start is found: ``(planner, move [m])``, or ``(None, error)``."""
+    m = regex.search(r"^top_centre = \[(.*)\]$", text, regex.M)
+    base = np.array([float(v) for v in m.group(1).split(",")])
+    err, best = None, (-1, None, None)
+    for k, mv in enumerate(MOVES):
+        path = os.path.join(folder, f"scenario{k}.toml")
+        tc = ", ".join(f"{v:.3f}" for v in base + mv)
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(_set(text, "cylinder", "top_centre", f"[{tc}]"))
+        try:
+            pl = Planner(load_scenario(path))
+            pts = reach_points(float(pl.cyl.radius))
+            score = min(int(pl.solve_ik(arm, pts * [1, sgn, 1], pl.robot.home(arm))[1].sum())
+                        for arm, sgn in (("left", 1), ("right", -1)))
+            if score > best[0]:
+                pl.start_points()
+                best = (score, pl, mv)
+        except ValueError as e:
+            err = e
+    return (None, err) if best[1] is None else best[1:]
+
+
+def _why(said: list) -> str:
+    """The planner's reason for stopping, short: the key-pose filter that left none (and
+    the count before it), or that the trajectories were in collision; '' if it ran out of
+    steps."""
+    last = said[-1] if said else ""
+    m = regex.search(r"no feasible key pose \(of (\d+) candidates: (.*)\)", last)
+    if m:
+        kept = m.group(2).split(", ")
+        return f": no key pose ({', '.join(kept[-2:])} of {m.group(1)})"
+    if "no collision-free trajectory" in last:
+        return ": no collision-free trajectory"
+    return ": max_steps"
+
+
 def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None) -> dict:
-    path = os.path.join(folder, "scenario.toml")
-    with open(path, "w", encoding="utf-8") as f:
-        f.write(scenario_text(d))
     t0 = time.perf_counter()
+    pl, up = placed(scenario_text(d), folder)
+    if pl is None:
+        return {"planner": False, "physics": None, "reason": f"rejected: {up}"[:90]}
     try:
-        sc = load_scenario(path)
+        sc = pl.sc
         kw = {k: v for k, v in (("n", n), ("max_iters", max_iters)) if v is not None}
-        sc = with_planner(sc, **kw) if kw else sc
-        plan = Planner(sc).plan(verify=verify.verifier)
+        if kw:
+            pl = Planner(with_planner(sc, **kw))
+        said = []
+        plan = pl.plan(progress=said.append, verify=verify.verifier)
     except ValueError as err:
         return {"planner": False, "physics": None, "reason": f"rejected: {err}"[:90]}
     out = os.path.join(folder, "plan")
-    row = {"planner": bool(plan.inserted), "steps": len(plan.steps),
+    row = {"planner": bool(plan.inserted), "steps": len(plan.steps), "moved": up,
            "plan_s": time.perf_counter() - t0, "minimum": taut_loop_minimum(sc.ring, d["R"]),
            "floor": ending_floor(sc)}
     if not plan.steps:
-        return {**row, "physics": None, "reason": "no step planned"}
+        return {**row, "physics": None, "reason": "no step planned" + _why(said)}
     report.write_plan(plan, out)
     v = physics.validate(out, write=False)
     c = v["criteria"]
@@ -134,7 +196,7 @@ def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None) -> dict
                strand=v["max_strand_strain_while_held"],
                within=bool(v["stretch_model"]["within_tolerance"]))
     if not plan.inserted:
-        row["reason"] = f"planner stopped after {len(plan.steps)} steps"
+        row["reason"] = f"stopped after {len(plan.steps)} steps" + _why(said)
     elif not v["inserted_physics"]:
         row["reason"] = ("flew off" if c["flew_off"] else
                          f"winding {c['winding_number']}, below top {c['all_below_top']}")
@@ -168,6 +230,8 @@ def main(argv=None) -> int:
             res.append(r)
             pct = lambda x: f"{100 * x:.1f}" if x is not None else "-"
             rows.append([k, d["base"].split("-")[0], f"{1e3 * d['R']:.0f}",
+                         (f"{1e2 * r['moved'][0]:+.0f}, {1e2 * r['moved'][2]:+.0f}"
+                          if "moved" in r else "-"),
                          f"{d['ratio']:.3f}", d["preset"], f"{d['tilt_deg']:.0f}",
                          r["planner"], r["physics"], pct(r.get("strain")),
                          pct(r.get("strand")), pct(r.get("minimum")),
@@ -184,9 +248,9 @@ def main(argv=None) -> int:
     f_phys = len(phys) / max(len(planned), 1)
     med = float(np.median(ratios)) if ratios else float("nan")
     section = markdown_table(
-        ["draw", "robot", "R [mm]", "d_ring / 2R", "ring", "tilt [deg]", "planner inserted",
-         "physics inserted", "peak strain [%]", "strand [%]", "taut-loop min [%]",
-         "peak / min", "ending floor [%]", "x_d within tol.", "reason"], rows)
+        ["draw", "robot", "R [mm]", "moved x, z [cm]", "d_ring / 2R", "ring", "tilt [deg]",
+         "planner inserted", "physics inserted", "peak strain [%]", "strand [%]",
+         "taut-loop min [%]", "peak / min", "ending floor [%]", "x_d within tol.", "reason"], rows)
     targets = [[">= 80 % planner-inserted", f"{100 * f_plan:.0f} %", f_plan >= 0.8],
                [">= 90 % of those inserted in physics", f"{100 * f_phys:.0f} %",
                 f_phys >= 0.9],

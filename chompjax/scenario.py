@@ -16,6 +16,8 @@ A scenario file (see ``chompjax/scenarios/*.toml``)::
     [start]                             # grasp-frame positions in the cylinder frame [m]
     left = [-0.09, 0.035, 0.02]
     right = [-0.09, -0.035, 0.02]
+    # or: auto = true (or no [start]): derived from R, the ring and D_max
+    # (chompjax.start_pose), with an optional offset = [dx, dy, dz] [m] (dy > 0: outward)
     [task]                              # Algorithm 1
     dX = 0.02
     dz = 0.007
@@ -164,13 +166,14 @@ class Scenario:
     robot: str
     ring: re.Ring
     cylinder: CylinderSpec
-    start_left: tuple
-    start_right: tuple
+    start_left: tuple | None     # None: derived (chompjax.start_pose, Planner.start_points)
+    start_right: tuple | None
     task: TaskParams = field(default_factory=TaskParams)
     planner: ChompParams = field(default_factory=ChompParams)
     torso_height: float | None = None
     source: str = ""
     holder: object = None      # chompjax.robots.Holder on both grippers ([holder]), or None
+    start_offset: tuple = (0.0, 0.0, 0.0)   # [m], moves a derived start (left's; y mirrored)
 
 
 def _vec3(tbl: dict, key: str, where: str) -> tuple:
@@ -242,7 +245,7 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
                     "planner", "weights", "description", "holder"), "")
     if "robot" not in d or not isinstance(d["robot"], str):
         raise ValueError("scenario field robot is missing (e.g. robot = \"pr2\")")
-    for sec in ("ring", "cylinder", "start"):
+    for sec in ("ring", "cylinder"):
         if not isinstance(d.get(sec), dict):
             raise ValueError(f"scenario section [{sec}] is missing")
     ring = _ring(d["ring"])
@@ -258,8 +261,7 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
     if np.linalg.norm(cyl.axis) < 1e-9:
         raise ValueError(f"scenario field cylinder.axis must be non-zero, got {cyl.axis}")
     cyl.frame()
-    s = d["start"]
-    _check_keys(s, ("left", "right"), "start")
+    start_left, start_right, start_offset = _start(d.get("start", {"auto": True}))
     task_tbl = d.get("task", {})
     _check_keys(task_tbl, [f.name for f in dataclasses.fields(TaskParams)], "task")
     task_kw = {}
@@ -329,14 +331,36 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
         robot=d["robot"],
         ring=ring,
         cylinder=cyl,
-        start_left=_vec3(s, "left", "start"),
-        start_right=_vec3(s, "right", "start"),
+        start_left=start_left,
+        start_right=start_right,
         task=task,
         planner=planner,
         torso_height=torso,
         source=source,
         holder=holder,
+        start_offset=start_offset,
     )
+
+
+def _start(s) -> tuple:
+    """[start]: ``left`` and ``right`` grasp points [m] (cylinder frame), or ``auto = true``
+    with an optional ``offset`` [m] (chompjax.start_pose): (left, right, offset)."""
+    if not isinstance(s, dict):
+        raise ValueError("scenario section [start] must be a table (left, right or auto)")
+    _check_keys(s, ("left", "right", "auto", "offset"), "start")
+    auto = s.get("auto", False)
+    if not isinstance(auto, bool):
+        raise ValueError(f"scenario field start.auto must be true or false, got {auto!r}")
+    if not auto:
+        if "offset" in s:
+            raise ValueError("scenario field start.offset needs start.auto = true")
+        return _vec3(s, "left", "start"), _vec3(s, "right", "start"), (0.0, 0.0, 0.0)
+    given = sorted(k for k in ("left", "right") if k in s)
+    if given:
+        raise ValueError(f"scenario field(s) {['start.' + k for k in given]} conflict with "
+                         "start.auto = true: give the points or auto, not both")
+    off = _vec3(s, "offset", "start") if "offset" in s else (0.0, 0.0, 0.0)
+    return None, None, off
 
 
 def _holder(tbl, ring: re.Ring):

@@ -300,9 +300,8 @@ def _member_starts(planner: Planner, members: list, perturbation: float) -> dict
     scenario's start, run r > 0 with the grasp point moved by a normal offset (std
     ``perturbation`` [m]) seeded by r (the same for every weight combination, so weights
     are compared on equal starts), IK seeded from the unperturbed start (one IK branch)."""
-    sc = planner.sc
     q = {}
-    for arm, p0 in (("left", sc.start_left), ("right", sc.start_right)):
+    for arm, p0 in planner.start_points().items():
         offs = np.array([sm.start_offset(m["run"], arm, perturbation) for m in members])
         q0, ok0 = planner.solve_ik(arm, np.asarray(p0), planner.robot.home(arm))
         sol = planner.robot.ik(arm, planner.cyl.to_world(np.asarray(p0) + offs),

@@ -54,7 +54,7 @@ def member_start(planner: Planner, m: dict, perturbation: float) -> dict:
     if int(m["run"]) == 0:
         return q0
     q = {}
-    for arm, p0 in (("left", planner.sc.start_left), ("right", planner.sc.start_right)):
+    for arm, p0 in planner.start_points().items():
         off = start_offset(m["run"], arm, perturbation)
         sol = planner.robot.ik(arm, planner.cyl.to_world(np.asarray(p0) + off)[None],
                                planner.rot_world[arm], q_seed=q0[arm], n_seeds=32, iters=200)

@@ -78,6 +78,7 @@ import numpy as np
 from chompjax import collision_sdf as sdf
 from chompjax import distance_grid as dg
 from chompjax import ring_energy as re
+from chompjax import start_pose as sp
 from chompjax.exported import exported_jit
 from chompjax.functional import cast_floats
 from chompjax.kinematics import Robot, load_robot, sphere_centres
@@ -367,6 +368,8 @@ class Planner:
         # the held strand's direction (world), the same for both grippers (+x of the cylinder)
         self.strand_world = self.rot_world["left"] @ self.robot.strand_axis
         self.search_counts = SearchCounts(0)     # the last key-pose search's filters
+        self._start_points = None                # a derived start, once found
+        self._start_q = None                     # and its IK solutions
         self._check_inputs()
 
     # -- checks ------------------------------------------------------------------------
@@ -450,29 +453,77 @@ class Planner:
         q[:, cont] -= 2 * np.pi * np.round((q[:, cont] - s[:, cont]) / (2 * np.pi))
         return q, ok
 
+    def start_points(self) -> dict:
+        """The start grasp points, arm -> (3,) [m], cylinder frame: the scenario's
+        ``[start]``, or, with ``auto``, the first of :func:`chompjax.start_pose.start_candidates`
+        that both arms reach clear of the planning obstacle and of each other by
+        ``task.clearance`` (computed once)."""
+        if self.sc.start_left is not None:
+            return {"left": np.asarray(self.sc.start_left, float),
+                    "right": np.asarray(self.sc.start_right, float)}
+        if self._start_points is None:
+            self._start_points = self._derived_start()
+        return {k: v.copy() for k, v in self._start_points.items()}
+
+    def _derived_start(self) -> dict:
+        """:meth:`start_points` for a scenario with ``[start] auto = true``."""
+        task = self.sc.task
+        pts = {"left": sp.start_candidates(float(self.cyl.radius), self.ring,
+                                           task.D_max * self.d_ring,
+                                           offset=self.sc.start_offset)}
+        pts["right"] = sp.mirrored(pts["left"])
+        # the catch rule of the key poses: an offset that brings the inside chord onto the
+        # back edge drops those candidates (the key poses only go ahead of the other
+        # gripper, so no step could take it back behind)
+        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
+        ok = strand_behind(pts["left"] - half, pts["right"] - half, float(self.cyl.radius),
+                           float(self.ring.thickness))
+        qs = {}
+        for arm in ARMS:
+            qs[arm], ik = self.solve_ik(arm, pts[arm], self.robot.home(arm))
+            ok &= ik & (self.arm_clearance(arm, qs[arm]) >= task.clearance)
+        for k in np.flatnonzero(ok):
+            if self.arm_arm_clearance("left", qs["left"][k], qs["right"][k]) >= task.clearance:
+                self._start_q = {arm: qs[arm][k] for arm in ARMS}
+                return {arm: pts[arm][k] for arm in ARMS}
+        raise ValueError(
+            f"no start found for [start] auto = true: of {len(ok)} candidates "
+            f"(chompjax.start_pose.start_candidates, first left = "
+            f"{np.round(pts['left'][0], 4).tolist()} m, cylinder frame), {int(ok.sum())} keep "
+            f"the inside chord behind the cylinder and are reachable by both arms clear of "
+            f"it, and none keeps the arms "
+            f"{task.clearance * 1e3:.0f} mm apart; give [start] left and right")
+
     def start_configuration(self) -> dict:
+        """The start configuration, arm -> (7,) [rad]: the IK of :meth:`start_points` from
+        the robot's home (a derived start's from its search), checked against the
+        cylinder and the other arm."""
         q = {}
-        for arm, p in (("left", self.sc.start_left), ("right", self.sc.start_right)):
-            qa, ok = self.solve_ik(arm, np.asarray(p), self.robot.home(arm))
+        start = self.start_points()
+        for arm, p in start.items():
+            if self._start_q is not None:
+                qa, ok = self._start_q[arm][None], np.ones(1, bool)
+            else:
+                qa, ok = self.solve_ik(arm, np.asarray(p), self.robot.home(arm))
             if not ok[0]:
                 raise ValueError(
-                    f"start.{arm} = {list(p)} (cylinder frame) is out of reach of the "
-                    f"{arm} arm with the gripper pointing down the cylinder axis tilted by "
-                    f"{self.sc.task.grasp_tilt_deg} deg (task.grasp_tilt_deg): the "
+                    f"start.{arm} = {np.round(p, 4).tolist()} (cylinder frame) is out of "
+                    f"reach of the {arm} arm with the gripper pointing down the cylinder axis "
+                    f"tilted by {self.sc.task.grasp_tilt_deg} deg (task.grasp_tilt_deg): the "
                     f"cylinder at {list(self.cyl.top_centre)} may be out of reach")
             if self.arm_clearance(arm, qa[0]) < 0:
-                raise ValueError(f"start.{arm} = {list(p)} puts the {arm} arm in collision "
-                                 f"with the cylinder")
+                raise ValueError(f"start.{arm} = {np.round(p, 4).tolist()} puts the {arm} "
+                                 "arm in collision with the cylinder")
             q[arm] = qa[0]
         d = self.arm_arm_distances("left", q["left"], q["right"])
         if d.min() < 0.0:
             i, j = np.unravel_index(np.argmin(d), d.shape)
             bl, br = self.robot.sphere_bodies["left"][i], self.robot.sphere_bodies["right"][j]
             raise ValueError(
-                f"start.left = {list(self.sc.start_left)} and start.right = "
-                f"{list(self.sc.start_right)} (cylinder frame) put the arms in contact: "
-                f"{bl} (left) and {br} (right) overlap by {-d.min() * 1e3:.1f} mm (collision "
-                f"spheres); move the start grasp points apart")
+                f"start.left = {np.round(start['left'], 4).tolist()} and start.right = "
+                f"{np.round(start['right'], 4).tolist()} (cylinder frame) put the arms in "
+                f"contact: {bl} (left) and {br} (right) overlap by {-d.min() * 1e3:.1f} mm "
+                "(collision spheres); move the start grasp points apart")
         return q
 
     def problem(self, arm: str, q_start, q_goal, q_other,

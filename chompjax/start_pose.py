@@ -1,0 +1,72 @@
+"""The start grasp points derived from the cylinder, the ring and the task (a scenario
+whose ``[start]`` gives no points, or says ``auto = true``).
+
+The shipped scenarios state their start in metres, tuned to their cylinder and ring
+(``chompjax/scenarios/*.toml``). Taken to another cylinder, those metres break the catch
+phase (docs/validation.md, "Why the scenario draws fail"): a start that holds a 40 mm ring
+70 mm apart stretches it before the first step, and one whose inside chord lies 0.2 mm
+behind the back edge has no key pose that keeps the catch. The derived start puts, in the
+cylinder frame (z out of the top face, x the assembly direction):
+
+* both grasp points ``height`` above the top face, the strand along +x;
+* the inside chord (the grasp pieces' back ends, ``x - g_w / 2``) behind the back edge by
+  the catch rule's margin, the ring thickness, plus the IK's tolerance
+  (:data:`chompjax.task.Z_TOL`): ``x = -R - t - Z_TOL + g_w / 2``;
+* the grippers ``D`` apart across the axis (``y = +-D / 2``) with the ring slack:
+  ``2 (D + g_w) <= L0`` (eq. 10's straight loop, L0 = pi d_ring of eq. 1), at most
+  ``task.D_max d_ring``.
+
+Where that point is out of reach or the arms touch, the candidates of
+:func:`start_candidates` go on in order: D a little smaller or larger, the grasp points
+further behind or higher."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from chompjax import ring_energy as re
+
+#: the start's IK tolerance margin behind the back edge [m] (as chompjax.task.Z_TOL)
+IK_MARGIN = 1e-3
+#: D of the candidates, as fractions of the preferred D (in this order)
+D_FRACTIONS = (1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 1.05, 1.1, 1.15, 1.2, 1.3)
+#: further behind the back edge [m] and higher above the top face [m] (in this order)
+BACK_STEPS = (0.0, 0.005, 0.01)
+UP_STEPS = (0.0, 0.01)
+
+
+def preferred_D(ring: re.Ring, D_max: float) -> float:
+    """The start's preferred gripper separation [m]: the largest with the ring slack,
+    ``2 (D + g_w) = L0`` (eqs. 1, 10), at most ``D_max`` [m]."""
+    L0 = float(re.rest_length(ring))
+    return float(min(0.5 * L0 - float(ring.g_w), D_max))
+
+
+def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float = 0.01,
+                     offset=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """The left gripper's start grasp points (K, 3) [m], cylinder frame, in preference
+    order (the right one's is its mirror image, y -> -y): the preferred D first
+    (:func:`preferred_D`), then D by :data:`D_FRACTIONS`, each at the base point and
+    :data:`BACK_STEPS` further behind, then :data:`UP_STEPS` higher. ``offset`` [m] moves
+    every candidate (the right gripper's mirrored in y: dy > 0 moves both outward).
+
+    Raises ValueError for a radius, height or D_max that is not positive and finite."""
+    for name, v in (("radius", radius), ("D_max", D_max)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"start_candidates: {name} must be > 0 [m], got {v!r}")
+    if not np.isfinite(height):
+        raise ValueError(f"start_candidates: height must be finite [m], got {height!r}")
+    off = np.asarray(offset, float)
+    if off.shape != (3,) or not np.all(np.isfinite(off)):
+        raise ValueError(f"start_candidates: offset must be 3 finite numbers [m], got {offset!r}")
+    t, g = float(ring.thickness), float(ring.g_w)
+    x0 = -radius - t - IK_MARGIN + 0.5 * g
+    D0 = preferred_D(ring, D_max)
+    pts = [(x0 - back, 0.5 * f * D0, height + up)
+           for up in UP_STEPS for f in D_FRACTIONS for back in BACK_STEPS]
+    return np.asarray(pts) + off
+
+
+def mirrored(p) -> np.ndarray:
+    """The right gripper's start point(s) for left point(s) ``p`` (..., 3): y -> -y."""
+    return np.asarray(p, float) * np.array([1.0, -1.0, 1.0])

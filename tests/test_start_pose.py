@@ -1,0 +1,101 @@
+"""The start derived from the cylinder, the ring and D_max (``[start] auto = true``)."""
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from chompjax import ring_energy as re
+from chompjax import start_pose as sp
+from chompjax.scenario import load_scenario, scenario_from_dict
+from chompjax.task import strand_behind, strand_over_top
+
+
+@pytest.mark.parametrize("preset,R", [("nitrile", 0.025), ("pr2-paper", 0.05),
+                                      ("rubber-band", 0.02), ("silicone", 0.06)])
+def test_the_first_candidate_keeps_the_catch_rules_with_the_ring_slack(preset, R):
+    ring = re.RINGS[preset]
+    d, t, g = float(ring.d_ring), float(ring.thickness), float(ring.g_w)
+    L0 = float(re.rest_length(ring))
+    pts = sp.start_candidates(R, ring, 1.6 * d)
+    half = np.array([0.5 * g, 0.0, 0.0])
+    left, right = pts, sp.mirrored(pts)
+    # every candidate: the inside chord behind the back edge by the ring thickness (the
+    # catch rule's margin), both grasp points above the top face, left on its side
+    assert np.all(strand_behind(left - half, right - half, R, t))
+    assert np.all(pts[:, 2] > 0.0) and np.all(pts[:, 1] > 0.0)
+    # the first: s_out over the top face, the ring slack (eq. 10's straight loop <= L0)
+    # at the largest such D
+    p = pts[0]
+    assert strand_over_top(p + half, sp.mirrored(p) + half, R, t)
+    D = 2 * p[1]
+    assert 2 * (D + g) == pytest.approx(min(L0, 2 * (1.6 * d + g)))
+    assert p[2] == pytest.approx(0.01)
+    # the inside chord exactly the margin (and the IK tolerance) behind the back edge
+    assert p[0] - 0.5 * g == pytest.approx(-R - t - sp.IK_MARGIN)
+    # D_max caps the separation
+    assert 2 * sp.start_candidates(R, ring, 0.5 * d)[0, 1] == pytest.approx(0.5 * d)
+
+
+def test_the_offset_moves_every_candidate_and_bad_values_are_refused():
+    ring = re.RINGS["nitrile"]
+    a = sp.start_candidates(0.025, ring, 0.08)
+    b = sp.start_candidates(0.025, ring, 0.08, offset=(0.004, 0.003, -0.002))
+    np.testing.assert_allclose(b - a, np.broadcast_to([0.004, 0.003, -0.002], a.shape))
+    # the right gripper's mirror image: dy > 0 moves it outward too
+    assert np.all(sp.mirrored(b)[:, 1] < sp.mirrored(a)[:, 1])
+    for kw, what in (({"radius": 0.0}, "radius"), ({"radius": float("nan")}, "radius"),
+                     ({"D_max": -1.0}, "D_max"), ({"offset": (0.0, 1.0)}, "offset"),
+                     ({"height": float("inf")}, "height")):
+        args = {"radius": 0.025, "ring": ring, "D_max": 0.08, **kw}
+        with pytest.raises(ValueError, match=what):
+            sp.start_candidates(**args)
+
+
+def _pr2_dict() -> dict:
+    with open(load_scenario("pr2-paper").source, "rb") as f:
+        return tomllib.load(f)
+
+
+def test_the_scenario_reads_auto_and_refuses_points_beside_it():
+    d = _pr2_dict()
+    d["start"] = {"auto": True, "offset": [0.001, 0.002, 0.0]}
+    sc = scenario_from_dict(d)
+    assert sc.start_left is None and sc.start_offset == (0.001, 0.002, 0.0)
+    del d["start"]
+    assert scenario_from_dict(d).start_left is None          # no [start]: derived
+    for start, what in (({"auto": True, "left": [0.0, 0.1, 0.0]}, "conflict"),
+                        ({"left": [0, 0.1, 0], "right": [0, -0.1, 0], "offset": [0, 0, 0]},
+                         "needs start.auto"),
+                        ({"auto": "yes"}, "start.auto"),
+                        ({"auto": True, "offset": [0, 0]}, "start.offset"),
+                        ({"left": [0, 0.1, 0]}, "start.right")):
+        d["start"] = start
+        with pytest.raises(ValueError, match=what):
+            scenario_from_dict(d)
+
+
+def test_a_derived_start_is_clear_in_mujoco_on_a_small_cylinder():
+    """pr2-paper's start in metres holds a 40 mm ring 70 mm apart beside a 20 mm cylinder
+    (tests/test_task.py: no key pose after two fall-backs); the derived one holds it
+    slack with the inside chord behind the back edge, and MuJoCo, on the URDF meshes,
+    finds neither arm touching the cylinder, the body or the other arm."""
+    from chompjax import verify
+    from chompjax.task import Planner
+
+    d = _pr2_dict()
+    d["cylinder"]["radius"] = 0.02
+    d["ring"]["d_ring"] = 0.0396
+    d["start"] = {"auto": True}
+    pl = Planner(scenario_from_dict(d))
+    start = pl.start_points()
+    cands = sp.start_candidates(0.02, pl.ring, pl.sc.task.D_max * pl.d_ring)
+    assert any(np.allclose(start["left"], c) for c in cands)
+    np.testing.assert_allclose(start["right"], sp.mirrored(start["left"]))
+    D = 2 * start["left"][1]
+    assert 2 * (D + float(pl.ring.g_w)) <= float(re.rest_length(pl.ring)) + 1e-12
+    q = pl.start_configuration()
+    for arm in ("left", "right"):                      # the IK reaches the point
+        np.testing.assert_allclose(pl.grasp_cyl(arm, q[arm]), start[arm], atol=1.5e-3)
+    ok_sdf, ok_mj, detail = verify.verifier(pl, "left", q["left"][None], q["right"])
+    assert ok_sdf and ok_mj, detail

@@ -9,16 +9,24 @@ behind the back edge has no key pose that keeps the catch. The derived start put
 cylinder frame (z out of the top face, x the assembly direction):
 
 * both grasp points ``height`` above the top face, the strand along +x;
-* the inside chord (the grasp pieces' back ends, ``x - g_w / 2``) behind the back edge by
-  the catch rule's margin, the ring thickness, plus the IK's tolerance
-  (:data:`chompjax.task.Z_TOL`): ``x = -R - t - Z_TOL + g_w / 2``;
+* the grasp points in the middle of the catch rules' window: the inside chord (the
+  grasp pieces' back ends, ``x - g_w / 2``) behind the back edge by the ring thickness t
+  (the catch rule's margin) plus the IK's tolerance, and the outside chord
+  (``x + g_w / 2``) inside it by as much, so that it crosses the top face once the
+  grippers go below it: ``x`` in ``[-R + t + tol - g_w / 2, -R - t - tol + g_w / 2]``,
+  whose middle is ``x = -R`` (pr2-paper's hand-set start). Algorithm 1's key poses only
+  go ahead of the other gripper, so a start at the window's front edge leaves the catch
+  phase no room: measured on bench_scenarios' draw 13 (seed 0, Baxter, R = 38 mm), the
+  second step's key pose 1.3 mm ahead put the inside chord inside the margin and no
+  third key pose kept it behind. A window narrower than that (g_w < 2 (t + tol)) gives
+  its front edge, the inside chord's rule first;
 * the grippers ``D`` apart across the axis (``y = +-D / 2``) with the ring slack:
   ``2 (D + g_w) <= L0`` (eq. 10's straight loop, L0 = pi d_ring of eq. 1), at most
   ``task.D_max d_ring``.
 
 Where that point is out of reach or the arms touch, the candidates of
 :func:`start_candidates` go on in order: D a little smaller or larger, the grasp points
-further behind or higher."""
+3 mm further behind or ahead, then higher."""
 
 from __future__ import annotations
 
@@ -30,8 +38,9 @@ from chompjax import ring_energy as re
 IK_MARGIN = 1e-3
 #: D of the candidates, as fractions of the preferred D (in this order)
 D_FRACTIONS = (1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 1.05, 1.1, 1.15, 1.2, 1.3)
-#: further behind the back edge [m] and higher above the top face [m] (in this order)
-BACK_STEPS = (0.0, 0.005, 0.01)
+#: further behind the back edge (> 0) or ahead within the window [m], and higher above
+#: the top face [m] (in this order)
+BACK_STEPS = (0.0, 0.003, -0.003)
 UP_STEPS = (0.0, 0.01)
 
 
@@ -60,7 +69,7 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
     if off.shape != (3,) or not np.all(np.isfinite(off)):
         raise ValueError(f"start_candidates: offset must be 3 finite numbers [m], got {offset!r}")
     t, g = float(ring.thickness), float(ring.g_w)
-    x0 = -radius - t - IK_MARGIN + 0.5 * g
+    x0 = min(-radius, -radius - t - IK_MARGIN + 0.5 * g)
     D0 = preferred_D(ring, D_max)
     pts = [(x0 - back, 0.5 * f * D0, height + up)
            for up in UP_STEPS for f in D_FRACTIONS for back in BACK_STEPS]

@@ -31,8 +31,11 @@ def test_the_first_candidate_keeps_the_catch_rules_with_the_ring_slack(preset, R
     D = 2 * p[1]
     assert 2 * (D + g) == pytest.approx(min(L0, 2 * (1.6 * d + g)))
     assert p[2] == pytest.approx(0.01)
-    # the inside chord exactly the margin (and the IK tolerance) behind the back edge
-    assert p[0] - 0.5 * g == pytest.approx(-R - t - sp.IK_MARGIN)
+    # in the middle of the catch rules' window (the inside chord behind the back edge and
+    # the outside chord inside it, each by the margin and the IK tolerance), or at its
+    # front edge if the window is empty
+    lo, hi = -R + t + sp.IK_MARGIN - 0.5 * g, -R - t - sp.IK_MARGIN + 0.5 * g
+    assert p[0] == pytest.approx(0.5 * (lo + hi) if lo <= hi else hi)
     # D_max caps the separation
     assert 2 * sp.start_candidates(R, ring, 0.5 * d)[0, 1] == pytest.approx(0.5 * d)
 

@@ -87,6 +87,11 @@ def scenario_text(d: dict) -> str:
     # the cylinder in physics; at 10 / 20 mm it wound once (ring 21-33 mm below the top)
     text = _set(text, "task", "catch_depth", f"{0.2 * d['R']:.4f}")
     text = _set(text, "task", "z_min", f"{-0.4 * d['R']:.4f}")
+    # a drape that friction holds on the rim keeps the catch (chompjax.task.drape_holds),
+    # at half the replay's cylinder friction (0.6): draw 8 (seed 0, n = 100) found no key
+    # pose at step 5 without it (the drape over the top 0.6 % longer than the ring's half
+    # and not its shortest path); with it, inserted in 9 steps by the planner and in physics
+    text = _set(text, "task", "catch_mu", "0.3")
     # the start derived from the new cylinder and ring (chompjax.start_pose), moved by
     # the draw (dy outward only: never into the other arm)
     off = f"[{d['dx']:.4f}, {max(0.0, d['dy']):.4f}, 0.0]"

@@ -91,6 +91,9 @@ class TaskParams:
       catch_drape: in the catch phase a taut s_out below the top must have the drape over
         the top face as its shortest path in the ring model, not a wrap round the back
         (chompjax.task.Planner.catch_holds); false: only its chord must cross the top face.
+      catch_mu: with catch_drape, a drape that is not the shortest path also holds where
+        Coulomb friction of this coefficient at the top rim holds it
+        (:func:`chompjax.task.drape_holds`); 0 (the default): only the shortest path holds.
       key_pose: ``"paper"`` (Algorithm 1: the first feasible candidate in its search
         order) or ``"least_stretch"`` (of the feasible candidates, the one with the least
         deformation under ``ring_model``; ties keep Algorithm 1's order).
@@ -115,6 +118,7 @@ class TaskParams:
     grasp_tilt_deg: float = 0.0
     ring_model: str = "held"
     catch_drape: bool = True
+    catch_mu: float = 0.0
     key_pose: str = "least_stretch"
 
 
@@ -294,9 +298,10 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
             else:
                 task_kw[f.name] = _num(task_tbl, f.name, "task",
                                        positive=f.name not in ("z_min", "guard_height",
-                                                               "catch_depth"),
+                                                               "catch_depth", "catch_mu"),
                                        minimum=0.0 if f.name in ("guard_height",
-                                                                 "catch_depth") else None)
+                                                                 "catch_depth",
+                                                                 "catch_mu") else None)
     task = TaskParams(**task_kw)
     if task.catch_depth > 0 and task.catch_depth > -task.z_min + 1e-12:
         raise ValueError(f"scenario field task.catch_depth ({task.catch_depth}) must not exceed "

@@ -159,6 +159,41 @@ def strand_over_top(a_out, b_out, radius: float, margin: float):
     return d <= radius - margin
 
 
+def drape_holds(a_out, b_out, radius: float, mu: float):
+    """Whether s_out, draped over the top face from ``a_out`` to ``b_out`` (cylinder frame,
+    (..., 3) [m], in the vertical plane through them: eq. 14's path), is held there by
+    Coulomb friction of coefficient ``mu`` at the two rim points: at each, the pull of the
+    strand along the rim's tangent (which slides the drape towards its shorter wrap round
+    the side) is at most ``mu`` times its pull across the rim edge. Both pulls are the
+    tension times a function of the geometry, so the test does not depend on the tension.
+
+    Where the strand bends little over the rim (its ends just below the top face) or
+    crosses near the edge of the disk, the sideways pull wins: the drape slides off
+    (the baxter-nitrile replay, chord 5.5 mm inside the edge, docs/validation.md); a
+    drape whose ends hang well below the top, across the middle of the face, holds.
+    Broadcasts over leading axes; True where the chord misses the disk in xy (nothing to
+    slide off)."""
+    a, b = np.asarray(a_out, float), np.asarray(b_out, float)
+    e = b[..., :2] - a[..., :2]
+    ee = np.maximum(np.sum(e * e, axis=-1), 1e-18)
+    s0 = -np.sum(a[..., :2] * e, axis=-1) / ee
+    foot = a[..., :2] + s0[..., None] * e
+    h2 = radius * radius - np.sum(foot * foot, axis=-1)
+    half = np.sqrt(np.maximum(h2, 0.0) / ee)
+    ok = np.ones(np.broadcast(a[..., 0], b[..., 0]).shape, bool)
+    rim = [a[..., :2] + (s0 + sgn * half)[..., None] * e for sgn in (-1.0, 1.0)]
+    rim = [np.concatenate([c, np.zeros(c.shape[:-1] + (1,))], axis=-1) for c in rim]
+    for c, prev, nxt in ((rim[0], a, rim[1]), (rim[1], rim[0], b)):
+        u = [(p - c) / np.maximum(np.linalg.norm(p - c, axis=-1, keepdims=True), 1e-12)
+             for p in (prev, nxt)]
+        f = u[0] + u[1]                                        # the strand's pull / T
+        t = np.stack([-c[..., 1], c[..., 0], np.zeros_like(c[..., 0])], -1) / radius
+        ft = np.sum(f * t, axis=-1)
+        fn = np.linalg.norm(f - ft[..., None] * t, axis=-1)
+        ok &= np.abs(ft) <= mu * fn + 1e-12
+    return ok | (h2 <= 0.0)
+
+
 def ring_caught(pL, pR, task: TaskParams) -> bool:
     """Catch state (see the module docstring): both grasp points at least
     ``task.catch_depth`` below the top face, within ``Z_TOL`` (always True with the catch
@@ -678,7 +713,9 @@ class Planner:
         drape = np.asarray(re.spring_length_draped(jnp.asarray(m_out), jnp.asarray(o_out), R,
                                                    self.ring.g_w))
         slack = drape <= 0.5 * float(re.rest_length(self.ring))
-        draped = (mode <= 1) | slack | (not self.sc.task.catch_drape)
+        task = self.sc.task
+        held = drape_holds(m_out, o_out, R, task.catch_mu) if task.catch_mu > 0 else False
+        draped = (mode <= 1) | slack | held | (not task.catch_drape)
         return behind & (~below | (over & draped))
 
     def catch_ok(self, pts, other: str, q_other) -> np.ndarray:

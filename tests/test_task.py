@@ -339,3 +339,31 @@ def test_the_search_beyond_D_max_keeps_the_grid_size_and_stops_at_D_extend(tmp_p
     bad.write_text(src.replace("D_extend = 2.0", "D_extend = 1.1"))
     with pytest.raises(ValueError, match=r"task.D_extend \(1.1\) must be 0 \(off\) or exceed"):
         load_scenario(str(bad))
+
+
+def test_drape_holds_is_coulomb_friction_at_the_rim():
+    """A drape whose ends hang straight down below its rim points: the strand pulls each
+    rim point with T (e - z) (e the chord's direction), so its pull along the rim's
+    tangent t is T |e.t| and across the edge T sqrt(2 - (e.t)^2): it holds while mu is at
+    least their ratio. Through the centre e.t = 0 (holds without friction); near the edge
+    of the disk e.t -> 1 (ratio -> 1)."""
+    from chompjax.task import drape_holds
+
+    R = 0.05
+    for d in (0.0, 0.02, 0.04, 0.049):               # the chord's distance from the axis
+        h = np.sqrt(R * R - d * d)
+        c1, c2 = np.array([-d, h, 0.0]), np.array([-d, -h, 0.0])
+        a, b = c1 - [0, 0, 0.03], c2 - [0, 0, 0.03]   # straight below the rim points
+        et = abs(np.array([0.0, -1.0]) @ (np.array([-c1[1], c1[0]]) / R))
+        assert et == pytest.approx(d / R)
+        mu_star = et / np.sqrt(2 - et * et)
+        assert drape_holds(a, b, R, mu_star * 1.01 + 1e-9)
+        if d > 0:
+            assert not drape_holds(a, b, R, mu_star * 0.99)
+    # batched, and a chord that misses the disk has nothing to slide off
+    a = np.array([[-0.06, 0.03, -0.01], [0.0, 0.07, -0.01]])
+    b = np.array([[-0.06, -0.03, -0.01], [0.0, -0.07, -0.01]])
+    np.testing.assert_array_equal(drape_holds(a, b, R, 0.0), [True, True])
+    # ends just below the top, across the middle: a slight bend, little sideways pull
+    assert drape_holds(np.array([-0.02, 0.06, -0.005]), np.array([-0.02, -0.06, -0.005]), R,
+                       0.3)

@@ -4,8 +4,13 @@ beyond its two shipped scenarios?
 Each draw takes a built-in scenario (pr2-paper or baxter-nitrile) and changes: the
 cylinder radius (20-60 mm), the ring (one of the four presets, its inner diameter set to
 0.94-1.0 of the cylinder's), the start grasp points (+-1 cm in x, 0-1 cm outward in y:
-never into the other arm), and the
-cylinder's axis (tilted up to 30 deg about the assembly direction x). Every draw is
+never into the other arm; an offset of the start that the scenario derives from the new
+cylinder and ring, ``[start] auto = true``), and the cylinder's axis (tilted up to 30 deg
+about the assembly direction x). The lengths the built-ins state in metres for their
+cylinder follow the draw's (each with its measurement where it is set): the cylinder's
+place (where both arms reach, :func:`placed`), the catch depth and z_min (in proportion
+to R), max_steps; and a drape that friction holds keeps the catch (``task.catch_mu``).
+Every draw is
 planned in-process (``chompjax.task.Planner`` with the MuJoCo verifier) and replayed
 (``chompjax.physics.validate``). Columns: planner-inserted, physics-inserted, the peak
 strain while held (perimeter, and the more stretched strand), the taut-loop minimum (the

@@ -167,12 +167,14 @@ def drape_holds(a_out, b_out, radius: float, mu: float):
     the side) is at most ``mu`` times its pull across the rim edge. Both pulls are the
     tension times a function of the geometry, so the test does not depend on the tension.
 
-    Where the strand bends little over the rim (its ends just below the top face) or
-    crosses near the edge of the disk, the sideways pull wins: the drape slides off
-    (the baxter-nitrile replay, chord 5.5 mm inside the edge, docs/validation.md); a
-    drape whose ends hang well below the top, across the middle of the face, holds.
-    Broadcasts over leading axes; True where the chord misses the disk in xy (nothing to
-    slide off)."""
+    The sideways pull grows with the chord's angle to the rim's radius (zero through the
+    centre, the whole pull at the edge of the disk) and with how steeply the ends hang: a
+    chord 1 mm inside the edge of a 50 mm disk with its ends straight below the rim
+    slides unless mu >= 0.96 (``tests/test_task.py``, the closed form); one through the
+    centre holds without friction. Broadcasts over leading axes; True where the chord
+    misses the disk in xy (nothing to slide off). Only the two rim points are weighed
+    (the straight chord on the face presses nothing); the replay (bench_scenarios) is the
+    check of the rule."""
     a, b = np.asarray(a_out, float), np.asarray(b_out, float)
     e = b[..., :2] - a[..., :2]
     ee = np.maximum(np.sum(e * e, axis=-1), 1e-18)

@@ -175,7 +175,11 @@ def _why(said: list) -> str:
         kept = m.group(2).split(", ")
         return f": no key pose ({', '.join(kept[-2:])} of {m.group(1)})"
     if "no collision-free trajectory" in last:
-        return ": no collision-free trajectory"
+        step = last.split(":", 1)[0]
+        tried = [m for m in said if m.startswith(step + ":")]
+        left = sum("leaves the catch" in m for m in tried)
+        return (": no collision-free trajectory" if not left else
+                f": no trajectory ({left} of {len(tried) - 1} left the catch)")
     return ": max_steps"
 
 

@@ -405,8 +405,7 @@ class Planner:
         # the held strand's direction (world), the same for both grippers (+x of the cylinder)
         self.strand_world = self.rot_world["left"] @ self.robot.strand_axis
         self.search_counts = SearchCounts(0)     # the last key-pose search's filters
-        self._start_points = None                # a derived start, once found
-        self._start_q = None                     # and its IK solutions
+        self._derived = None                     # a derived start: (points, IK), once found
         self._check_inputs()
 
     # -- checks ------------------------------------------------------------------------
@@ -498,12 +497,13 @@ class Planner:
         if self.sc.start_left is not None:
             return {"left": np.asarray(self.sc.start_left, float),
                     "right": np.asarray(self.sc.start_right, float)}
-        if self._start_points is None:
-            self._start_points = self._derived_start()
-        return {k: v.copy() for k, v in self._start_points.items()}
+        if self._derived is None:
+            self._derived = self._derived_start()
+        return {k: v.copy() for k, v in self._derived[0].items()}
 
-    def _derived_start(self) -> dict:
-        """:meth:`start_points` for a scenario with ``[start] auto = true``."""
+    def _derived_start(self) -> tuple:
+        """:meth:`start_points` for a scenario with ``[start] auto = true``, and the IK
+        solutions there (arm -> (7,) [rad])."""
         task = self.sc.task
         pts = {"left": sp.start_candidates(float(self.cyl.radius), self.ring,
                                            task.D_max * self.d_ring,
@@ -521,8 +521,8 @@ class Planner:
             ok &= ik & (self.arm_clearance(arm, qs[arm]) >= task.clearance)
         for k in np.flatnonzero(ok):
             if self.arm_arm_clearance("left", qs["left"][k], qs["right"][k]) >= task.clearance:
-                self._start_q = {arm: qs[arm][k] for arm in ARMS}
-                return {arm: pts[arm][k] for arm in ARMS}
+                return ({arm: pts[arm][k] for arm in ARMS},
+                        {arm: qs[arm][k] for arm in ARMS})
         raise ValueError(
             f"no start found for [start] auto = true: of {len(ok)} candidates "
             f"(chompjax.start_pose.start_candidates, first left = "
@@ -538,8 +538,8 @@ class Planner:
         q = {}
         start = self.start_points()
         for arm, p in start.items():
-            if self._start_q is not None:
-                qa, ok = self._start_q[arm][None], np.ones(1, bool)
+            if self._derived is not None:
+                qa, ok = self._derived[1][arm][None], np.ones(1, bool)
             else:
                 qa, ok = self.solve_ik(arm, np.asarray(p), self.robot.home(arm))
             if not ok[0]:

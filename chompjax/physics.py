@@ -363,6 +363,14 @@ def _hold_targets(rm: RingModel, gl_in, gl_out, gr_in, gr_out):
     return np.concatenate([gl_in + u * (gl_out - gl_in), gr_out + u * (gr_in - gr_out)])
 
 
+def _hold_targets_at(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
+    """:func:`_hold_targets` at every sample of (T, 3) grasp point tracks: (T, 2 n_hold, 3)."""
+    u = np.linspace(0.0, 1.0, len(rm.hold_left))[None, :, None]
+    left = gl_in[:, None] + u * (gl_out - gl_in)[:, None]
+    right = gr_out[:, None] + u * (gr_in - gr_out)[:, None]
+    return np.concatenate([left, right], axis=1)
+
+
 def initial_shape(rm: RingModel, gl_in, gl_out, gr_in, gr_out, gravity,
                   cylinder: tuple | None = None) -> np.ndarray:
     """Vertex positions (N, 3): held pieces on the grasp segments, the free strands as arcs
@@ -446,14 +454,6 @@ def winding_number(p: np.ndarray) -> int:
 # --------------------------------------------------------------------------------------------
 
 
-def _interp(t, tq, arr):
-    i = int(np.clip(np.searchsorted(t, tq, side="right") - 1, 0, len(t) - 1))
-    if i >= len(t) - 1:
-        return arr[-1]
-    w = (tq - t[i]) / (t[i + 1] - t[i])
-    return (1 - w) * arr[i] + w * arr[i + 1]
-
-
 def ring_cylinder_contacts(rm: RingModel) -> tuple[int, float]:
     """Number of ring-cylinder contacts and the deepest penetration of the ring's tube into
     the cylinder [m] (0 if none), read from MuJoCo's contact list."""
@@ -507,11 +507,25 @@ def _drive(rm: RingModel, t, pts, speed: float, record: _Recorder) -> bool:
 
     m, d = rm.model, rm.data
     held = np.concatenate([rm.hold_left, rm.hold_right])
+    # the held vertices' targets at every plan sample: linear in the grasp points, so the
+    # targets between two samples are the samples' targets interpolated
+    targets = _hold_targets_at(rm, *pts)
+    i, last = 0, len(t) - 1
+
+    def at(tq):
+        nonlocal i
+        while i < last and t[i + 1] <= tq:
+            i += 1
+        if i >= last:
+            return targets[-1]
+        w = (tq - t[i]) / (t[i + 1] - t[i])
+        return (1 - w) * targets[i] + w * targets[i + 1]
+
     for ts in t / speed:
         while d.time + 1e-12 < ts:
-            d.mocap_pos[:] = _hold_targets(rm, *(_interp(t, d.time * speed, p) for p in pts))
+            d.mocap_pos[:] = at(max(d.time * speed, t[0]))
             mujoco.mj_step(m, d)
-        targ = _hold_targets(rm, *(_interp(t, d.time * speed, p) for p in pts))
+        targ = at(max(d.time * speed, t[0]))
         d.mocap_pos[:] = targ
         if record("hold", float(np.linalg.norm(d.flexvert_xpos[held] - targ, axis=1).max())):
             return True

@@ -111,9 +111,18 @@ def _dot(a: tuple, b: tuple) -> jax.Array:
 
 
 def safe_sqrt(sq: jax.Array) -> jax.Array:
-    """sqrt with a zero (not infinite) derivative at 0: the double-where trick."""
-    pos = sq > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, jnp.ones_like(sq))), jnp.zeros_like(sq))
+    """sqrt(max(sq, 0)) with a finite derivative at 0 (zero below a floor ``f``):
+    ``sqrt(max(sq, f)) - sqrt(f)``, ``f = tiny^(2/3)`` of the dtype (1e-205 in float64,
+    5e-26 in float32), so the value is exact to ``sqrt(f)`` (3e-103 / 2e-13 m) and the
+    first two derivatives stay finite.
+
+    No select: the double-where form (``where(sq > 0, sqrt(where(sq > 0, sq, 1)), 0)``)
+    computes its test twice, and XLA may fuse the copies apart; on a box's surface they
+    disagreed (``|local| - he`` rounded to 1e-17 in one and to 0 in the other) and the
+    distance came out 1.0 instead of 0 (``tests/test_collision_sdf.py``'s fuzz case, XLA
+    CPU at optimisation level 0 with the classic emitters, the test suite's settings)."""
+    floor = jnp.asarray(np.finfo(jnp.result_type(sq)).tiny ** (2.0 / 3.0), jnp.result_type(sq))
+    return jnp.sqrt(jnp.maximum(sq, floor)) - jnp.sqrt(floor)
 
 
 def _sdf_from_q(q: tuple) -> jax.Array:

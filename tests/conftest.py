@@ -11,10 +11,16 @@ if not os.environ.get("CHOMPJAX_TEST_CACHE_DIR"):
     os.environ["CHOMPJAX_TEST_CACHE_DIR"] = tempfile.mkdtemp(prefix="chompjax-test-xla-")
 os.environ["CHOMPJAX_CACHE_DIR"] = os.environ["CHOMPJAX_TEST_CACHE_DIR"]
 
-# XLA's CPU backend without its LLVM optimisation passes: the suite spends most of its time
-# compiling (measured: tests/test_core.py's two float32/fixed-sphere solves 48.7 s -> 35.2 s,
-# the pr2-horizontal plan 60.9 s -> 54.9 s); the programs and their HLO are the same
-os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
+# XLA's CPU backend without its LLVM optimisation passes, with its classic (not the MLIR
+# fusion) emitters and each module compiled in one piece: the suite spends most of its
+# time compiling; the programs and their HLO are the same. Measured on the CI-sized
+# pr2-paper plan from an empty cache (n = 100, verification on, the same 11 steps):
+# XLA compile time 47.6 s at optimisation level 0 alone, 19.2 s with the classic emitters,
+# 13.3 s with both and one codegen piece (the plan 68.3 -> 25.8 s); before that, level 0
+# took tests/test_core.py's two float32/fixed-sphere solves from 48.7 s to 35.2 s
+os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0 "
+                      "--xla_cpu_use_fusion_emitters=false "
+                      "--xla_cpu_parallel_codegen_split_count=1")
 
 import jax.numpy as jnp
 import numpy as np

@@ -52,6 +52,13 @@ COVERAGE_GAP = 0.005
 #: sample estimate of the maximum) + GAP_MARGIN [m]; MuJoCo checks where a sphere comes this
 #: near (plus its surface's motion between waypoints)
 GAP_FACTOR, GAP_MARGIN = 1.5, 5e-4
+#: the broad phase's arm-arm sphere clearances are computed in float32 (half the time of
+#: float64: 5.0 against 10.8 ms for 302 x 191 moving against 96 fixed spheres) and lowered
+#: by this much [m]. float32's error on a squared centre distance is ~3e-7 m^2 within 1 m
+#: of the fixed spheres' mean, so <= 5e-5 m on a clearance where centres are 3 mm apart or
+#: more, which any clearance near a gap bound (>= 3.5 mm) has: the lowered values stay
+#: lower bounds where the decision is made. MuJoCo's verdict stays the float64 one
+BROAD_F32_MARGIN = 1e-4
 #: random arm configurations of the "always in collision" rule
 ALWAYS_SAMPLES = 16
 
@@ -516,17 +523,20 @@ class RobotCheck:
         d.qpos[:] = self.base
         d.qpos[self.adr[other]] = q_other
         adr, codes = np.asarray(self.adr[moving]), self.codes[moving]
+        if np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr))):
+            adr = slice(int(adr[0]), int(adr[0]) + len(adr))    # a view: 2x faster to set
         for q in qs:
             d.qpos[adr] = q
             mujoco.mj_kinematics(m, d)
             mujoco.mj_collision(m, d)
             if d.ncon == 0:
                 continue
-            g = d.contact.geom
+            con = d.contact
+            g = con.geom
             code = codes[g[:, 0], g[:, 1]]
-            keep = code > 0
-            if keep.any():
-                yield code[keep], d.contact.dist[keep], g[keep]
+            if np.count_nonzero(code):
+                keep = code > 0
+                yield code[keep], con.dist[keep], g[keep]
 
     def _always_touching(self, arm: str) -> set:
         """Moving-arm / body pairs in contact at each of ALWAYS_SAMPLES random
@@ -586,14 +596,17 @@ _set_clearance = jax.jit(sdf.sphere_set_clearance)
 
 def _near_fixed(c: np.ndarray, reach: float, co: np.ndarray, ro: np.ndarray) -> tuple:
     """The fixed spheres within ``reach`` [m] of the box of centres ``c`` (farther ones
-    cannot be within reach of any), padded to a multiple of 16 by far-away spheres (few
-    compiled shapes)."""
+    cannot be within reach of any), padded to a multiple of 16 (few compiled shapes) by
+    repeats of the first (which change no minimum and keep the spheres' mean, about which
+    the distances are computed, where the spheres are), or, when none is near, by spheres
+    of radius 0 at 1 km."""
     lo, hi = c.reshape(-1, 3).min(0) - reach, c.reshape(-1, 3).max(0) + reach
     out = np.linalg.norm(np.maximum(lo - co, 0) + np.maximum(co - hi, 0), axis=-1) - ro
     keep = np.flatnonzero(out < 0.0)
-    pad = (-len(keep)) % 16 or (16 if not len(keep) else 0)
-    far = np.full((pad, 3), 1e6)
-    return np.vstack([co[keep], far]), np.concatenate([ro[keep], np.zeros(pad)])
+    if not len(keep):
+        return np.full((16, 3), 1e3), np.zeros(16)
+    keep = np.concatenate([keep, np.full((-len(keep)) % 16, keep[0])])
+    return co[keep], ro[keep]
 
 
 def sphere_gaps(robot, arm: str) -> np.ndarray:
@@ -628,17 +641,33 @@ def near_samples(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.ndar
     co = np.asarray(sphere_centres(chain_o, jnp.asarray(q_other, float)))
     reach = float(r.max() + COVERAGE_GAP * GAP_FACTOR + 2.0 * move.max() + 0.05)
     cf, rf = _near_fixed(c, reach, co, np.asarray(chain_o.sphere_radii))
-    d_arm = np.asarray(_set_clearance(jnp.asarray(c), chain.sphere_radii, jnp.asarray(cf),
-                                      jnp.asarray(rf)))
+    f32 = lambda x: jnp.asarray(x, jnp.float32)
+    d_arm = np.asarray(_set_clearance(f32(c), f32(chain.sphere_radii), f32(cf), f32(rf)),
+                       float) - BROAD_F32_MARGIN
     d = np.minimum(d_scene, d_arm)
     gap = sphere_gaps(robot, arm)
-    near_w = np.any(d < gap, axis=1)
-    near_i = np.any(np.minimum(d[:-1], d[1:]) < gap + 2.0 * move, axis=1)
     keep = np.zeros((len(traj) - 1) * factor + 1, bool)
-    keep[::factor] = near_w
-    for k in np.flatnonzero(near_i):
-        keep[k * factor:(k + 1) * factor + 1] = True
+    keep[::factor] = np.any(d < gap, axis=1)
+    flagged = np.flatnonzero(np.any(np.minimum(d[:-1], d[1:]) < gap + 2.0 * move, axis=1))
+    inner = _near_inside(d[flagged], d[flagged + 1], move[flagged], gap, factor)
+    for k, row in zip(flagged, inner):
+        keep[k * factor + 1:(k + 1) * factor] |= row
     return np.flatnonzero(keep), d_arm.min(axis=1), d_scene.min(axis=1)
+
+
+def _near_inside(d0: np.ndarray, d1: np.ndarray, move: np.ndarray, gap: np.ndarray,
+                 factor: int) -> np.ndarray:
+    """Which of the ``factor - 1`` inner samples of each interval (K, factor - 1) may come
+    within ``gap`` (S,) [m]: at the fraction s of an interval a sphere's surface has moved
+    at most s x its interval bound ``move`` (K, S) [m] from its first waypoint and
+    (1 - s) x it from its last (the 2x margin of the interval rule kept), so a sample is
+    far when, for every sphere, either end's clearance ``d0`` / ``d1`` (K, S) [m] minus
+    that motion is at least the gap. On pr2-paper's plan MuJoCo collides 6987 of its 30110
+    samples with this, 7264 with whole intervals."""
+    s = (np.arange(1, factor) / factor)[None, :, None]
+    far = np.maximum(d0[:, None] - 2.0 * s * move[:, None],
+                     d1[:, None] - 2.0 * (1.0 - s) * move[:, None]) >= gap
+    return ~np.all(far, axis=2)
 
 
 def check_step_robot(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.ndarray,

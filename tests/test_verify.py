@@ -107,3 +107,35 @@ def test_verifier_sphere_verdict_is_the_full_10x_check(pr2, pr2_plan, scene):
         full = verify.check_sdf_fine(pr2, st.arm, planner.scene, st.trajectory)[0]
         assert verify.verifier(planner, st.arm, st.trajectory, q[other])[0] == full
         q[st.arm] = np.asarray(st.trajectory[-1])
+
+
+def test_broad_phase_keeps_every_sample_where_a_sphere_is_within_its_gap(pr2, pr2_plan,
+                                                                         check, scene):
+    """Every 10x sample of the plan's steps where a sphere of the moving arm comes within
+    its gap bound of the cylinder or of the other arm's spheres (float64, at the sample
+    itself) is among the samples near_samples hands to MuJoCo; and the samples it skips
+    are at least a third of the plan's."""
+    import jax.numpy as jnp
+
+    from chompjax.kinematics import sphere_centres
+
+    q = {a: np.asarray(pr2_plan.q_init[a]) for a in verify.ARMS}
+    skipped = total = 0
+    for st in pr2_plan.steps:
+        other = "right" if st.arm == "left" else "left"
+        traj = np.asarray(st.trajectory, float)
+        keep = set(verify.near_samples(check, st.arm, traj, q[other], scene)[0].tolist())
+        chain, chain_o = pr2.chain(st.arm), pr2.chain(other)
+        qs = verify.resample(traj)
+        c = np.asarray(sphere_centres(chain, jnp.asarray(qs)))
+        co = np.asarray(sphere_centres(chain_o, jnp.asarray(q[other], float)))
+        r, ro = np.asarray(chain.sphere_radii), np.asarray(chain_o.sphere_radii)
+        d_arm = (np.linalg.norm(c[:, :, None] - co[None, None], axis=-1) - ro).min(-1) - r
+        d_scene = np.asarray(sdf.sphere_distance(scene, jnp.asarray(c), chain.sphere_radii))
+        near = np.flatnonzero(np.any(np.minimum(d_arm, d_scene)
+                                     < verify.sphere_gaps(pr2, st.arm), axis=1))
+        assert set(near.tolist()) <= keep, st.index
+        skipped += len(qs) - len(keep)
+        total += len(qs)
+        q[st.arm] = traj[-1]
+    assert skipped >= total / 3

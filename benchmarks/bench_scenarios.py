@@ -9,7 +9,8 @@ cylinder and ring, ``[start] auto = true``), and the cylinder's axis (tilted up 
 about the assembly direction x). The lengths the built-ins state in metres for their
 cylinder follow the draw's (each with its measurement where it is set): the cylinder's
 place (where both arms reach, :func:`placed`), the catch depth and z_min (in proportion
-to R), max_steps; and a drape that friction holds keeps the catch (``task.catch_mu``).
+to R), max_steps; a drape that friction holds keeps the catch (``task.catch_mu``); and a
+step tries ten key poses before it stops (``task.retries``).
 Every draw is
 planned in-process (``chompjax.task.Planner`` with the MuJoCo verifier) and replayed
 (``chompjax.physics.validate``). Columns: planner-inserted, physics-inserted, the peak
@@ -97,6 +98,11 @@ def scenario_text(d: dict) -> str:
     # pose at step 5 without it (the drape over the top 0.6 % longer than the ring's half
     # and not its shortest path); with it, inserted in 9 steps by the planner and in physics
     text = _set(text, "task", "catch_mu", "0.3")
+    # ten key poses a step before it stops (task.retries; the built-ins keep 3): draw 13
+    # (seed 0, Baxter, R = 38 mm, n = 100) stopped at step 6 with every path of its first
+    # three key poses in contact; with ten, inserted in 8 steps by the planner and in
+    # physics (32.1 %); draw 2 (PR2, R = 20 mm) got one step further
+    text = _set(text, "task", "retries", "10")
     # the start derived from the new cylinder and ring (chompjax.start_pose), moved by
     # the draw (dy outward only: never into the other arm)
     off = f"[{d['dx']:.4f}, {max(0.0, d['dy']):.4f}, 0.0]"

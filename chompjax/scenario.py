@@ -78,6 +78,8 @@ class TaskParams:
         cylinder and s_out over its top (see chompjax.task) [m] (0: off, Algorithm 1 as
         printed; physically the strand is then dragged across the top face).
       max_steps: the assembly gives up after this many steps.
+      retries: key poses a step tries, in search order, before it stops: a trajectory
+        in collision (sec. 5: it is discarded) or leaving the catch moves on to the next.
       arm_arm: the other arm's collision spheres are obstacles of each step (the arm-arm
         term: sphere-sphere distance in eq. 15 with the cost of eq. 16 / 17).
       grasp_tilt_deg: the held gripper orientation: approach axis down the cylinder axis,
@@ -114,6 +116,7 @@ class TaskParams:
     guard_height: float = 0.0
     catch_depth: float = 0.01
     max_steps: int = 12
+    retries: int = 3
     arm_arm: bool = False
     grasp_tilt_deg: float = 0.0
     ring_model: str = "held"
@@ -302,6 +305,11 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
                                        minimum=0.0 if f.name in ("guard_height",
                                                                  "catch_depth",
                                                                  "catch_mu") else None)
+    if "retries" in task_kw and (task_kw["retries"] != int(task_kw["retries"])
+                                 or task_kw["retries"] < 1):
+        raise ValueError(f"scenario field task.retries must be a whole number >= 1 (key "
+                         f"poses tried per step), got {task_tbl['retries']!r}")
+    task_kw["retries"] = int(task_kw.get("retries", TaskParams.retries))
     task = TaskParams(**task_kw)
     if task.catch_depth > 0 and task.catch_depth > -task.z_min + 1e-12:
         raise ValueError(f"scenario field task.catch_depth ({task.catch_depth}) must not exceed "

@@ -10,7 +10,7 @@ are several. A member stops when it is inserted or when its step has no feasible
 pose or no collision-free trajectory (it is then reported not inserted); finished
 members stay in the batch (fixed shapes, no recompile) with their results ignored.
 As in ``chompjax plan``, a trajectory in collision is discarded and the member's next
-feasible key pose is tried (up to ``MAX_RETRIES``; each round is one batched solve);
+feasible key pose is tried (up to ``task.retries``; each round is one batched solve);
 the MuJoCo re-check of ``chompjax plan`` is not run: the collision flag is the
 solver's (sphere model at the waypoints).
 
@@ -43,11 +43,7 @@ from chompjax.functional import ChompParams
 from chompjax.kinematics import grasp_frame
 from chompjax.ring_step import StepProblem, motion_problem, solve_step, step_result, step_terms
 from chompjax.scenario import Scenario
-from chompjax.task import (
-    ARMS,
-    MAX_RETRIES,
-    Planner,
-)
+from chompjax.task import ARMS, Planner
 
 PAPER_W_E = (0.0005, 0.001, 0.002)
 PAPER_W_S = (5e-6, 1e-5, 2e-5)
@@ -321,12 +317,13 @@ def _step_with_retries(planner: Planner, arm: str, other: str, q: dict, state: l
     trajectory in collision is discarded and the member's next key pose tried, each retry
     round one batched solve. Returns (the batched StepResult, ok (B,) bool)."""
     Bp = len(active)
+    tries = planner.sc.task.retries
     order = [[c[1] for c in planner.key_pose_search(
-                 arm, {"left": q["left"][b], "right": q["right"][b]}, state[b])[:MAX_RETRIES]]
+                 arm, {"left": q["left"][b], "right": q["right"][b]}, state[b])[:tries]]
              if active[b] else [] for b in range(Bp)]
     ok = np.zeros(Bp, bool)
     res = None
-    for attempt in range(MAX_RETRIES):
+    for attempt in range(tries):
         need = np.array([active[b] and not ok[b] and attempt < len(order[b])
                          for b in range(Bp)])
         if not need.any():

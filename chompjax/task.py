@@ -62,7 +62,7 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
 * Each gripper keeps to its own side (left y > 0, right y < 0): a candidate across
   is treated as a collision.
 * A step whose CHOMP trajectory is in collision is discarded and the next feasible
-  key pose of the search is planned instead (at most ``MAX_RETRIES`` times).
+  key pose of the search is planned instead (at most ``task.retries`` key poses a step).
 """
 
 from __future__ import annotations
@@ -86,7 +86,6 @@ from chompjax.ring_step import StepProblem, solve_step
 from chompjax.scenario import Scenario, TaskParams
 
 ARMS = ("left", "right")
-MAX_RETRIES = 3
 #: heights within this of ``task.z_min`` count as there [m]: the IK's position tolerance
 #: (a trajectory ends within it of its key pose). Measured (Baxter with a holder, z_min =
 #: -3 mm): a gripper that ended at -2.9 mm was sent 7 mm further down, and the ring no
@@ -809,7 +808,8 @@ class Planner:
                     "stopping")
                 break
             chosen = None
-            for attempt, (P, q_goal, D, al, fb) in enumerate(cands[:MAX_RETRIES], start=1):
+            for attempt, (P, q_goal, D, al, fb) in enumerate(cands[:self.sc.task.retries],
+                                                             start=1):
                 prob = self.problem(arm, q[arm], q_goal, q[other], ring_state)
                 res = {k: np.asarray(v, np.float64) if np.asarray(v).dtype.kind == "f"
                        else np.asarray(v) for k, v in _solve(prob, params)._asdict().items()}

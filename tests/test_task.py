@@ -367,3 +367,39 @@ def test_drape_holds_is_coulomb_friction_at_the_rim():
     # ends just below the top, across the middle: a slight bend, little sideways pull
     assert drape_holds(np.array([-0.02, 0.06, -0.005]), np.array([-0.02, -0.06, -0.005]), R,
                        0.3)
+
+
+@pytest.mark.parametrize("retries", [1, 4])
+def test_a_step_in_collision_tries_task_retries_key_poses_then_stops(retries, monkeypatch,
+                                                                     tmp_path):
+    """Sec. 5: a trajectory in collision is discarded and the next key pose of the search
+    planned, ``task.retries`` of them; then the assembly stops. The solve is replaced by
+    one that is never collision-free, the search by six stand-in key poses."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from chompjax import task as task_mod
+
+    sc = load_scenario("pr2-paper")
+    sc = dataclasses.replace(sc, task=dataclasses.replace(sc.task, retries=retries))
+    pl = task_mod.Planner(sc)
+    q0 = {a: np.asarray(pl.robot.home(a), float) for a in ("left", "right")}
+    cands = [(np.full(3, 0.01 * k), q0["left"], 0.1, 0.0, False) for k in range(6)]
+    monkeypatch.setattr(pl, "key_pose_search", lambda arm, q, state=None: cands)
+    monkeypatch.setattr(pl, "problem", lambda *a, **k: None)
+    monkeypatch.setattr(pl, "catch_path_ok", lambda *a, **k: True)
+    fail = SimpleNamespace(_asdict=lambda: {"trajectory": np.stack([q0["left"]] * 3),
+                                            "collision_free": np.asarray(False),
+                                            "min_clearance": np.asarray(-0.01)})
+    monkeypatch.setattr(task_mod, "_solve", lambda prob, params: fail)
+    said = []
+    plan = pl.plan(progress=said.append, q_start=q0)
+    assert not plan.steps and not plan.inserted
+    assert sum("in collision" in m for m in said) == retries
+    assert said[-1] == "step 1: left arm: no collision-free trajectory; stopping"
+    src = open(sc.source).read()
+    for bad in ("0", "2.5"):
+        path = tmp_path / f"retries{bad}.toml"
+        path.write_text(src.replace("[task]\n", f"[task]\nretries = {bad}\n", 1))
+        with pytest.raises(ValueError, match=rf"task.retries must be .*got {bad}$"):
+            load_scenario(str(path))

@@ -269,7 +269,9 @@ class _Defaults(argparse.HelpFormatter):
 
     def _get_help_string(self, action):
         h = action.help or ""
-        if "default" in h or action.default in (None, False, argparse.SUPPRESS):
+        # identity, not equality: a default of 0 (0 == False) is still shown
+        if "default" in h or any(action.default is v for v in (None, False,
+                                                                argparse.SUPPRESS)):
             return h
         d = action.default
         d = ",".join(f"{v:g}" for v in d) if isinstance(d, tuple) else d

@@ -283,6 +283,13 @@ def test_sweep_help_describes_every_option():
             assert action.help, f"--{action.dest} has no help text"
     text = sweep.format_help()
     assert "(default: 3)" in text and "(default: 0.002)" in text
+    # every option that takes a value names its default, a default of 0 included
+    fmt = sweep._get_formatter()
+    for action in sweep._actions:
+        if action.option_strings and action.nargs != 0 and action.dest != "help":
+            assert "default" in fmt._get_help_string(action), action.dest
+    assert "(default: 0)" in fmt._get_help_string(
+        next(a for a in sweep._actions if a.dest == "workers"))
 
 
 def test_continuity_of_a_plan_without_steps_is_complete():

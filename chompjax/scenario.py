@@ -80,6 +80,10 @@ class TaskParams:
       max_steps: the assembly gives up after this many steps.
       retries: key poses a step tries, in search order, before it stops: a trajectory
         in collision (sec. 5: it is discarded) or leaving the catch moves on to the next.
+      max_strain: the most the ring may be stretched, as x_d / L0 of the ring model
+        (``ring_model``, eq. 1): a key pose (the fall-back included) whose x_d exceeds it
+        is not a candidate, and a step whose trajectory does is discarded like one in
+        collision [-] (inf, the default: no limit).
       arm_arm: the other arm's collision spheres are obstacles of each step (the arm-arm
         term: sphere-sphere distance in eq. 15 with the cost of eq. 16 / 17).
       grasp_tilt_deg: the held gripper orientation: approach axis down the cylinder axis,
@@ -117,6 +121,7 @@ class TaskParams:
     catch_depth: float = 0.01
     max_steps: int = 12
     retries: int = 3
+    max_strain: float = math.inf
     arm_arm: bool = False
     grasp_tilt_deg: float = 0.0
     ring_model: str = "held"

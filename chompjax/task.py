@@ -633,12 +633,26 @@ class Planner:
                                      kind="stable")]
         if ok[-1]:
             order = np.append(order, len(pts) - 1)
+        if np.isfinite(task.max_strain) and len(order):
+            order = self._within_strain(arm, pts, order, q, state)
         out = []
         for k in order:
             fb = k == len(pts) - 1
             out.append((pts[k], qs[k], float(Ds[k]) if not fb else float("nan"),
                         float(als[k]) if not fb else float("nan"), bool(fb)))
         return out
+
+    def _within_strain(self, arm: str, pts, order, q: dict, state) -> np.ndarray:
+        """The candidates ``order`` (indices into ``pts``, the fall-back last of ``pts``)
+        whose ring-model deformation at the key pose is at most ``task.max_strain`` of L0
+        (eq. 1), in the same order; the count joins ``self.search_counts``."""
+        x_d = self.candidate_deformation(arm, pts[order], q, state)
+        limit = self.sc.task.max_strain * float(re.rest_length(self.ring))
+        keep = np.zeros(len(pts), bool)
+        keep[order[x_d <= limit]] = True
+        self.search_counts.keep(f"stretching the ring at most {self.sc.task.max_strain:g} "
+                                "of L0", keep)
+        return order[x_d <= limit]
 
     def _filter(self, arm: str, q: dict, pts, D_ok, p_move, caught: bool):
         """The feasible candidates of a key-pose search (``pts`` (K, 3) with the fall-back
@@ -814,6 +828,13 @@ class Planner:
                 res = {k: np.asarray(v, np.float64) if np.asarray(v).dtype.kind == "f"
                        else np.asarray(v) for k, v in _solve(prob, params)._asdict().items()}
                 ok_sdf, ok_mj, detail = True, True, {}
+                if np.isfinite(self.sc.task.max_strain) and res["max_deformation"] > (
+                        self.sc.task.max_strain * float(re.rest_length(self.ring))):
+                    say(f"step {i}: {arm} arm: trajectory to {np.round(P, 3).tolist()} "
+                        f"stretches the ring by x_d = {res['max_deformation'] * 1e3:.1f} mm, "
+                        f"more than task.max_strain = {self.sc.task.max_strain:g} of L0; "
+                        "trying the next key pose")
+                    continue
                 if not self.catch_path_ok(arm, res["trajectory"], q[other], ring_state):
                     say(f"step {i}: {arm} arm: trajectory to {np.round(P, 3).tolist()} "
                         "leaves the catch (a strand off the top face or onto it); trying "

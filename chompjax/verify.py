@@ -250,8 +250,38 @@ def _checker(robot, arms: tuple, scene: sdf.Scene, joint_positions, allowed_coll
     adr = [model.jnt_qposadr[model.joint(j).id] for j in names]
     moved = _moved_by(model, {model.joint(j).id for j in names})
     allowed = _allowed_set(allowed_collision) | _always_touching(robot, model, arms, base, adr)
+    counts = _count_matrix(model, is_scene, moved, allowed)
+    model = _pruned_model(robot, scene, model, counts)
     return _Checker(model, mujoco.MjData(model), is_scene, base, adr, moved, allowed, ignored,
-                    _count_matrix(model, is_scene, moved, allowed))
+                    counts)
+
+
+def _pruned_model(robot, scene: sdf.Scene, model: mujoco.MjModel, counts: np.ndarray):
+    """:func:`collision_model`'s model with every body pair none of whose geom pairs can
+    count (``counts`` of :func:`_count_matrix`) excluded from MuJoCo's collision (the
+    same geoms and bodies, so the same verdicts). Measured on MotionBenchMaker's Baxter
+    both-arm shelves: of 22.5 contacts a random state, 18 were such pairs; a state check
+    took 159-168 us, 81-85 us with them excluded, the same verdict at 300 random states."""
+    b = np.asarray(model.geom_bodyid)
+    one = np.eye(model.nbody, dtype=np.int64)[b]                    # (ngeom, nbody)
+    counted = (one.T @ (counts > 0).astype(np.int64) @ one) > 0
+    counted |= counted.T
+    pairs = tuple((int(i), int(j)) for i, j in zip(*np.nonzero(np.triu(~counted, 1))))
+    key = (robot.mjcf_urdf, _scene_key(scene), pairs)
+    if key not in _PRUNED:
+        if len(_PRUNED) > 32:
+            _PRUNED.clear()
+        spec = _spec(robot.mjcf_urdf, scene)
+        for i, j in pairs:
+            spec.add_exclude(bodyname1=model.body(i).name, bodyname2=model.body(j).name)
+        pruned = spec.compile()
+        if pruned.ngeom != model.ngeom or pruned.nbody != model.nbody:
+            raise RuntimeError("verify: the pruned collision model lost geoms or bodies")
+        _PRUNED[key] = pruned
+    return _PRUNED[key]
+
+
+_PRUNED: dict = {}
 
 
 def _hits_at(ck: _Checker, q, self_collision: bool, tol: float, bodies: set) -> tuple:
@@ -352,15 +382,19 @@ def collision_model(robot, scene: sdf.Scene) -> tuple:
     return _cached_model((robot.mjcf_urdf, _scene_key(scene)), scene)
 
 
+def _spec(mjcf_urdf: str, scene: sdf.Scene) -> mujoco.MjSpec:
+    """The robot's MJCF with the scene's primitives added to the world body."""
+    spec = mujoco.MjSpec.from_string(mjcf_urdf)
+    for i, geom in enumerate(scene_geoms(scene)):
+        spec.worldbody.add_geom(name=f"{SCENE_PREFIX}{i}", contype=1, conaffinity=1, **geom)
+    return spec
+
+
 def _cached_model(key: tuple, scene: sdf.Scene):
     if key not in _MODELS:
         if len(_MODELS) > 32:
             _MODELS.clear()
-        spec = mujoco.MjSpec.from_string(key[0])
-        for i, geom in enumerate(scene_geoms(scene)):
-            spec.worldbody.add_geom(name=f"{SCENE_PREFIX}{i}", contype=1, conaffinity=1,
-                                    **geom)
-        model = spec.compile()
+        model = _spec(key[0], scene).compile()
         is_scene = np.array([model.geom(i).name.startswith(SCENE_PREFIX)
                              for i in range(model.ngeom)])
         _MODELS[key] = (model, is_scene)

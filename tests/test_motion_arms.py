@@ -98,3 +98,31 @@ def test_plan_both_arms_of_pr2_round_a_box(pr2):
     chk = mujoco_check(pr2, ARMS, scene, plan.trajectory, factor=5,
                                      allowed_collision=PR2_ALLOWED)
     assert plan.collision_free and chk.collision_free, (plan.fine_clearance, chk)
+
+
+def test_state_validity_prunes_only_pairs_that_never_count(pr2):
+    """The checker's MuJoCo model leaves out the body pairs no contact of which can count
+    (allowed, or not moved relative to each other): at random states of both arms beside
+    a box its verdict equals the one from every contact of the full model."""
+    from chompjax import verify
+
+    scene = chompjax.make_scene(boxes=[dict(centre=[0.6, 0.0, 0.7], rotation=np.eye(3),
+                                            half_extents=[0.1, 0.1, 0.1])])
+    ck = verify._checker(pr2, ARMS, scene, None, PR2_ALLOWED)
+    full, _ = verify.collision_model(pr2, scene)
+    assert ck.model is not full and ck.model.nexclude > 0 and full.nexclude == 0
+    valid = verify.state_validity(pr2, ARMS, scene, allowed_collision=PR2_ALLOWED)
+    lo = np.concatenate([np.maximum(pr2.joint_limits(a)[0], -np.pi) for a in ARMS])
+    hi = np.concatenate([np.minimum(pr2.joint_limits(a)[1], np.pi) for a in ARMS])
+    d = chompjax.verify.mujoco.MjData(full)
+    got, want = [], []
+    for q in np.random.default_rng(0).uniform(lo, hi, size=(200, len(lo))):
+        d.qpos[:] = ck.base
+        d.qpos[ck.adr] = q
+        chompjax.verify.mujoco.mj_kinematics(full, d)
+        chompjax.verify.mujoco.mj_collision(full, d)
+        g = d.contact.geom[: d.ncon][d.contact.dist[: d.ncon] < 0]
+        want.append(not np.any(ck.counts[g[:, 0], g[:, 1]] > 0))
+        got.append(valid(q))
+    assert got == want
+    assert 0 < sum(want) < len(want)          # both verdicts occur

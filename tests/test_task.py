@@ -403,3 +403,38 @@ def test_a_step_in_collision_tries_task_retries_key_poses_then_stops(retries, mo
         path.write_text(src.replace("[task]\n", f"[task]\nretries = {bad}\n", 1))
         with pytest.raises(ValueError, match=rf"task.retries must be .*got {bad}$"):
             load_scenario(str(path))
+
+
+def test_max_strain_refuses_key_poses_and_steps_that_stretch_the_ring_more(monkeypatch):
+    """``task.max_strain``: candidates whose model x_d exceeds it of L0 leave the search
+    (in order, counted), and a step whose trajectory's x_d exceeds it is discarded."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from chompjax import task as task_mod
+
+    sc = load_scenario("pr2-paper")
+    sc = dataclasses.replace(sc, task=dataclasses.replace(sc.task, max_strain=0.2))
+    pl = task_mod.Planner(sc)
+    L0 = float(re.rest_length(sc.ring))
+    x_d = {3: 0.1 * L0, 0: 0.3 * L0, 5: 0.2 * L0, 2: -0.01}
+    monkeypatch.setattr(pl, "candidate_deformation",
+                        lambda arm, pts, q, state: np.array([x_d[int(p[0])] for p in pts]))
+    pts = np.array([[k, 0.0, 0.0] for k in range(6)], float)
+    pl.search_counts = task_mod.SearchCounts(5)
+    kept = pl._within_strain("left", pts, np.array([3, 0, 5, 2]), {}, None)
+    assert kept.tolist() == [3, 5, 2]
+    assert str(pl.search_counts).endswith(": 2 stretching the ring at most 0.2 of L0")
+    q0 = {a: np.asarray(pl.robot.home(a), float) for a in ("left", "right")}
+    cands = [(np.zeros(3), q0["left"], 0.1, 0.0, False)] * 4
+    monkeypatch.setattr(pl, "key_pose_search", lambda arm, q, state=None: cands)
+    monkeypatch.setattr(pl, "problem", lambda *a, **k: None)
+    far = SimpleNamespace(_asdict=lambda: {"trajectory": np.stack([q0["left"]] * 3),
+                                           "collision_free": np.asarray(True),
+                                           "min_clearance": np.asarray(0.01),
+                                           "max_deformation": np.asarray(0.25 * L0)})
+    monkeypatch.setattr(task_mod, "_solve", lambda prob, params: far)
+    said = []
+    plan = pl.plan(progress=said.append, q_start=q0)
+    assert not plan.steps
+    assert sum("more than task.max_strain = 0.2 of L0" in m for m in said) == sc.task.retries

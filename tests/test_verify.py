@@ -109,6 +109,13 @@ def test_verifier_sphere_verdict_is_the_full_10x_check(pr2, pr2_plan, scene):
         q[st.arm] = np.asarray(st.trajectory[-1])
 
 
+def _sphere_gap(p, co, ro):
+    """min_f |p - co_f| - ro_f (N,) in float64 NumPy, about the fixed spheres' mean."""
+    p, co = p - co.mean(0), co - co.mean(0)
+    d2 = (p * p).sum(1)[:, None] - 2.0 * p @ co.T + (co * co).sum(1)
+    return (np.sqrt(np.maximum(d2, 0.0)) - ro).min(1)
+
+
 def test_broad_phase_keeps_every_sample_where_a_sphere_is_within_its_gap(pr2, pr2_plan,
                                                                          check, scene):
     """Every 10x sample of the plan's steps where a sphere of the moving arm comes within
@@ -130,7 +137,8 @@ def test_broad_phase_keeps_every_sample_where_a_sphere_is_within_its_gap(pr2, pr
         c = np.asarray(sphere_centres(chain, jnp.asarray(qs)))
         co = np.asarray(sphere_centres(chain_o, jnp.asarray(q[other], float)))
         r, ro = np.asarray(chain.sphere_radii), np.asarray(chain_o.sphere_radii)
-        d_arm = (np.linalg.norm(c[:, :, None] - co[None, None], axis=-1) - ro).min(-1) - r
+        d_arm = np.concatenate([_sphere_gap(part, co, ro) for part in
+                                np.array_split(c.reshape(-1, 3), 16)]).reshape(c.shape[:2]) - r
         d_scene = np.asarray(sdf.sphere_distance(scene, jnp.asarray(c), chain.sphere_radii))
         near = np.flatnonzero(np.any(np.minimum(d_arm, d_scene)
                                      < verify.sphere_gaps(pr2, st.arm), axis=1))

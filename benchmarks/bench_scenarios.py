@@ -10,7 +10,8 @@ about the assembly direction x). The lengths the built-ins state in metres for t
 cylinder follow the draw's (each with its measurement where it is set): the cylinder's
 place (where both arms reach, :func:`placed`), the catch depth and z_min (in proportion
 to R), max_steps; a drape that friction holds keeps the catch (``task.catch_mu``); and a
-step tries ten key poses before it stops (``task.retries``).
+step tries ten key poses before it stops (``task.retries``), none of which may stretch the
+ring by more than half its length (``task.max_strain``).
 Every draw is
 planned in-process (``chompjax.task.Planner`` with the MuJoCo verifier) and replayed
 (``chompjax.physics.validate``). Columns: planner-inserted, physics-inserted, the peak
@@ -103,6 +104,11 @@ def scenario_text(d: dict) -> str:
     # three key poses in contact; with ten, inserted in 8 steps by the planner and in
     # physics (32.1 %); draw 2 (PR2, R = 20 mm) got one step further
     text = _set(text, "task", "retries", "10")
+    # no key pose or path that stretches the ring by more than half its length (the
+    # ring model's x_d / L0; about twice the worst ending floor of these rings, 29 %):
+    # without it draw 9 (Baxter, R = 51 mm) inserted in 24 steps at 86.4 % peak strain in
+    # physics and draw 23 (Baxter, R = 29 mm) at 110.2 %; with it both stop
+    text = _set(text, "task", "max_strain", "0.5")
     # the start derived from the new cylinder and ring (chompjax.start_pose), moved by
     # the draw (dy outward only: never into the other arm)
     off = f"[{d['dx']:.4f}, {max(0.0, d['dy']):.4f}, 0.0]"

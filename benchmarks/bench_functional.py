@@ -35,6 +35,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
+# tests/conftest.py (imported below for the canonical step) sets the test suite's XLA flags
+# (optimisation level 0, classic emitters) unless XLA_FLAGS is set: the benchmark times
+# the production build, XLA's defaults (or the caller's own flags)
+os.environ.setdefault("XLA_FLAGS", "")
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

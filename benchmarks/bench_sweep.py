@@ -116,7 +116,7 @@ def worker(n, iters, batches):
     import numpy as np
 
     from chompjax.ring_step import solve_step
-    from chompjax.sweep import _stack, batched_solver, stack_problems
+    from chompjax.sweep import _stack, batched_solver, mapped_solver, stack_problems
 
     _rss_reset()
     base, problem = _setup(n, iters)
@@ -161,6 +161,11 @@ def worker(n, iters, batches):
                       repeats=2 if b <= 30 else 1)
         row["batched_s"] = t.median
         row["batched_rss_mb"] = _rss_peak_mb()
+        # the mapped form (sweep.mapped_solver, batched_solve's default on one CPU device)
+        mapped = mapped_solver(probs.ring_model)
+        jax.block_until_ready(mapped(probs, params_b))
+        row["mapped_s"] = time_call(lambda: jax.block_until_ready(mapped(probs, params_b)),
+                                    warmup=0, repeats=2 if b <= 30 else 1).median
         its = np.asarray(res_b.iterations)
         row["iters_batched"] = [int(its.min()), int(its.max())]
         row["iters_loop"] = [int(min(int(r.iterations) for r in res_loop)),
@@ -326,8 +331,9 @@ def main(argv=None):
         n = r["n"]
         for row in r["rows"]:
             b = row["B"]
-            lp, bp = row["loop_s"] / b, row["batched_s"] / b
+            lp, bp, mp = row["loop_s"] / b, row["batched_s"] / b, row["mapped_s"] / b
             table.append([n, b, f"{lp * 1e3:.3g}", f"{bp * 1e3:.3g}", f"{lp / bp:.2f}x",
+                          f"{mp * 1e3:.3g}", f"{lp / mp:.2f}x",
                           f"{row['compile_s']:.1f}", f"{row['loop_rss_mb']:.0f}",
                           f"{row['batched_rss_mb']:.0f}",
                           "%d-%d / %d-%d" % (*row["iters_loop"], *row["iters_batched"]),
@@ -339,6 +345,11 @@ def main(argv=None):
             targets.append([f"n={n}: batched >= {TARGET_RATIO:g}x the loop's throughput at "
                             f"B={last['B']}", f"{ratio:.2f}x",
                             "met" if ratio >= TARGET_RATIO else "NOT met"])
+        m_ratio = last["loop_s"] / last["mapped_s"]
+        targets.append([f"n={n}: the batched solve (mapped, the default on a CPU) no slower "
+                        f"per member than the loop at B={last['B']} (within 5 %)",
+                        f"{m_ratio:.2f}x",
+                        "met" if m_ratio >= 0.95 else "NOT met"])
         per = [x["batched_s"] / x["B"] for x in rows]
         flat = all(per[i + 1] <= per[i] * 1.1 for i in range(len(per) - 1))
         targets.append([f"n={n}: batched time per member flat or falling with B (within 10%)",
@@ -360,15 +371,18 @@ def main(argv=None):
         f"max_iters = min_iters = {args.iters}, rel_tol = 0 (every member runs exactly "
         f"{args.iters} iterations), members = the paper's w_e x w_s x w_c grid (27; "
         "beyond 27 repeated with w_e x 1.25, 1.5). 'Loop' = Python loop of jitted "
-        "`solve_step` calls, 'batched' = one `sweep.batched_solve` call "
-        "(jit(vmap(solve_step))). Per-member times are medians of whole loops / batched "
+        "`solve_step` calls, 'batched' = one `sweep.batched_solver` call "
+        "(jit(vmap(solve_step))), 'mapped' = one `sweep.mapped_solver` call (jit(lax.map("
+        "solve_step)), `sweep.batched_solve`'s default on one CPU device). Per-member "
+        "times are medians of whole loops / batched "
         "calls divided by B (loop: 5 repeats at B=1, 2 at B<=30, 1 above; batched: 2 / 1 "
         "repeat(s) after a first run). Peak RSS = VmHWM of the worker process (one per n) "
         "reset before each configuration; it includes the interpreter, JAX and compiled code. "
         "**The machine was shared and loaded** (2 cores, other jobs running): times are "
         f"noisy. Skipped for time: {args.skipped}.",
         markdown_table(["n", "B", "Loop per member [ms]", "Batched per member [ms]",
-                        "Throughput batched/loop", "Batched jit compile [s]",
+                        "Throughput batched/loop", "Mapped per member [ms]",
+                        "Throughput mapped/loop", "Batched jit compile [s]",
                         "Peak RSS loop [MB]", "Peak RSS batched [MB]",
                         "Iterations loop / batched", "max rel. objective diff"], table),
         "**One-time costs**: `solve_step` (single) jit compile = first call minus a warm "

@@ -173,9 +173,32 @@ def bucket_sizes(batch: int) -> tuple:
     return tuple(sorted({batch, -(-batch // 3)}, reverse=True))
 
 
-def batched_solve(problem: StepProblem, params: ChompParams, compact: bool | None = None):
-    """Solve one step for a batch of members in jitted, vmapped calls: ``problem`` from
+@functools.lru_cache(maxsize=2)
+def mapped_solver(ring_model: str = "held"):
+    """The jitted ``lax.map(solve_step)`` over the members of a stacked problem: one
+    program, the members one after another, each in its own while loop (so each stops
+    when it is done). On a CPU it is as fast per member as a loop of ``solve_step`` calls,
+    where the vmapped solver is not: pr2-paper's first step, n = 300, B = 18, 20
+    iterations each, 110.0 / 121.8 ms a member against the loop's 109.8 / 123.2 ms and
+    vmap's 185.6 / 189.9 ms (two rounds, the same objectives to the last bit)."""
+    del ring_model          # (the problems carry it; one cached program per model)
+
+    def run(problem, params):
+        xs = ({n: getattr(problem, n) for n in MEMBER_FIELDS}, params)
+        return jax.lax.map(
+            lambda m: solve_step(dataclasses.replace(problem, **m[0]), m[1]), xs)
+
+    return jax.jit(run)
+
+
+def batched_solve(problem: StepProblem, params: ChompParams, compact: bool | None = None,
+                  mapped: bool | None = None):
+    """Solve one step for a batch of members in jitted calls: ``problem`` from
     :func:`stack_problems`, every leaf of ``params`` with the batch axis first.
+
+    ``mapped`` (default: on a single CPU device unless ``compact`` is asked for): one
+    :func:`mapped_solver` call, the members one after another in one program, the fastest
+    batched form on a CPU. Otherwise vmapped:
 
     ``compact`` (default: on a single device and for COMPACT_MIN members or more; fewer
     do not repay the extra compiled programs): the solve runs in pieces of CHUNK
@@ -184,6 +207,11 @@ def batched_solve(problem: StepProblem, params: ChompParams, compact: bool | Non
     the results are those of one uninterrupted solve). Off: one
     ``jit(vmap(solve_step))`` call (:func:`batched_solver`), in which every member
     iterates until the last is done."""
+    if mapped is None:
+        mapped = (not compact and jax.default_backend() == "cpu"
+                  and jax.device_count() == 1)
+    if mapped:
+        return mapped_solver(problem.ring_model)(problem, params)
     if compact is None:
         batch = int(jax.tree_util.tree_leaves(problem.q_start)[0].shape[0])
         compact = jax.device_count() == 1 and batch >= COMPACT_MIN

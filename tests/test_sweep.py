@@ -132,6 +132,13 @@ def test_batched_step_equals_single_solves():
                                    np.asarray(single.trajectory), atol=1e-9)
         assert int(batch.iterations[b]) == int(single.iterations)
     assert len(set(np.asarray(batch.iterations).tolist())) > 1   # some were dropped early
+    # mapped (the default on one CPU device): the members one after another in one program
+    mapped = sweep.batched_solve(stacked, params_b, mapped=True)
+    for b, p in enumerate(params):
+        single = solve_step(probs[b], p)
+        np.testing.assert_allclose(np.asarray(mapped.trajectory[b]),
+                                   np.asarray(single.trajectory), atol=1e-9)
+        assert int(mapped.iterations[b]) == int(single.iterations)
     assert sweep.bucket_sizes(18) == (18, 6) and sweep.bucket_sizes(1) == (1,)
     assert jax.device_count() >= 1
     # only the member fields may differ: another scene in one member is refused
@@ -175,5 +182,7 @@ def test_resume_after_kill_and_four_devices_give_the_same_rows(tmp_path):
     for a in rows:
         b = by_key[(a["w_e"], a["w_s"])]
         for k in ("collision_cost", "energy_cost", "smoothness_cost", "path_left_m"):
-            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-6, abs=1e-12), k
+            # one device runs the members mapped (sweep.mapped_solver), four vmapped: in
+            # the float32 solve the two programs round apart (3e-6 of a path length seen)
+            assert float(a[k]) == pytest.approx(float(b[k]), rel=2e-5, abs=1e-12), k
         assert a["inserted"] == b["inserted"] and a["steps"] == b["steps"]

@@ -628,13 +628,19 @@ class Planner:
             if ok[:-1].any():
                 break
         order = np.flatnonzero(ok[:-1])               # the fall-back stays last
+        x_d = np.zeros(0)
         if task.key_pose == "least_stretch" and len(order) > 1:
-            order = order[np.argsort(self.candidate_deformation(arm, pts[order], q, state),
-                                     kind="stable")]
+            x_d = self.candidate_deformation(arm, pts[order], q, state)
+            rank = np.argsort(x_d, kind="stable")
+            order, x_d = order[rank], x_d[rank]
         if ok[-1]:
             order = np.append(order, len(pts) - 1)
         if np.isfinite(task.max_strain) and len(order):
-            order = self._within_strain(arm, pts, order, q, state)
+            # the deformations the ordering did not compute (each candidate's once)
+            if len(x_d) < len(order):
+                x_d = np.concatenate([x_d, self.candidate_deformation(
+                    arm, pts[order[len(x_d):]], q, state)])
+            order = self._within_strain(pts, order, x_d)
         out = []
         for k in order:
             fb = k == len(pts) - 1
@@ -642,17 +648,20 @@ class Planner:
                         float(als[k]) if not fb else float("nan"), bool(fb)))
         return out
 
-    def _within_strain(self, arm: str, pts, order, q: dict, state) -> np.ndarray:
+    def strain_limit(self) -> float:
+        """The most x_d may be [m]: ``task.max_strain`` x L0 (eq. 1; inf: no limit)."""
+        return self.sc.task.max_strain * float(re.rest_length(self.ring))
+
+    def _within_strain(self, pts, order, x_d) -> np.ndarray:
         """The candidates ``order`` (indices into ``pts``, the fall-back last of ``pts``)
-        whose ring-model deformation at the key pose is at most ``task.max_strain`` of L0
-        (eq. 1), in the same order; the count joins ``self.search_counts``."""
-        x_d = self.candidate_deformation(arm, pts[order], q, state)
-        limit = self.sc.task.max_strain * float(re.rest_length(self.ring))
+        whose ring-model deformation ``x_d`` [m] at the key pose is within
+        :meth:`strain_limit`, in the same order; the count joins ``self.search_counts``."""
+        within = order[x_d <= self.strain_limit()]
         keep = np.zeros(len(pts), bool)
-        keep[order[x_d <= limit]] = True
+        keep[within] = True
         self.search_counts.keep(f"stretching the ring at most {self.sc.task.max_strain:g} "
                                 "of L0", keep)
-        return order[x_d <= limit]
+        return within
 
     def _filter(self, arm: str, q: dict, pts, D_ok, p_move, caught: bool):
         """The feasible candidates of a key-pose search (``pts`` (K, 3) with the fall-back
@@ -828,8 +837,7 @@ class Planner:
                 res = {k: np.asarray(v, np.float64) if np.asarray(v).dtype.kind == "f"
                        else np.asarray(v) for k, v in _solve(prob, params)._asdict().items()}
                 ok_sdf, ok_mj, detail = True, True, {}
-                if np.isfinite(self.sc.task.max_strain) and res["max_deformation"] > (
-                        self.sc.task.max_strain * float(re.rest_length(self.ring))):
+                if res["max_deformation"] > self.strain_limit():
                     say(f"step {i}: {arm} arm: trajectory to {np.round(P, 3).tolist()} "
                         f"stretches the ring by x_d = {res['max_deformation'] * 1e3:.1f} mm, "
                         f"more than task.max_strain = {self.sc.task.max_strain:g} of L0; "

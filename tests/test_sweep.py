@@ -126,19 +126,15 @@ def test_batched_step_equals_single_solves():
     stacked, params_b = sweep.stack_problems(probs), sweep._stack(params)
     # compacted: solved in pieces of CHUNK iterations, the members that are done dropped
     batch = sweep.batched_solve(stacked, params_b, compact=True)
-    for b, p in enumerate(params):
-        single = solve_step(probs[b], p)
-        np.testing.assert_allclose(np.asarray(batch.trajectory[b]),
-                                   np.asarray(single.trajectory), atol=1e-9)
-        assert int(batch.iterations[b]) == int(single.iterations)
-    assert len(set(np.asarray(batch.iterations).tolist())) > 1   # some were dropped early
     # mapped (the default on one CPU device): the members one after another in one program
     mapped = sweep.batched_solve(stacked, params_b, mapped=True)
     for b, p in enumerate(params):
         single = solve_step(probs[b], p)
-        np.testing.assert_allclose(np.asarray(mapped.trajectory[b]),
-                                   np.asarray(single.trajectory), atol=1e-9)
-        assert int(mapped.iterations[b]) == int(single.iterations)
+        for res in (batch, mapped):
+            np.testing.assert_allclose(np.asarray(res.trajectory[b]),
+                                       np.asarray(single.trajectory), atol=1e-9)
+            assert int(res.iterations[b]) == int(single.iterations)
+    assert len(set(np.asarray(batch.iterations).tolist())) > 1   # some were dropped early
     assert sweep.bucket_sizes(18) == (18, 6) and sweep.bucket_sizes(1) == (1,)
     assert jax.device_count() >= 1
     # only the member fields may differ: another scene in one member is refused

@@ -390,7 +390,8 @@ def test_a_step_in_collision_tries_task_retries_key_poses_then_stops(retries, mo
     monkeypatch.setattr(pl, "catch_path_ok", lambda *a, **k: True)
     fail = SimpleNamespace(_asdict=lambda: {"trajectory": np.stack([q0["left"]] * 3),
                                             "collision_free": np.asarray(False),
-                                            "min_clearance": np.asarray(-0.01)})
+                                            "min_clearance": np.asarray(-0.01),
+                                            "max_deformation": np.asarray(0.0)})
     monkeypatch.setattr(task_mod, "_solve", lambda prob, params: fail)
     said = []
     plan = pl.plan(progress=said.append, q_start=q0)
@@ -418,11 +419,10 @@ def test_max_strain_refuses_key_poses_and_steps_that_stretch_the_ring_more(monke
     pl = task_mod.Planner(sc)
     L0 = float(re.rest_length(sc.ring))
     x_d = {3: 0.1 * L0, 0: 0.3 * L0, 5: 0.2 * L0, 2: -0.01}
-    monkeypatch.setattr(pl, "candidate_deformation",
-                        lambda arm, pts, q, state: np.array([x_d[int(p[0])] for p in pts]))
     pts = np.array([[k, 0.0, 0.0] for k in range(6)], float)
     pl.search_counts = task_mod.SearchCounts(5)
-    kept = pl._within_strain("left", pts, np.array([3, 0, 5, 2]), {}, None)
+    order = np.array([3, 0, 5, 2])
+    kept = pl._within_strain(pts, order, np.array([x_d[k] for k in order]))
     assert kept.tolist() == [3, 5, 2]
     assert str(pl.search_counts).endswith(": 2 stretching the ring at most 0.2 of L0")
     q0 = {a: np.asarray(pl.robot.home(a), float) for a in ("left", "right")}

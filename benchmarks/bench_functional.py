@@ -233,8 +233,10 @@ def main(argv=None):
     # the planner's step solve is float32 (ChompParams.dtype): the same problem cast
     g32, p32, x32 = (fn.cast_floats(a, jnp.float32) for a in (grid_p, params, xi))
     key32 = "chompjax float32 (all terms + arm-arm grid)"
-    arm[key32] = time_call(lambda: jax.block_until_ready(iteration(g32, p32, x32)), warmup=2,
-                           measure_first=True, min_time=1.0, max_repeats=100)
+    # the target's figure: three seconds of repeats (the shared machine's load moves a
+    # one-second median by up to 1.5x)
+    arm[key32] = time_call(lambda: jax.block_until_ready(iteration(g32, p32, x32)), warmup=3,
+                           measure_first=True, min_time=3.0, max_repeats=1000)
     log(f"  {key32}: {fmt_ms(arm[key32].median)} ms")
     xj, uj, cj = iteration(problem, params, xi)
     xj0, uj0, _ = iteration_no_energy(problem, params, xi)

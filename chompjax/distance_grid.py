@@ -37,21 +37,29 @@ GRID_NODES = 64000
 
 
 @functools.partial(jax.tree_util.register_dataclass,
-                   data_fields=["origin", "spacing", "dims", "values"], meta_fields=[])
+                   data_fields=["origin", "spacing", "dims", "corners"], meta_fields=[])
 @dataclasses.dataclass(frozen=True)
 class DistanceGrid:
     """Signed distance [m] sampled on a regular grid of cubic cells (a pytree).
 
     origin: (3,) world position of node (0, 0, 0) [m]; spacing: () node spacing [m];
     dims: (3,) int nodes per axis (data, so one compiled program serves every box);
-    values: (L,) signed distance at the nodes [m], node (i, j, k) at ``(i dims[1] + j)
-    dims[2] + k``; L >= prod(dims) is static.
+    corners: (L, 8) signed distance [m] at the eight corners of the cell whose lowest
+    node is k, node (i, j, k) at ``(i dims[1] + j) dims[2] + k``, corner (a, b, e) at
+    column ``4 a + 2 b + e``; L >= prod(dims) is static. A lookup reads one row (one
+    gather of eight neighbours instead of eight gathers: 3x faster on a CPU,
+    docs/speed.md).
     """
 
     origin: jax.Array
     spacing: jax.Array
     dims: jax.Array
-    values: jax.Array
+    corners: jax.Array
+
+    @property
+    def values(self) -> jax.Array:
+        """(L,) signed distance at the nodes [m]."""
+        return self.corners[:, 0]
 
 
 def covering_box(points_lo, points_hi, fixed_lo, fixed_hi, pad: float, reach: float):
@@ -99,7 +107,17 @@ def sphere_union_grid(centres, radii, lo, hi, nodes: int = GRID_NODES) -> Distan
     dims = jnp.asarray(dims, jnp.int32)
     values = _grid_values(centres, jnp.asarray(radii, centres.dtype), origin, spacing, dims,
                           nodes)
-    return DistanceGrid(origin, spacing, dims, values)
+    return DistanceGrid(origin, spacing, dims, _corner_rows(values, dims))
+
+
+@jax.jit
+def _corner_rows(values, dims):
+    """(L, 8) the values at the eight corners of each node's cell (past the last node:
+    the last node's value; such rows are never read)."""
+    ny, nz = dims[1], dims[2]
+    offs = jnp.stack([(a * ny + b) * nz + e for a in (0, 1) for b in (0, 1) for e in (0, 1)])
+    k = jnp.arange(values.shape[0])
+    return values[jnp.minimum(k[:, None] + offs, values.shape[0] - 1)]
 
 
 def _trilinear(grid: DistanceGrid, x: tuple):
@@ -117,11 +135,12 @@ def _trilinear(grid: DistanceGrid, x: tuple):
         i = jnp.minimum(s.astype(jnp.int32), n[k] - 2)
         idx.append(i)
         t.append(s - i)
-    ny, nz = n[1], n[2]
-    lin = (idx[0] * ny + idx[1]) * nz + idx[2]
-    flat = grid.values.astype(dt)
-    c = {(a, b, e): flat[lin + (a * ny + b) * nz + e]
-         for a in (0, 1) for b in (0, 1) for e in (0, 1)}
+    lin = (idx[0] * n[1] + idx[1]) * n[2] + idx[2]
+    # in bounds for finite points; the clip keeps a NaN point's garbage index in the table
+    lin = jnp.clip(lin, 0, grid.corners.shape[0] - 1).reshape(-1)
+    rows = jnp.asarray(grid.corners, dt).at[lin].get(mode="promise_in_bounds").T
+    rows = rows.reshape((8,) + x[0].shape)
+    c = {(a, b, e): rows[4 * a + 2 * b + e] for a in (0, 1) for b in (0, 1) for e in (0, 1)}
     # interpolate along z, then y, then x, keeping each stage's slope
     cz = {(a, b): c[a, b, 0] + t[2] * (c[a, b, 1] - c[a, b, 0]) for a in (0, 1) for b in (0, 1)}
     gz = {(a, b): c[a, b, 1] - c[a, b, 0] for a in (0, 1) for b in (0, 1)}

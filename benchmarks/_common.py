@@ -137,6 +137,18 @@ def _locked(folder: str):
         os.close(fd)  # releases the lock
 
 
+def _repo_relative(argv: list[str]) -> list[str]:
+    """The command line with paths inside the repository written relative to its root
+    (the record names no folder of the machine that ran it)."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = []
+    for a in argv:
+        full = os.path.abspath(a) if os.path.exists(a) else None
+        inside = full is not None and os.path.commonpath([full, root]) == root
+        out.append(os.path.relpath(full, root) if inside else a)
+    return out
+
+
 def append_results(title: str, table_markdown: str, *, path: str = RESULTS_PATH,
                    extra_info: dict | None = None) -> str:
     """Append a section to ``RESULTS.md``: title, date, command line, machine info, table.
@@ -146,7 +158,7 @@ def append_results(title: str, table_markdown: str, *, path: str = RESULTS_PATH,
     info = machine_info()
     info.update(extra_info or {})
     now = datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M:%S %Z")
-    cmd = "python " + " ".join(shlex.quote(a) for a in sys.argv)
+    cmd = "python " + " ".join(shlex.quote(a) for a in _repo_relative(sys.argv))
     lines = [f"## {title}", "", f"- Date: {now}", f"- Command: `{cmd}`",
              "- Machine: " + ", ".join(f"{k}={v}" for k, v in info.items()), "",
              table_markdown.strip(), "", ""]

@@ -71,8 +71,8 @@ def _set(text: str, section: str, key: str, value: str) -> str:
     return text.replace(f"[{section}]\n", f"[{section}]\n{key} = {value}\n", 1)
 
 
-def scenario_text(d: dict) -> str:
-    """The draw's scenario TOML, from its base scenario's text."""
+def scenario_text(d: dict, ending: str = "replay") -> str:
+    """The draw's scenario TOML, from its base scenario's text, with ``task.ending``."""
     with open(builtin_scenarios()[d["base"]], encoding="utf-8") as f:
         text = f.read()
     ring = re.RINGS[d["preset"]]
@@ -109,6 +109,10 @@ def scenario_text(d: dict) -> str:
     # without it draw 9 (Baxter, R = 51 mm) inserted in 24 steps at 86.4 % peak strain in
     # physics and draw 23 (Baxter, R = 29 mm) at 110.2 %; with it both stop
     text = _set(text, "task", "max_strain", "0.5")
+    # the ending (task.ending): "replay" lets go of the ring in the physics replay after
+    # each caught step, "paper" is sec. 4.2's test; the two side by side in
+    # docs/validation.md
+    text = _set(text, "task", "ending", f'"{ending}"')
     # the start derived from the new cylinder and ring (chompjax.start_pose), moved by
     # the draw (dy outward only: never into the other arm)
     off = f"[{d['dx']:.4f}, {max(0.0, d['dy']):.4f}, 0.0]"
@@ -195,9 +199,10 @@ def _why(said: list) -> str:
     return ": max_steps"
 
 
-def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None) -> dict:
+def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None,
+             ending: str = "replay") -> dict:
     t0 = time.perf_counter()
-    pl, up = placed(scenario_text(d), folder)
+    pl, up = placed(scenario_text(d, ending), folder)
     if pl is None:
         return {"planner": False, "physics": None, "reason": f"rejected: {up}"[:90]}
     try:
@@ -239,10 +244,24 @@ def main(argv=None) -> int:
                     "scenario's)")
     ap.add_argument("--max-iters", type=int, default=None, help="CHOMP iterations per step "
                     "(default: the scenario's)")
+    ap.add_argument("--ending", choices=("replay", "paper"), default="replay",
+                    help="task.ending of every draw (default replay)")
+    ap.add_argument("--only", default=None, help="comma-separated draw indices to run of "
+                    "the --draws drawn (default all; a look at some, never appended)")
     ap.add_argument("--no-append", action="store_true", help="do not append to RESULTS.md")
     a = ap.parse_args(argv)
     if a.draws < 1:
         ap.error(f"--draws must be >= 1, got {a.draws}")
+    only = None
+    if a.only is not None:
+        try:
+            only = {int(v) for v in a.only.split(",")}
+        except ValueError:
+            ap.error(f"--only must list draw indices like 9,16, got {a.only!r}")
+        if not only <= set(range(a.draws)):
+            ap.error(f"--only: draws {sorted(only - set(range(a.draws)))} are not among "
+                     f"0..{a.draws - 1}")
+        a.no_append = True
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
     t0 = time.perf_counter()
     rng = np.random.default_rng(a.seed)
@@ -250,9 +269,11 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="chompjax-draws-") as tmp:
         for k in range(a.draws):
             d = draw(rng, k)
+            if only is not None and k not in only:
+                continue
             folder = os.path.join(tmp, f"draw{k:02d}")
             os.makedirs(folder)
-            r = run_draw(d, folder, a.n, a.max_iters)
+            r = run_draw(d, folder, a.n, a.max_iters, a.ending)
             res.append(r)
             pct = lambda x: f"{100 * x:.1f}" if x is not None else "-"
             rows.append([k, d["base"].split("-")[0], f"{1e3 * d['R']:.0f}",
@@ -282,8 +303,8 @@ def main(argv=None) -> int:
                 f_phys >= 0.9],
                ["median peak strain <= 2x taut-loop minimum", f"{med:.1f}x", med <= 2.0]]
     publish(f"Scenario draws planned and replayed (bench_scenarios, seed {a.seed})",
-            [f"{a.draws} draws, planner n = {a.n or 'scenario'}, max_iters = "
-             f"{a.max_iters or 'scenario'}", section],
+            [f"{len(res)} draws, planner n = {a.n or 'scenario'}, max_iters = "
+             f"{a.max_iters or 'scenario'}, task.ending = {a.ending}", section],
             target_headers=["target", "measured", "met"], targets=targets,
             total_s=time.perf_counter() - t0, load_at_start=load0, append=not a.no_append)
     return 0

@@ -62,19 +62,10 @@ def trajectory_arrays(plan) -> dict:
     t, q, names, step = plan.joint_trajectory()
     dt = float(plan.scenario.planner.dt)
     qd = np.gradient(q, dt, axis=0) if len(q) > 1 else np.zeros_like(q)
-    robot = plan.robot
     cyl = plan.scenario.cylinder
     out = {"t": t, "q": q, "qd": qd, "joint_names": np.array(names), "step": step, "dt": dt}
-    half = 0.5 * float(plan.scenario.ring.g_w)
-    pts = {}
-    for arm, sl in (("left", slice(0, 7)), ("right", slice(7, 14))):
-        p, r = robot.fk(arm, q[:, sl])
-        p, r = np.asarray(p), np.asarray(r)
-        out[f"grasp_{arm}"] = p
-        out[f"rot_{arm}"] = r
-        s = r @ robot.strand_axis
-        pts[f"g{arm[0]}_in"] = cyl.to_cyl(p - half * s)
-        pts[f"g{arm[0]}_out"] = cyl.to_cyl(p + half * s)
+    frames, pts = grasp_points(plan.robot, plan.scenario, q)
+    out.update(frames)
     out.update(pts)
     caught, front = sample_ring_states(plan, step)
     out["ring_in_caught"], out["ring_out_front"] = caught, front
@@ -91,6 +82,24 @@ def trajectory_arrays(plan) -> dict:
     out["cylinder_radius"] = float(cyl.radius)
     out["cylinder_height"] = float(cyl.height)
     return out
+
+
+def grasp_points(robot, sc, q: np.ndarray) -> tuple[dict, dict]:
+    """Both grippers' frames and the four grasp points of the ring along a two-arm path
+    ``q`` (T, 14) [rad]: ``({"grasp_left", "rot_left", ...}`` world [m],
+    ``{"gl_in", "gl_out", "gr_in", "gr_out"})`` in the cylinder frame [m], each piece's
+    ends half the grasp width ``g_w`` along the held strand either side of the gripper."""
+    half = 0.5 * float(sc.ring.g_w)
+    frames, pts = {}, {}
+    for arm, sl in (("left", slice(0, 7)), ("right", slice(7, 14))):
+        p, r = robot.fk(arm, q[:, sl])
+        p, r = np.asarray(p), np.asarray(r)
+        frames[f"grasp_{arm}"] = p
+        frames[f"rot_{arm}"] = r
+        s = r @ robot.strand_axis
+        pts[f"g{arm[0]}_in"] = sc.cylinder.to_cyl(p - half * s)
+        pts[f"g{arm[0]}_out"] = sc.cylinder.to_cyl(p + half * s)
+    return frames, pts
 
 
 def sample_ring_states(plan, step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -210,6 +219,7 @@ def report_dict(plan, versions: dict | None = None, arr: dict | None = None) -> 
             "time_s": float(st.time_s),
             "inserted_after": bool(st.inserted_after),
             "caught_after": bool(getattr(st, "caught_after", False)),
+            **({"release": dict(st.release)} if getattr(st, "release", None) else {}),
             "ring_state": dict(getattr(st, "ring_state", None)
                                or {"in_caught": False, "out_front": False}),
         })

@@ -103,6 +103,11 @@ class TaskParams:
       key_pose: ``"paper"`` (Algorithm 1: the first feasible candidate in its search
         order) or ``"least_stretch"`` (of the feasible candidates, the one with the least
         deformation under ``ring_model``; ties keep Algorithm 1's order).
+      ending: ``"paper"`` (sec. 4.2 from the grippers' positions, with the catch) or
+        ``"replay"`` (after each step that leaves the ring caught, the physics replay of
+        the plan so far lets go of the ring, and it is inserted when the released ring
+        stays on the cylinder: :mod:`chompjax.release_probe`; not in the paper, measured
+        in docs/validation.md).
     """
 
     dX: float = 0.02
@@ -128,10 +133,12 @@ class TaskParams:
     catch_drape: bool = True
     catch_mu: float = 0.0
     key_pose: str = "least_stretch"
+    ending: str = "paper"
 
 
 #: the allowed values of TaskParams' string fields
-TASK_CHOICES = {"ring_model": re.RING_MODELS, "key_pose": ("paper", "least_stretch")}
+TASK_CHOICES = {"ring_model": re.RING_MODELS, "key_pose": ("paper", "least_stretch"),
+                "ending": ("paper", "replay")}
 
 
 @dataclass(frozen=True)

@@ -77,11 +77,13 @@ import numpy as np
 
 from chompjax import collision_sdf as sdf
 from chompjax import distance_grid as dg
+from chompjax import release_probe as rp
 from chompjax import ring_energy as re
 from chompjax import start_pose as sp
 from chompjax.exported import exported_jit
 from chompjax.functional import cast_floats
 from chompjax.kinematics import Robot, load_robot, sphere_centres
+from chompjax.report import grasp_points
 from chompjax.ring_step import StepProblem, solve_step
 from chompjax.scenario import Scenario, TaskParams
 
@@ -331,6 +333,8 @@ class StepRecord:
     ring_state: dict = field(default_factory=lambda: {"in_caught": False, "out_front": False})
     # the verifier's detail (MuJoCo arm-arm and robot-scene check), if it gives one
     check: dict = field(default_factory=dict)
+    # task.ending = "replay": the released ring's criteria after this step (or {})
+    release: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -804,6 +808,25 @@ class Planner:
             gl_out, gr_out, self.grasp_cyl("left", q["left"]),
             self.grasp_cyl("right", q["right"]), self.cyl.radius, self.cyl.height)
 
+    def _ending(self, probe, plan: AssemblyPlan, rec: StepRecord, q: dict) -> bool:
+        """Whether the assembly ends after step ``rec`` (both arms now at ``q``): sec.
+        4.2's test (:meth:`inserted`), or with ``task.ending = "replay"`` the release
+        test of the physics replay driven along the plan (``probe``,
+        :mod:`chompjax.release_probe`) once the ring is caught."""
+        if probe is None:
+            return self.inserted(q)
+        k0 = sum(len(s.trajectory) - 1 for s in plan.steps)
+        rows = np.repeat(np.concatenate([q["left"], q["right"]])[None], len(rec.trajectory), 0)
+        rows[:, slice(0, 7) if rec.arm == "left" else slice(7, 14)] = rec.trajectory
+        _, pts = grasp_points(self.robot, self.sc, rows)
+        rp.drive(probe, (k0 + np.arange(len(rows))) * float(self.sc.planner.dt), pts)
+        if not rec.caught_after:
+            return False
+        v = rp.release_verdict(probe)
+        rec.release = {k: v[k] for k in ("inserted", "winding_number", "all_below_top",
+                                         "flew_off", "final_strain")}
+        return bool(v["inserted"])
+
     def plan(self, progress: Callable[[str], None] | None = None,
              verify: Callable | None = None, q_start: dict | None = None,
              params=None) -> AssemblyPlan:
@@ -819,6 +842,7 @@ class Planner:
         plan = AssemblyPlan(self.sc, self.robot, {k: v.copy() for k, v in q.items()})
         params = self.sc.planner if params is None else params
         ring_state = re.RingState.initial()
+        probe = rp.release_probe(self.sc) if self.sc.task.ending == "replay" else None
         if verify is not None:
             plan.start_check = _detail(verify(self, "left", q["left"][None], q["right"]))
         for i in range(1, self.sc.task.max_steps + 1):
@@ -866,8 +890,8 @@ class Planner:
             rec = StepRecord(i, arm, P, D, al, fb, res, traj, time.perf_counter() - t0,
                              attempt, ok_sdf, ok_mj)
             rec.check = detail
-            rec.inserted_after = self.inserted(q)
             rec.caught_after = self.caught(q)
+            rec.inserted_after = self._ending(probe, plan, rec, q)
             rec.ring_state = {"in_caught": bool(ring_state.in_caught),
                               "out_front": bool(ring_state.out_front)}
             ring_state = self.advance_ring_state(ring_state, q)

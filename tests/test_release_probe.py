@@ -1,0 +1,91 @@
+"""The ending by replay (``task.ending = "replay"``, chompjax.release_probe): the physics
+replay driven step by step while the plan is made, and a release test after each step."""
+
+import dataclasses
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import chompjax  # noqa: F401
+from chompjax import physics
+from chompjax import release_probe as rp
+from chompjax.report import load_plan_scenario
+from chompjax.scenario import load_scenario
+
+PTS = ("gl_in", "gl_out", "gr_in", "gr_out")
+
+
+@pytest.mark.xdist_group("pr2_plan")
+def test_probe_driven_step_by_step_gives_the_replays_verdict(pr2_plan_dir):
+    """Driven one step at a time along the CI pr2-paper plan, the probe's release test
+    after the last step is the whole replay's verdict (physics.validate at the same pace),
+    and after step 2 (the ring still above and behind the cylinder) not inserted."""
+    arr, _, sc = load_plan_scenario(pr2_plan_dir, PTS + ("step",))
+    steps, t = np.asarray(arr["step"]), np.asarray(arr["t"])
+    probe = rp.release_probe(sc)
+    with pytest.raises(ValueError, match="not been driven"):
+        rp.release_verdict(probe)
+    verdicts = {}
+    for s in range(1, int(steps.max()) + 1):
+        idx = np.nonzero(steps == s)[0]
+        idx = np.concatenate([[idx[0] - 1], idx])       # from the previous step's end
+        rp.drive(probe, t[idx], {k: np.asarray(arr[k])[idx] for k in PTS})
+        if s in (2, int(steps.max())):
+            verdicts[s] = rp.release_verdict(probe)
+    assert probe.t_plan == pytest.approx(float(t[-1]))
+    assert not verdicts[2]["inserted"] and verdicts[2]["winding_number"] == 0
+    whole = physics.validate(pr2_plan_dir, realtime_factor=1.0, settle_s=1.0, write=False)
+    last = verdicts[int(steps.max())]
+    print(last, whole["criteria"])
+    assert last["inserted"] == whole["inserted_physics"]
+    assert last["winding_number"] == whole["criteria"]["winding_number"]
+    assert last["final_strain"] == pytest.approx(whole["criteria"]["final_strain"], abs=5e-3)
+
+
+def test_replay_ending_ends_at_the_first_release_that_holds(monkeypatch):
+    """With ``task.ending = "replay"`` the assembly ends after the first caught step whose
+    release test says inserted (sec. 4.2's test is not asked); the probe is driven along
+    every step, its samples continuing in time; the verdict goes into the step record."""
+    from chompjax import task as task_mod
+
+    sc = load_scenario("pr2-paper")
+    sc = dataclasses.replace(sc, task=dataclasses.replace(sc.task, ending="replay"))
+    pl = task_mod.Planner(sc)
+    q0 = {a: np.asarray(pl.robot.home(a), float) for a in ("left", "right")}
+    cands = [(np.zeros(3), q0["left"], 0.1, 0.0, False)]
+    monkeypatch.setattr(pl, "key_pose_search", lambda arm, q, state=None: cands)
+    monkeypatch.setattr(pl, "problem", lambda *a, **k: None)
+    monkeypatch.setattr(pl, "catch_path_ok", lambda *a, **k: True)
+    monkeypatch.setattr(pl, "caught", lambda q: True)
+    monkeypatch.setattr(pl, "inserted", lambda q: pytest.fail("sec. 4.2's test asked"))
+    ok = SimpleNamespace(_asdict=lambda: {"trajectory": np.stack([q0["left"]] * 4),
+                                          "collision_free": np.asarray(True),
+                                          "min_clearance": np.asarray(0.01),
+                                          "max_deformation": np.asarray(0.0),
+                                          "iterations": np.asarray(5)})
+    monkeypatch.setattr(task_mod, "_solve", lambda prob, params: ok)
+    monkeypatch.setattr(rp, "release_probe", lambda sc: SimpleNamespace())
+    times, calls = [], []
+    monkeypatch.setattr(rp, "drive", lambda probe, t, pts: times.append(np.asarray(t)))
+    verdict = lambda n: {"inserted": n >= 3, "winding_number": int(n >= 3),
+                         "all_below_top": True, "flew_off": False, "final_strain": 0.01}
+    monkeypatch.setattr(rp, "release_verdict",
+                        lambda probe: calls.append(1) or verdict(len(calls)))
+    plan = pl.plan(q_start=q0)
+    assert plan.inserted and len(plan.steps) == 3 and len(calls) == 3
+    assert [s.release["inserted"] for s in plan.steps] == [False, False, True]
+    dt = float(sc.planner.dt)
+    for a, b in zip(times, times[1:]):
+        assert b[0] == pytest.approx(a[-1]) and len(b) == 4
+        np.testing.assert_allclose(np.diff(b), dt)
+    assert times[0][0] == 0.0
+
+
+def test_ending_choice_is_checked(tmp_path):
+    src = open(load_scenario("pr2-paper").source).read()
+    path = tmp_path / "bad.toml"
+    path.write_text(src.replace("[task]\n", '[task]\nending = "physics"\n', 1))
+    with pytest.raises(ValueError, match=r"task.ending = 'physics' is not one of "
+                                         r"\['paper', 'replay'\]"):
+        load_scenario(str(path))

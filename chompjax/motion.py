@@ -42,6 +42,7 @@ from chompjax import robots as _robots
 from chompjax.kinematics import FIXED, ArmChain, sphere_centres
 from chompjax.pair_blocks import pair_blocks
 from chompjax.retreat import retreat_starts
+from chompjax.verify import mujoco_check
 
 __all__ = ["MotionPlan", "VelocityViolation", "combined_chain", "default_params",
            "initial_trajectories", "pad_scene", "plan_motion", "split_robot_state",
@@ -80,8 +81,9 @@ class MotionPlan:
 
     Attributes:
       trajectory: (n + 2, m) joint positions [rad], start and goal included, one every dt.
-      collision_free: the arm's spheres clear the scene (and the fixed bodies and its own
-        links, where given) at every waypoint and at 10x resolution between them.
+      collision_free: the trajectory is clear of the scene (and the fixed bodies and the
+        robot itself) at every waypoint and at 10x resolution between them: on the URDF's
+        meshes in MuJoCo with ``mesh_check`` (``mesh_free``), else by the spheres.
       min_clearance: smallest sphere clearance at the waypoints [m].
       fine_clearance: the same at 10x resolution [m].
       iterations: CHOMP iterations of the returned start.
@@ -102,6 +104,10 @@ class MotionPlan:
       shrunk_spheres: how many collision spheres touch the scene or the fixed bodies at
         the start or goal (valid there on the meshes: the spheres over-cover the links
         by a few mm) and were shrunk to clear them there by 1 mm for this plan.
+      mesh_free: with ``mesh_check``, whether MuJoCo finds the trajectory
+        clear of the scene and of the robot itself on the URDF's collision meshes at
+        10x its waypoints (:func:`chompjax.verify.mujoco_check`); ``collision_free`` is
+        then this verdict (None: not checked, ``collision_free`` is the spheres').
     """
 
     trajectory: np.ndarray
@@ -123,6 +129,7 @@ class MotionPlan:
     ignored_joints: tuple = ()
     ompl_found: bool | None = None
     shrunk_spheres: int = 0
+    mesh_free: bool | None = None
 
     @property
     def duration(self) -> float:
@@ -572,20 +579,46 @@ def _solve_round(problem, params, terms, xi0, fine_problem):
         skip |= np.asarray(states.converged) & np.asarray(states.found)
 
 
-def _solve_rounds(problem, params, terms, xi0, batch: int, fine_problem):
+def _solve_rounds(problem, params, terms, xi0, batch: int, fine_problem, check=None):
     """Solve the starts ``xi0`` (S, n, m) in rounds of ``batch`` (:func:`_solve_round`)
-    until a round has a start collision-free at 10x resolution; returns the batched
-    results of the rounds run (stacked), their fine clearances (float64) and the number
-    of rounds."""
-    out, fine = [], []
+    until a round has a start collision-free at 10x resolution (with ``check``, the mesh
+    check of a trajectory: one it finds clear, :func:`_first_clear`); returns the batched
+    results of the rounds run (stacked), their fine clearances (float64) and the index
+    of the first start the check found clear (None: none, or no check)."""
+    out, fine, clear = [], [], None
     for r0 in range(0, xi0.shape[0], batch):
         res, f = _solve_round(problem, params, terms, xi0[r0 : r0 + batch], fine_problem)
         out.append(res)
         fine.append(f)
-        if np.any(np.asarray(res.collision_free) & (f > 0.0)):
+        if check is not None:
+            k = _first_clear(res, f, check)
+            if k is not None:
+                clear = r0 + k
+                break
+        elif np.any(np.asarray(res.collision_free) & (f > 0.0)):
             break
     res = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *out)
-    return res, np.concatenate(fine), len(out)
+    return res, np.concatenate(fine), clear
+
+
+def _first_clear(res, fine, check) -> int | None:
+    """The first start of a round, in :func:`_mesh_order`, whose trajectory ``check``
+    finds clear on the meshes (None: none)."""
+    trajs = np.asarray(res.trajectory, dtype=np.float64)
+    for i in _mesh_order(np.asarray(res.collision_free), fine, np.asarray(res.objective)):
+        if check(trajs[i]).collision_free:
+            return i
+    return None
+
+
+def _mesh_order(free: np.ndarray, fine: np.ndarray, objective: np.ndarray) -> list:
+    """The starts in the order their trajectories go to the mesh check: those the spheres
+    call free at 10x by objective, then the rest by fine clearance (the least deep
+    first)."""
+    ok = free & (fine > 0.0)
+    first = np.flatnonzero(ok)[np.argsort(objective[ok], kind="stable")]
+    rest = np.flatnonzero(~ok)[np.argsort(-fine[~ok], kind="stable")]
+    return [int(i) for i in np.concatenate([first, rest])]
 
 
 def _select(free: np.ndarray, fine: np.ndarray, objective: np.ndarray,
@@ -641,7 +674,7 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
                 seeds: int = 16, key=None, terms: tuple = (), sigma: float = 0.6,
                 batch: int | None = 4, dtype=jnp.float32, allowed_collision=None,
                 joint_positions=None, ompl_time: float = 0.0,
-                retreats: int = 4) -> MotionPlan:
+                retreats: int = 4, mesh_check: bool | None = None) -> MotionPlan:
     """Plan a collision-free joint motion of one arm, or of several arms at once, from
     ``q_start`` to ``q_goal``.
 
@@ -693,6 +726,16 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         frame backed out of the goal, and of the start, along the approach axis or up:
         :func:`chompjax.retreat.retreat_starts`; one arm only; 0: none). They take the
         places 1, 4, 7, ... of the starts.
+      mesh_check: (default: when ``allowed_collision`` is given, which says which of
+        the meshes' self contacts count) the verdict is MuJoCo's on the URDF's collision
+        meshes at 10x
+        (:func:`chompjax.verify.mujoco_check`, the scene, the robot's own links with
+        ``allowed_collision``), not the spheres' (which over-cover the links by a few
+        mm): a round of starts ends the search when the meshes find one of its
+        trajectories clear (those the spheres call free first, by objective, then the
+        rest by sphere clearance); when none of the starts is, OMPL's own path (with
+        ``ompl_time``) is returned if the meshes find it clear. False: the spheres'
+        verdict alone (no MuJoCo).
 
     Returns:
       :class:`MotionPlan`.
@@ -725,7 +768,7 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     if len(arms) == 1 and retreats:
         xi0 = _with_retreats(xi0, retreat_starts(chain, padded, qa, qb, robot.approach_axis,
                                                  params.n, int(retreats), key))
-    ompl_found = None
+    ompl_found, path = None, None
     if ompl_time > 0:
         path = _ompl_path(robot, arms, scene, chain, qa, qb, params.n, ompl_time, key,
                           joint_positions, allowed)
@@ -733,11 +776,54 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         if ompl_found:
             xi0 = xi0.at[0].set(jnp.asarray(path, xi0.dtype))
     problem = _functional.cast_floats(problem64, dtype)
-    res, fine, _ = _solve_rounds(problem, params, terms, xi0.astype(dtype),
-                                 int(seeds) if batch is None else int(batch), problem64)
+    check = None
+    if mesh_check or (mesh_check is None and allowed is not None):
+        def check(traj):   # the path as returned: exactly the given ends
+            traj = np.vstack([qa, np.asarray(traj, np.float64)[1:-1], qb])
+            return mujoco_check(robot, arms if len(arms) > 1 else arms[0], scene, traj,
+                                factor=10, joint_positions=joint_positions,
+                                allowed_collision=allowed)
+    res, fine, clear = _solve_rounds(problem, params, terms, xi0.astype(dtype),
+                                     int(seeds) if batch is None else int(batch), problem64,
+                                     check)
+    plan = _motion_plan(robot, arms, names, res, fine, qa, qb, float(params.dt), ignored,
+                        ompl_found, pick=clear)
+    if check is not None:
+        plan = _mesh_verdict(robot, plan, clear, path, check, problem64, params, terms)
+    return dataclasses.replace(plan, shrunk_spheres=shrunk)
+
+
+def _mesh_verdict(robot, plan: MotionPlan, clear, path, check, problem64, params,
+                  terms) -> MotionPlan:
+    """The plan's verdict from the URDF's meshes (``check``, MuJoCo at 10x): true when a
+    start's trajectory was found clear (``clear``, its index: ``plan`` is that start's);
+    else OMPL's own shortcut path (``path``, interior waypoints), when the meshes find
+    it clear, as the plan (seed -1, no iterations: MoveIt keeps OMPL's path when CHOMP
+    fails to improve it); else ``plan`` with the verdict false."""
+    if clear is not None:
+        return dataclasses.replace(plan, collision_free=True, mesh_free=True)
+    if path is not None:
+        traj = np.vstack([plan.trajectory[:1], np.asarray(path, np.float64),
+                          plan.trajectory[-1:]])
+        if check(traj).collision_free:
+            return _ompl_plan(robot, plan, traj, problem64, params, terms)
+    return dataclasses.replace(plan, collision_free=False, mesh_free=False)
+
+
+def _ompl_plan(robot, plan: MotionPlan, traj, problem64, params, terms) -> MotionPlan:
+    """``plan`` with OMPL's path ``traj`` (n + 2, m) [rad] in place of the optimised one:
+    its objective and sphere clearances (float64), its velocity check."""
+    xi = jnp.asarray(traj[1:-1])
+    costs = _functional.objective(problem64, params, xi, terms)
+    fine = float(np.asarray(fine_problem_clearance(problem64, jnp.asarray(traj)[None]))[0])
+    viol, min_dur = velocity_violations(traj, plan.dt, velocity_limits(robot, plan.arms),
+                                        plan.joint_names)
     return dataclasses.replace(
-        _motion_plan(robot, arms, names, res, fine, qa, qb, float(params.dt), ignored,
-                     ompl_found), shrunk_spheres=shrunk)
+        plan, trajectory=traj, collision_free=True, mesh_free=True, seed=-1, iterations=0,
+        objective=float(costs.objective), min_clearance=float(costs.min_clearance),
+        fine_clearance=fine, velocity_ok=not viol, velocity_violations=viol,
+        min_duration=min_dur)
+
 
 
 def _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats=0) -> None:
@@ -818,13 +904,13 @@ def _ompl_path(robot, arms, scene, chain, qa, qb, n: int, ompl_time: float, key,
 
 
 def _motion_plan(robot, arms, names, res, fine, qa, qb, dt: float, ignored,
-                 ompl_found) -> MotionPlan:
-    """The :class:`MotionPlan` of the best start of ``res`` (:func:`_select`): its exact
-    ends, clearances and velocity check."""
+                 ompl_found, pick: int | None = None) -> MotionPlan:
+    """The :class:`MotionPlan` of start ``pick`` of ``res`` (None: the best,
+    :func:`_select`): its exact ends, clearances and velocity check."""
     free = np.asarray(res.collision_free)
     objective = np.asarray(res.objective)
     clear = np.asarray(res.min_clearance)
-    i = _select(free, fine, objective, clear)
+    i = _select(free, fine, objective, clear) if pick is None else int(pick)
     traj = np.asarray(res.trajectory[i], dtype=np.float64)
     traj[0], traj[-1] = qa, qb  # exactly the given ends (not their float32 rounding)
     viol, min_dur = velocity_violations(traj, dt, velocity_limits(robot, arms), names)

@@ -13,7 +13,7 @@ import chompjax
 from chompjax import collision_sdf as sdf
 from chompjax import motion
 from chompjax.robots import robots_root
-from chompjax.verify import mujoco_check
+from chompjax.verify import MujocoCheck, mujoco_check
 
 ARMS = {"arm": ("panda_link0", "panda_hand_tcp")}
 URDF = os.path.join(robots_root(), "panda_description", "urdf", "panda.urdf")
@@ -293,3 +293,51 @@ def test_sphere_fit_option_tightens_the_spheres():
     assert tight.coverage[link]["excess"] <= 0.0155
     with pytest.raises(ValueError, match="sphere_fit must be"):
         chompjax.load_robot(URDF, arms=ARMS, sphere_fit={"excess": 0.01})
+
+
+def test_mesh_verdict_with_an_allowed_collision_matrix(panda, monkeypatch):
+    """With an allowed-collision matrix the verdict is MuJoCo's on the meshes at 10x
+    (``mesh_free``): on the wall problem the returned path is clear there, also at 20x.
+    With a stand-in check that rejects every trajectory of the first round and the
+    first of the second, the search runs a second round and returns that round's
+    second start in the check's order; rejecting all, OMPL's own path is returned when
+    the check clears it (seed -1), and otherwise the verdict is false."""
+    scene = chompjax.make_scene(boxes=[WALL])
+    small = motion.default_params(**SMALL)
+    plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, params=small, seeds=4,
+                                allowed_collision=[])
+    assert plan.mesh_free is True and plan.collision_free
+    assert mujoco_check(panda, "arm", scene, plan.trajectory, factor=20).collision_free
+    off = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, params=small, seeds=4,
+                               allowed_collision=[], mesh_check=False)
+    assert off.mesh_free is None
+
+    calls = []
+
+    def fake(verdicts):
+        def check(robot, arm, scene, traj, **kw):
+            calls.append(np.asarray(traj))
+            ok = verdicts(len(calls), np.asarray(traj))
+            return MujocoCheck(ok, 0, 0, 0.0, 1, -1, ())
+        return check
+
+    monkeypatch.setattr(motion, "mujoco_check", fake(lambda k, t: k == 6))
+    plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, params=small, seeds=8,
+                                batch=4, allowed_collision=[])
+    assert len(calls) == 6 and plan.seeds_run == 8 and plan.seed >= 4
+    assert plan.collision_free and plan.mesh_free
+    np.testing.assert_array_equal(plan.trajectory, calls[-1])
+
+    calls.clear()
+    monkeypatch.setattr(motion, "mujoco_check", fake(lambda k, t: k == 5))
+    plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, params=small, seeds=4,
+                                allowed_collision=[], ompl_time=1.0)
+    assert len(calls) == 5 and plan.ompl_found
+    assert plan.seed == -1 and plan.iterations == 0
+    assert plan.collision_free and plan.mesh_free and np.isfinite(plan.objective)
+    np.testing.assert_array_equal(plan.trajectory, calls[-1])
+    np.testing.assert_array_equal(plan.trajectory[[0, -1]], [Q_A, Q_B])
+    monkeypatch.setattr(motion, "mujoco_check", fake(lambda k, t: False))
+    plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, params=small, seeds=4,
+                                allowed_collision=[], ompl_time=1.0)
+    assert not plan.collision_free and plan.mesh_free is False and plan.seed >= 0

@@ -102,12 +102,28 @@ def rrt_connect(valid: Callable[[np.ndarray], bool], lower, upper, q_start, q_go
 
 
 def path_waypoints(path: np.ndarray, n: int) -> np.ndarray:
-    """``n`` interior waypoints (n, m) equally spaced along a piecewise-linear joint path
-    (K, m) [rad] by its joint-space length (the ends excluded: CHOMP keeps them fixed)."""
+    """``n`` interior waypoints (n, m) on a piecewise-linear joint path (K, m) [rad], the
+    ends excluded (CHOMP keeps them fixed): its K - 2 interior vertices and, on each of
+    its segments, points spaced evenly, as many as its share of the path's joint-space
+    length gives (largest remainders). Keeping the vertices keeps the polyline OMPL
+    checked: points equally spaced by length alone cut its corners, and on
+    MotionBenchMaker's cage problems such cut paths touched the bars at 10x. With more
+    interior vertices than ``n``: equally spaced by length."""
     path = np.asarray(path, float)
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
-    t = np.linspace(0.0, s[-1], n + 2)[1:-1]
+    inner = len(path) - 2
+    if inner > n or s[-1] <= 0.0:
+        t = np.linspace(0.0, s[-1], n + 2)[1:-1]
+    else:
+        share = (n - inner) * seg / s[-1]
+        extra = np.floor(share).astype(int)
+        left = (n - inner) - int(extra.sum())
+        extra[np.argsort(-(share - extra), kind="stable")[:left]] += 1
+        t = np.concatenate([s[k] + seg[k] * np.arange(1, c + 1) / (c + 1)
+                            if c else np.zeros(0) for k, c in enumerate(extra)]
+                           + [s[1:-1]])
+        t = np.sort(t)
     return np.stack([np.interp(t, s, path[:, j]) for j in range(path.shape[1])], axis=1)
 
 

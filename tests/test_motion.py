@@ -233,6 +233,14 @@ def test_rrt_connect_finds_a_valid_path_in_a_plane():
     np.testing.assert_allclose(path[-1], [0.9, 0.0])
     dense = path_waypoints(path, 400)
     assert all(valid(q) for q in dense) and dense.shape == (400, 2)
+    # few waypoints keep the path's corners (equal spacing by length alone cuts them)
+    corner = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [3.0, 1.0]])
+    few = path_waypoints(corner, 6)
+    assert any(np.allclose(q, [1.0, 0.0]) for q in few)
+    assert any(np.allclose(q, [1.0, 1.0]) for q in few)
+    assert np.all(np.diff(np.r_[0.0, np.cumsum(np.abs(np.diff(
+        np.vstack([corner[:1], few, corner[-1:]]), axis=0)).sum(1))]) > 0)
+    assert not any(0.0 < q[0] < 1.0 and q[1] > 0.0 for q in few)   # no corner cut
     with pytest.raises(ValueError, match="lower < upper"):
         rrt_connect(valid, [1, -1], [-1, 1], [0, 0], [0, 0])
     with pytest.raises(ValueError, match="time_limit"):

@@ -617,24 +617,26 @@ class RobotCheck:
 @exported_jit(name="moving_spheres")
 def _moving_spheres(chain, scene, traj):
     """Sphere centres (T, S, 3) [m] of ``chain`` along ``traj``, their clearance to the
-    scene (T, S) [m] and, per interval (T - 1, S), the largest motion [m] of a point of
-    each sphere's surface (centre displacement + radius x summed joint change)."""
+    scene (T, S) [m], per interval (T - 1, S) the largest motion [m] of a point of each
+    sphere's surface (centre displacement + radius x summed joint change), and the
+    centres' bounding box (lo, hi) (3,) [m]."""
     c, r = sphere_centres(chain, traj), chain.sphere_radii
     dq = jnp.sum(jnp.abs(traj[1:] - traj[:-1]), axis=-1)
     return (c, sdf.sphere_distance(scene, c, r),
-            jnp.linalg.norm(c[1:] - c[:-1], axis=-1) + r * dq[:, None])
+            jnp.linalg.norm(c[1:] - c[:-1], axis=-1) + r * dq[:, None],
+            jnp.min(c, axis=(0, 1)), jnp.max(c, axis=(0, 1)))
 
 
 _set_clearance = jax.jit(sdf.sphere_set_clearance)
 
 
-def _near_fixed(c: np.ndarray, reach: float, co: np.ndarray, ro: np.ndarray) -> tuple:
-    """The fixed spheres within ``reach`` [m] of the box of centres ``c`` (farther ones
-    cannot be within reach of any), padded to a multiple of 16 (few compiled shapes) by
-    repeats of the first (which change no minimum and keep the spheres' mean, about which
-    the distances are computed, where the spheres are), or, when none is near, by spheres
-    of radius 0 at 1 km."""
-    lo, hi = c.reshape(-1, 3).min(0) - reach, c.reshape(-1, 3).max(0) + reach
+def _near_fixed(box: tuple, reach: float, co: np.ndarray, ro: np.ndarray) -> tuple:
+    """The fixed spheres within ``reach`` [m] of the box ``(lo, hi)`` of the moving
+    centres (farther ones cannot be within reach of any), padded to a multiple of 16 (few
+    compiled shapes) by repeats of the first (which change no minimum and keep the
+    spheres' mean, about which the distances are computed, where the spheres are), or,
+    when none is near, by spheres of radius 0 at 1 km."""
+    lo, hi = np.asarray(box[0]) - reach, np.asarray(box[1]) + reach
     out = np.linalg.norm(np.maximum(lo - co, 0) + np.maximum(co - hi, 0), axis=-1) - ro
     keep = np.flatnonzero(out < 0.0)
     if not len(keep):
@@ -669,12 +671,13 @@ def near_samples(check: RobotCheck, arm: str, traj: np.ndarray, q_other: np.ndar
     other = "right" if arm == "left" else "left"
     robot = check.robot
     chain, chain_o = robot.chain(arm), robot.chain(other)
-    c, d_scene, move = (np.asarray(v) for v in _moving_spheres(
-        chain, scene, jnp.asarray(traj, float)))
+    # the centres stay on the device (only the float32 copy of the arm term reads them)
+    c, *rest = _moving_spheres(chain, scene, jnp.asarray(traj, float))
+    d_scene, move, lo, hi = (np.asarray(v) for v in rest)
     r = np.asarray(chain.sphere_radii)
     co = np.asarray(sphere_centres(chain_o, jnp.asarray(q_other, float)))
     reach = float(r.max() + COVERAGE_GAP * GAP_FACTOR + 2.0 * move.max() + 0.05)
-    cf, rf = _near_fixed(c, reach, co, np.asarray(chain_o.sphere_radii))
+    cf, rf = _near_fixed((lo, hi), reach, co, np.asarray(chain_o.sphere_radii))
     f32 = lambda x: jnp.asarray(x, jnp.float32)
     d_arm = np.asarray(_set_clearance(f32(c), f32(chain.sphere_radii), f32(cf), f32(rf)),
                        float) - BROAD_F32_MARGIN

@@ -89,7 +89,8 @@ class MotionPlan:
       iterations: CHOMP iterations of the returned start.
       dt: time step [s]; joint_names: the arms' joints in the columns' order (the
         first arm's, then the next one's); arms: the planned arms.
-      seed: which start won (0: the straight line); seeds_run: how many starts were
+      seed: which start won (0: the straight line; -1: OMPL's own path, returned by the
+        mesh check when no optimised start is clear); seeds_run: how many starts were
         optimised (rounds stop at the first with a success); seeds_collision_free: how
         many of them ended collision-free (at 10x resolution).
       objective: U of the returned trajectory (eq. 4 with the terms used).
@@ -823,7 +824,6 @@ def _ompl_plan(robot, plan: MotionPlan, traj, problem64, params, terms) -> Motio
         objective=float(costs.objective), min_clearance=float(costs.min_clearance),
         fine_clearance=fine, velocity_ok=not viol, velocity_violations=viol,
         min_duration=min_dur)
-
 
 
 def _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats=0) -> None:

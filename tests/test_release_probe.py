@@ -89,3 +89,16 @@ def test_ending_choice_is_checked(tmp_path):
     with pytest.raises(ValueError, match=r"task.ending = 'physics' is not one of "
                                          r"\['paper', 'replay'\]"):
         load_scenario(str(path))
+
+
+def test_the_batched_sweep_refuses_the_replay_ending(tmp_path):
+    """The batched sweep's loop ends members by sec. 4.2's test: a scenario asking for the
+    replay's ending is refused there (before anything is written), not run otherwise."""
+    from chompjax.sweep import SweepGrid, run_sweep
+
+    sc = load_scenario("pr2-paper")
+    sc = dataclasses.replace(sc, task=dataclasses.replace(sc.task, ending="replay"))
+    out = tmp_path / "sweep"
+    with pytest.raises(ValueError, match="task.ending = 'replay' needs mode 'members'"):
+        run_sweep(sc, SweepGrid(), str(out), mode="batched")
+    assert not out.exists()

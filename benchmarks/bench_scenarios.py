@@ -200,7 +200,7 @@ def _why(said: list) -> str:
 
 
 def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None,
-             ending: str = "replay") -> dict:
+             ending: str = "replay", refine: bool = False) -> dict:
     t0 = time.perf_counter()
     pl, up = placed(scenario_text(d, ending), folder)
     if pl is None:
@@ -226,6 +226,11 @@ def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None,
     row.update(physics=bool(v["inserted_physics"]), strain=v["max_strain_while_held"],
                strand=v["max_strand_strain_while_held"],
                within=bool(v["stretch_model"]["within_tolerance"]))
+    if refine and plan.inserted:
+        # the standard for a simulated verdict: the same at half the time step and with
+        # twice the ring's vertices, the peak strain while held within 2 points
+        rc = physics.refinement_check(out)
+        row["refined"] = bool(rc["verdict_holds"] and rc["strain_holds"])
     if not plan.inserted:
         row["reason"] = f"stopped after {len(plan.steps)} steps" + _why(said)
     elif not v["inserted_physics"]:
@@ -247,7 +252,10 @@ def main(argv=None) -> int:
     ap.add_argument("--ending", choices=("replay", "paper"), default="replay",
                     help="task.ending of every draw (default replay)")
     ap.add_argument("--only", default=None, help="comma-separated draw indices to run of "
-                    "the --draws drawn (default all; a look at some, never appended)")
+                    "the --draws drawn (default all)")
+    ap.add_argument("--refine", action="store_true", help="replay each planner-inserted "
+                    "draw again at half the time step and with twice the ring's vertices "
+                    "(physics.refinement_check)")
     ap.add_argument("--no-append", action="store_true", help="do not append to RESULTS.md")
     a = ap.parse_args(argv)
     if a.draws < 1:
@@ -261,7 +269,6 @@ def main(argv=None) -> int:
         if not only <= set(range(a.draws)):
             ap.error(f"--only: draws {sorted(only - set(range(a.draws)))} are not among "
                      f"0..{a.draws - 1}")
-        a.no_append = True
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
     t0 = time.perf_counter()
     rng = np.random.default_rng(a.seed)
@@ -273,7 +280,7 @@ def main(argv=None) -> int:
                 continue
             folder = os.path.join(tmp, f"draw{k:02d}")
             os.makedirs(folder)
-            r = run_draw(d, folder, a.n, a.max_iters, a.ending)
+            r = run_draw(d, folder, a.n, a.max_iters, a.ending, a.refine)
             res.append(r)
             pct = lambda x: f"{100 * x:.1f}" if x is not None else "-"
             rows.append([k, d["base"].split("-")[0], f"{1e3 * d['R']:.0f}",
@@ -284,7 +291,7 @@ def main(argv=None) -> int:
                          pct(r.get("strand")), pct(r.get("minimum")),
                          f"{r['strain'] / r['minimum']:.1f}" if r.get("strain") and
                          r.get("minimum", 0) > 1e-3 else "-", pct(r.get("floor")),
-                         r.get("within", "-"),
+                         r.get("within", "-"), r.get("refined", "-"),
                          r["reason"]])
             print(f"[{k + 1}/{a.draws}] {time.perf_counter() - t0:.0f} s:", rows[-1],
                   flush=True)
@@ -297,12 +304,19 @@ def main(argv=None) -> int:
     section = markdown_table(
         ["draw", "robot", "R [mm]", "moved x, z [cm]", "d_ring / 2R", "ring", "tilt [deg]",
          "planner inserted", "physics inserted", "peak strain [%]", "strand [%]",
-         "taut-loop min [%]", "peak / min", "ending floor [%]", "x_d within tol.", "reason"], rows)
+         "taut-loop min [%]", "peak / min", "ending floor [%]", "x_d within tol.",
+         "holds at dt/2, 2x vertices", "reason"], rows)
     targets = [[">= 80 % planner-inserted", f"{100 * f_plan:.0f} %", f_plan >= 0.8],
                [">= 90 % of those inserted in physics", f"{100 * f_phys:.0f} %",
                 f_phys >= 0.9],
                ["median peak strain <= 2x taut-loop minimum", f"{med:.1f}x", med <= 2.0]]
-    publish(f"Scenario draws planned and replayed (bench_scenarios, seed {a.seed})",
+    if a.refine:
+        held = sum(bool(r.get("refined")) for r in planned)
+        targets.append(["planner-inserted draws whose verdict and peak strain hold at half "
+                        "dt and twice the vertices", f"{held} of {len(planned)}",
+                        held == len(planned)])
+    which = "" if only is None else f", draws {','.join(map(str, sorted(only)))}"
+    publish(f"Scenario draws planned and replayed (bench_scenarios, seed {a.seed}{which})",
             [f"{len(res)} draws, planner n = {a.n or 'scenario'}, max_iters = "
              f"{a.max_iters or 'scenario'}, task.ending = {a.ending}", section],
             target_headers=["target", "measured", "met"], targets=targets,

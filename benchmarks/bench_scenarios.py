@@ -231,6 +231,9 @@ def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None,
         # twice the ring's vertices, the peak strain while held within 2 points
         rc = physics.refinement_check(out)
         row["refined"] = bool(rc["verdict_holds"] and rc["strain_holds"])
+        row["refined_runs"] = "; ".join(
+            f"{k} {'in' if v['inserted'] else 'OUT'} {100 * v['max_strain_while_held']:.1f} %"
+            for k, v in rc["runs"].items())
     if not plan.inserted:
         row["reason"] = f"stopped after {len(plan.steps)} steps" + _why(said)
     elif not v["inserted_physics"]:
@@ -291,7 +294,8 @@ def main(argv=None) -> int:
                          pct(r.get("strand")), pct(r.get("minimum")),
                          f"{r['strain'] / r['minimum']:.1f}" if r.get("strain") and
                          r.get("minimum", 0) > 1e-3 else "-", pct(r.get("floor")),
-                         r.get("within", "-"), r.get("refined", "-"),
+                         r.get("within", "-"),
+                         r.get("refined_runs", "-") if "refined" in r else "-",
                          r["reason"]])
             print(f"[{k + 1}/{a.draws}] {time.perf_counter() - t0:.0f} s:", rows[-1],
                   flush=True)

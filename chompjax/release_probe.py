@@ -11,7 +11,12 @@ elastic ring of :func:`chompjax.physics.build_model` is driven along each planne
 lets go of the ring and settles (the replay's release and settling); the ring is inserted
 when the copy's ring is (:func:`chompjax.physics.insertion_criteria`: once round the axis,
 between the top face and the bottom, not flown off). The driven simulation goes on from
-where it was, so a plan's probes together cost one replay and a release per step.
+where it was, so a plan's probes together cost one replay and a release per step. The
+planner drives three (:func:`release_probes`: the replay's numerics, half its time step,
+twice its vertices) and ends only where all three releases hold, the standard a simulated
+verdict must meet: the first step whose release held at the replay's numerics alone was,
+on two of five scenario draws, a verdict that flipped with the numerics
+(docs/validation.md).
 """
 
 from __future__ import annotations
@@ -46,13 +51,25 @@ class ReleaseProbe:
     flew: bool = False
 
 
-def release_probe(sc) -> ReleaseProbe:
-    """A :class:`ReleaseProbe` for scenario ``sc``: its ring (the replay's defaults: flex
-    elements, time step, friction) on its cylinder, gravity in the cylinder frame."""
+def release_probe(sc, *, n_elements: int | None = None,
+                  timestep: float | None = None) -> ReleaseProbe:
+    """A :class:`ReleaseProbe` for scenario ``sc``: its ring on its cylinder, gravity in
+    the cylinder frame, the replay's friction, ``n_elements`` flex elements and time step
+    ``timestep`` [s] (defaults: the replay's, :func:`chompjax.physics.element_count`,
+    :func:`chompjax.physics.default_timestep`)."""
     R, h = float(sc.cylinder.radius), float(sc.cylinder.height)
     gravity = np.asarray(sc.cylinder.frame(), float).T @ np.array([0.0, 0.0, -9.81])
-    rm = physics.build_model(sc.ring, R, h, gravity)
+    rm = physics.build_model(sc.ring, R, h, gravity, n_elements=n_elements, dt=timestep)
     return ReleaseProbe(rm, h, (R, h, 0.5 * float(sc.ring.thickness)), gravity)
+
+
+def release_probes(sc) -> tuple:
+    """Three probes of scenario ``sc``, as a simulated verdict must hold (the replay's
+    refinement check, :func:`chompjax.physics.refinement_check`): the replay's numerics,
+    half its time step, twice its ring's vertices."""
+    base = release_probe(sc)
+    return (base, release_probe(sc, timestep=0.5 * base.rm.dt),
+            release_probe(sc, n_elements=2 * base.rm.n_vert))
 
 
 def drive(probe: ReleaseProbe, t: np.ndarray, pts: dict) -> None:

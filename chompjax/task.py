@@ -811,21 +811,27 @@ class Planner:
     def _ending(self, probe, plan: AssemblyPlan, rec: StepRecord, q: dict) -> bool:
         """Whether the assembly ends after step ``rec`` (both arms now at ``q``): sec.
         4.2's test (:meth:`inserted`), or with ``task.ending = "replay"`` the release
-        test of the physics replay driven along the plan (``probe``,
-        :mod:`chompjax.release_probe`) once the ring is caught."""
+        tests of the physics replays driven along the plan (``probe``: the probes of
+        :func:`chompjax.release_probe.release_probes`; all must hold) once the ring is
+        caught."""
         if probe is None:
             return self.inserted(q)
         k0 = sum(len(s.trajectory) - 1 for s in plan.steps)
         rows = np.repeat(np.concatenate([q["left"], q["right"]])[None], len(rec.trajectory), 0)
         rows[:, slice(0, 7) if rec.arm == "left" else slice(7, 14)] = rec.trajectory
         _, pts = grasp_points(self.robot, self.sc, rows)
-        rp.drive(probe, (k0 + np.arange(len(rows))) * float(self.sc.planner.dt), pts)
+        t = (k0 + np.arange(len(rows))) * float(self.sc.planner.dt)
+        for p in probe:
+            rp.drive(p, t, pts)
         if not rec.caught_after:
             return False
-        v = rp.release_verdict(probe)
+        v = rp.release_verdict(probe[0])
         rec.release = {k: v[k] for k in ("inserted", "winding_number", "all_below_top",
                                          "flew_off", "final_strain")}
-        return bool(v["inserted"])
+        if v["inserted"]:     # the refined probes only where the replay's numerics hold
+            rec.release["refined"] = [bool(rp.release_verdict(p)["inserted"])
+                                      for p in probe[1:]]
+        return bool(v["inserted"]) and all(rec.release.get("refined", ()))
 
     def plan(self, progress: Callable[[str], None] | None = None,
              verify: Callable | None = None, q_start: dict | None = None,
@@ -842,7 +848,7 @@ class Planner:
         plan = AssemblyPlan(self.sc, self.robot, {k: v.copy() for k, v in q.items()})
         params = self.sc.planner if params is None else params
         ring_state = re.RingState.initial()
-        probe = rp.release_probe(self.sc) if self.sc.task.ending == "replay" else None
+        probe = rp.release_probes(self.sc) if self.sc.task.ending == "replay" else None
         if verify is not None:
             plan.start_check = _detail(verify(self, "left", q["left"][None], q["right"]))
         for i in range(1, self.sc.task.max_steps + 1):

@@ -45,8 +45,9 @@ def test_probe_driven_step_by_step_gives_the_replays_verdict(pr2_plan_dir):
 
 def test_replay_ending_ends_at_the_first_release_that_holds(monkeypatch):
     """With ``task.ending = "replay"`` the assembly ends after the first caught step whose
-    release test says inserted (sec. 4.2's test is not asked); the probe is driven along
-    every step, its samples continuing in time; the verdict goes into the step record."""
+    release test holds in all three probes (the replay's numerics, half its time step,
+    twice its vertices; sec. 4.2's test is not asked); every probe is driven along every
+    step, its samples continuing in time; the verdicts go into the step record."""
     from chompjax import task as task_mod
 
     sc = load_scenario("pr2-paper")
@@ -65,21 +66,32 @@ def test_replay_ending_ends_at_the_first_release_that_holds(monkeypatch):
                                           "max_deformation": np.asarray(0.0),
                                           "iterations": np.asarray(5)})
     monkeypatch.setattr(task_mod, "_solve", lambda prob, params: ok)
-    monkeypatch.setattr(rp, "release_probe", lambda sc: SimpleNamespace())
-    times, calls = [], []
-    monkeypatch.setattr(rp, "drive", lambda probe, t, pts: times.append(np.asarray(t)))
-    verdict = lambda n: {"inserted": n >= 3, "winding_number": int(n >= 3),
-                         "all_below_top": True, "flew_off": False, "final_strain": 0.01}
-    monkeypatch.setattr(rp, "release_verdict",
-                        lambda probe: calls.append(1) or verdict(len(calls)))
+    probes = tuple(SimpleNamespace(k=k, steps=0) for k in range(3))
+    monkeypatch.setattr(rp, "release_probes", lambda sc: probes)
+    times = {k: [] for k in range(3)}
+
+    def drive(probe, t, pts):
+        times[probe.k].append(np.asarray(t))
+        probe.steps += 1
+
+    # the replay's numerics hold from step 3, the twice-vertices probe from step 4
+    holds = {0: 3, 1: 3, 2: 4}
+    monkeypatch.setattr(rp, "drive", drive)
+    monkeypatch.setattr(rp, "release_verdict", lambda p: {
+        "inserted": p.steps >= holds[p.k], "winding_number": 0, "all_below_top": True,
+        "flew_off": False, "final_strain": 0.01})
     plan = pl.plan(q_start=q0)
-    assert plan.inserted and len(plan.steps) == 3 and len(calls) == 3
-    assert [s.release["inserted"] for s in plan.steps] == [False, False, True]
+    assert plan.inserted and len(plan.steps) == 4
+    assert [s.release["inserted"] for s in plan.steps] == [False, False, True, True]
+    assert "refined" not in plan.steps[1].release
+    assert plan.steps[2].release["refined"] == [True, False]
+    assert plan.steps[3].release["refined"] == [True, True]
     dt = float(sc.planner.dt)
-    for a, b in zip(times, times[1:]):
-        assert b[0] == pytest.approx(a[-1]) and len(b) == 4
-        np.testing.assert_allclose(np.diff(b), dt)
-    assert times[0][0] == 0.0
+    for k in range(3):
+        assert len(times[k]) == 4 and times[k][0][0] == 0.0
+        for a, b in zip(times[k], times[k][1:]):
+            assert b[0] == pytest.approx(a[-1]) and len(b) == 4
+            np.testing.assert_allclose(np.diff(b), dt)
 
 
 def test_ending_choice_is_checked(tmp_path):
@@ -102,3 +114,10 @@ def test_the_batched_sweep_refuses_the_replay_ending(tmp_path):
     with pytest.raises(ValueError, match="task.ending = 'replay' needs mode 'members'"):
         run_sweep(sc, SweepGrid(), str(out), mode="batched")
     assert not out.exists()
+
+
+def test_release_probes_are_the_refinement_checks_numerics():
+    sc = load_scenario("pr2-paper")
+    base, half, fine = rp.release_probes(sc)
+    assert half.rm.dt == pytest.approx(0.5 * base.rm.dt) and half.rm.n_vert == base.rm.n_vert
+    assert fine.rm.n_vert == 2 * base.rm.n_vert

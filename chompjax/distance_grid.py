@@ -56,11 +56,6 @@ class DistanceGrid:
     dims: jax.Array
     corners: jax.Array
 
-    @property
-    def values(self) -> jax.Array:
-        """(L,) signed distance at the nodes [m]."""
-        return self.corners[:, 0]
-
 
 def covering_box(points_lo, points_hi, fixed_lo, fixed_hi, pad: float, reach: float):
     """The box [lo, hi] (world, [m]) a grid must cover: the fixed bodies' bounding box

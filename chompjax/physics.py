@@ -566,6 +566,12 @@ def _settle(rm: RingModel, settle_s: float, record: _Recorder) -> bool:
     return False
 
 
+def max_vertex_speed(rm: RingModel) -> float:
+    """The fastest ring vertex's speed now [m/s] (inf when the state is not finite)."""
+    vel = rm.data.qvel[rm.vert_dadr].reshape(-1, 3)
+    return float(np.linalg.norm(vel, axis=1).max()) if np.all(np.isfinite(vel)) else math.inf
+
+
 def simulate(rm: RingModel, arr: dict, *, speed: float = 1.0, settle_s: float = 1.0,
              gravity=(0.0, 0.0, -9.81), cylinder: tuple | None = None,
              release_s: float = RELEASE_S) -> dict:
@@ -584,15 +590,13 @@ def simulate(rm: RingModel, arr: dict, *, speed: float = 1.0, settle_s: float = 
     t_release = float(d.time)
     flew = flew or _release(rm, release_s, record) or _settle(rm, settle_s, record)
     wall = time.perf_counter() - wall0
-    vel = d.qvel[rm.vert_dadr].reshape(-1, 3)
     rec = record.rec
     after = np.asarray(rec["phase"]) != "hold"
     return {
         "strand_strain": strand_strains(rm, rec["pos"]),
         **{k: (np.asarray(v) if k != "slip" else v) for k, v in rec.items()},
         "final": d.flexvert_xpos.copy(),
-        "final_speed": float(np.linalg.norm(vel, axis=1).max()) if np.all(
-            np.isfinite(vel)) else float("inf"),
+        "final_speed": max_vertex_speed(rm),
         "release_max_speed": float(np.max(np.asarray(rec["speed"])[after])) if after.any()
         else None,
         "max_penetration": float(np.max(rec["penetration"])),

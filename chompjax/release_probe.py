@@ -104,11 +104,9 @@ def release_verdict(probe: ReleaseProbe, settle_s: float = 1.0,
     flew = probe.flew or physics._release(rm, release_s, rec) or physics._settle(
         rm, settle_s, rec)
     pos = rm.data.flexvert_xpos.copy()
-    vel = rm.data.qvel[rm.vert_dadr].reshape(-1, 3)
     speeds = rec.rec["speed"]
     sim = {"final": pos, "flew": bool(flew), "perimeter": [physics._perimeter(pos)],
-           "final_speed": float(np.linalg.norm(vel, axis=1).max()) if np.all(
-               np.isfinite(vel)) else float("inf"),
+           "final_speed": physics.max_vertex_speed(rm),
            "release_max_speed": float(max(speeds)) if speeds else None,
            "max_penetration": float(max(rec.rec["penetration"], default=0.0))}
     return physics.insertion_criteria(sim, probe.h, rm.rest_perimeter)

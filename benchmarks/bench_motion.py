@@ -268,6 +268,12 @@ def main_mbm(args) -> int:
                f"chompjax + OMPL start ({args.ompl_time:g} s)":
                    dict(params=params, ompl_time=args.ompl_time, retreats=args.retreats),
                f"OMPL RRT-Connect ({args.ompl_time:g} s)": None}
+    if args.methods:
+        keys = dict(zip(("chompjax", "ompl-start", "ompl"), methods))
+        bad = [m for m in args.methods.split(",") if m not in keys]
+        if bad:
+            raise SystemExit(f"--methods: unknown {bad}; allowed: {', '.join(keys)}")
+        methods = {keys[m]: methods[keys[m]] for m in args.methods.split(",")}
     rows, robots = {}, {}
     for rname, fam in fams:
         if rname not in robots:
@@ -290,12 +296,18 @@ def main_mbm(args) -> int:
     head = ["method", "family", "problems", "solved", "median s", "p95 s", "false free",
             "false collision"]
     table = markdown_table(head, [[m, f, *_mbm_rows(v)] for (m, f), v in rows.items()])
-    tot = [[m, "all", *_mbm_rows([r for (mm, _), v in rows.items() if mm == m for r in v])]
-           for m in methods]
+    robot_of = {f: r for r, f in fams}
+    tot, targets = [], []
+    for rname, goal in (("panda", ">= 95 %, median <= 1 s"), ("baxter", ">= 90 %")):
+        per = [[m, f"all {rname}", *_mbm_rows(sel)] for m in methods
+               if (sel := [r for (mm, f), v in rows.items() if mm == m
+                           and robot_of[f] == rname for r in v])]
+        if per:
+            best = max(per, key=lambda t: float(t[3].rstrip(" %")))
+            tot += per
+            targets.append([f"solved, {rname} families", goal,
+                            f"{best[3]}, median {best[4]} s ({best[0]})", "see table"])
     total = markdown_table(head, tot)
-    best = max(tot, key=lambda t: float(t[3].rstrip(" %")))
-    targets = [["solved, Panda families", ">= 95 %", best[3], "see table"],
-               ["median time", "<= 1 s", f"{best[4]} s", "see table"]]
     notes = (f"MotionBenchMaker problems of vamp-planner 0.6.4 (sha256 {_mbm.SHA256[:12]}...),"
              f" the first {args.per_family} of each family; MBM's own URDFs and SRDFs "
              f"(disabled pairs as the allowed-collision matrix), the request's start state "
@@ -304,8 +316,11 @@ def main_mbm(args) -> int:
              f"free: called free, MuJoCo finds contact; false collision: the reverse. "
              f"plan_motion: n = {params.n}, max_iters = {params.max_iters}, 16 starts in "
              f"rounds of 4 ({args.retreats} through retreat configurations), a round "
-             f"stopped at its first success. OMPL on the meshes (MuJoCo state checks), "
-             f"path shortcut.")
+             f"stopped at its first success; with an OMPL path clear on the meshes, CHOMP "
+             f"from it alone, else that path. OMPL on the meshes (MuJoCo state checks), "
+             f"path shortcut; plan_motion's OMPL start for both arms moves one arm at a "
+             f"time ({args.ompl_time:g} s each), OMPL alone plans all joints at once. "
+             f"Methods run: {', '.join(methods)}.")
     publish("MotionBenchMaker (bench_motion.py --mbm)", [total, table, notes],
             target_headers=["target", "goal", "measured (best method)", "met"],
             targets=targets, total_s=time.perf_counter() - t_all, load_at_start=load0,
@@ -319,7 +334,10 @@ def main(argv=None) -> int:
                     help="run MotionBenchMaker's problems (vamp-planner 0.6.4 sdist)")
     ap.add_argument("--per-family", type=int, default=20, help="problems per MBM family")
     ap.add_argument("--families", default="", help="comma-separated MBM families (all)")
-    ap.add_argument("--ompl-time", type=float, default=1.0, help="OMPL budget [s]")
+    ap.add_argument("--ompl-time", type=float, default=1.0,
+                    help="OMPL budget [s] (several arms: each arm's, plan_motion's start)")
+    ap.add_argument("--methods", default="",
+                    help="comma-separated of chompjax, ompl-start, ompl (default all)")
     ap.add_argument("--retreats", type=int, default=4,
                     help="plan_motion starts through retreat configurations (0: none; "
                          "default 4, plan_motion's)")

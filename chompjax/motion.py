@@ -722,7 +722,8 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         meshes (:func:`chompjax.ompl_seed.ompl_start` with
         :func:`chompjax.verify.state_validity`, shortcut): its path, when found, is start
         0 (in place of the straight line), as MoveIt's CHOMP adapter seeds CHOMP with an
-        OMPL plan. Needs the ``motion`` extra (``ompl``).
+        OMPL plan. Several arms: OMPL moves one arm at a time, ``ompl_time`` each
+        (:func:`chompjax.ompl_seed.arm_by_arm`). Needs the ``motion`` extra (``ompl``).
       retreats: how many of the starts go through retreat configurations (the grasp
         frame backed out of the goal, and of the start, along the approach axis or up:
         :func:`chompjax.retreat.retreat_starts`; one arm only; 0: none). They take the
@@ -734,8 +735,11 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         ``allowed_collision``), not the spheres' (which over-cover the links by a few
         mm): a round of starts ends the search when the meshes find one of its
         trajectories clear (those the spheres call free first, by objective, then the
-        rest by sphere clearance); when none of the starts is, OMPL's own path (with
-        ``ompl_time``) is returned if the meshes find it clear. False: the spheres'
+        rest by sphere clearance). When OMPL's own path (with ``ompl_time``) is clear
+        on the meshes, CHOMP optimises that start alone and the path is returned where
+        CHOMP's trajectory is not clear (MoveIt's CHOMP adapter keeps OMPL's plan; on
+        MotionBenchMaker's Baxter both-arm shelves a round of 4 starts of 14 joints took
+        20 s, and 4 rounds found none clear where OMPL's path was). False: the spheres'
         verdict alone (no MuJoCo).
 
     Returns:
@@ -784,30 +788,38 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
             return mujoco_check(robot, arms if len(arms) > 1 else arms[0], scene, traj,
                                 factor=10, joint_positions=joint_positions,
                                 allowed_collision=allowed)
-    res, fine, clear = _solve_rounds(problem, params, terms, xi0.astype(dtype),
-                                     int(seeds) if batch is None else int(batch), problem64,
-                                     check)
+    path_clear = (check is not None and path is not None
+                  and check(_with_ends(path, qa, qb)).collision_free)
+    size = int(seeds) if batch is None else int(batch)
+    if path_clear:     # MoveIt's CHOMP adapter: optimise OMPL's path, else keep it
+        xi0, size = xi0[:1], 1
+    res, fine, clear = _solve_rounds(problem, params, terms, xi0.astype(dtype), size,
+                                     problem64, check)
     plan = _motion_plan(robot, arms, names, res, fine, qa, qb, float(params.dt), ignored,
                         ompl_found, pick=clear)
     if check is not None:
-        plan = _mesh_verdict(robot, plan, clear, path, check, problem64, params, terms)
+        plan = _mesh_verdict(robot, plan, clear, path if path_clear else None, problem64,
+                             params, terms)
     return dataclasses.replace(plan, shrunk_spheres=shrunk)
 
 
-def _mesh_verdict(robot, plan: MotionPlan, clear, path, check, problem64, params,
+def _with_ends(path, qa, qb) -> np.ndarray:
+    """Interior waypoints (n, m) with the ends ``qa``, ``qb`` (n + 2, m) [rad]."""
+    return np.vstack([qa, np.asarray(path, np.float64), qb])
+
+
+def _mesh_verdict(robot, plan: MotionPlan, clear, path, problem64, params,
                   terms) -> MotionPlan:
-    """The plan's verdict from the URDF's meshes (``check``, MuJoCo at 10x): true when a
-    start's trajectory was found clear (``clear``, its index: ``plan`` is that start's);
-    else OMPL's own shortcut path (``path``, interior waypoints), when the meshes find
-    it clear, as the plan (seed -1, no iterations: MoveIt keeps OMPL's path when CHOMP
-    fails to improve it); else ``plan`` with the verdict false."""
+    """The plan's verdict from the URDF's meshes (MuJoCo at 10x): true when a start's
+    trajectory was found clear (``clear``, its index: ``plan`` is that start's); else
+    OMPL's own shortcut path (``path``, interior waypoints the meshes found clear, or
+    None) as the plan (seed -1, no iterations: MoveIt keeps OMPL's path when CHOMP fails
+    to improve it); else ``plan`` with the verdict false."""
     if clear is not None:
         return dataclasses.replace(plan, collision_free=True, mesh_free=True)
     if path is not None:
-        traj = np.vstack([plan.trajectory[:1], np.asarray(path, np.float64),
-                          plan.trajectory[-1:]])
-        if check(traj).collision_free:
-            return _ompl_plan(robot, plan, traj, problem64, params, terms)
+        traj = _with_ends(path, plan.trajectory[0], plan.trajectory[-1])
+        return _ompl_plan(robot, plan, traj, problem64, params, terms)
     return dataclasses.replace(plan, collision_free=False, mesh_free=False)
 
 
@@ -893,14 +905,30 @@ def _motion_problem(robot, arms, chain, padded, qa, qb, params, terms: tuple, dt
 def _ompl_path(robot, arms, scene, chain, qa, qb, n: int, ompl_time: float, key,
                joint_positions, allowed):
     """OMPL RRT-Connect's shortcut path (n, m) on the URDF's collision meshes within
-    ``ompl_time`` [s], or None (:func:`chompjax.ompl_seed.ompl_start`)."""
-    from chompjax.ompl_seed import ompl_start
+    ``ompl_time`` [s], or None (:func:`chompjax.ompl_seed.ompl_start`); several arms are
+    planned one at a time, ``ompl_time`` each (:func:`chompjax.ompl_seed.arm_by_arm`)."""
+    from chompjax.ompl_seed import arm_by_arm, ompl_start, path_waypoints
     from chompjax.verify import state_validity
 
-    valid = state_validity(robot, arms, scene, joint_positions=joint_positions,
-                           allowed_collision=allowed)
-    return ompl_start(valid, chain, qa, qb, n, time_limit=float(ompl_time),
-                      seed=int(jax.random.randint(key, (), 0, 2**30)))
+    seed = int(jax.random.randint(key, (), 0, 2**30))
+    if len(arms) == 1:
+        valid = state_validity(robot, arms, scene, joint_positions=joint_positions,
+                               allowed_collision=allowed)
+        return ompl_start(valid, chain, qa, qb, n, time_limit=float(ompl_time), seed=seed)
+    names = [j for a in arms for j in robot.joint_names(a)]
+    sizes = np.cumsum([0] + [len(robot.joint_names(a)) for a in arms])
+    blocks = [np.arange(sizes[i], sizes[i + 1]) for i in range(len(arms))]
+
+    def valid_for(i, q):   # arm i alone, the others where q has them
+        state = {**(joint_positions or {}), **dict(zip(names, map(float, q)))}
+        return state_validity(robot, arms[i], scene, joint_positions=state,
+                              allowed_collision=allowed)
+
+    lo = np.where(np.isfinite(chain.lower), chain.lower, -np.pi)
+    hi = np.where(np.isfinite(chain.upper), chain.upper, np.pi)
+    path = arm_by_arm(valid_for, blocks, lo, hi, qa, qb, time_limit=float(ompl_time),
+                      seed=seed)
+    return None if path is None else path_waypoints(path, n)
 
 
 def _motion_plan(robot, arms, names, res, fine, qa, qb, dt: float, ignored,

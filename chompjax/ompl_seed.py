@@ -25,7 +25,7 @@ import numpy as np
 
 from chompjax import functional as _functional
 
-__all__ = ["ompl_start", "path_waypoints", "rrt_connect", "sphere_validity"]
+__all__ = ["arm_by_arm", "dense_path", "ompl_start", "path_waypoints", "rrt_connect", "sphere_validity"]
 
 
 def _ompl():
@@ -101,6 +101,90 @@ def rrt_connect(valid: Callable[[np.ndarray], bool], lower, upper, q_start, q_go
                      for i in range(path.getStateCount())])
 
 
+def _edge_valid(valid, a: np.ndarray, b: np.ndarray, step: float) -> bool:
+    k = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+    return all(valid(a + (b - a) * t) for t in np.arange(1, k + 1) / k)
+
+
+def dense_path(valid: Callable[[np.ndarray], bool], path: np.ndarray, lower, upper, *,
+               step: float = 0.002, time_limit: float = 1.0,
+               seed: int = 0) -> np.ndarray | None:
+    """``path`` (K, m) [rad] with every edge valid at joint steps of at most ``step`` [rad]
+    (joint-space norm): an edge with an invalid sample is replaced by an RRT-Connect path
+    between its ends (:func:`rrt_connect`, edges checked at ``step``), itself checked so;
+    None when such an edge cannot be mended.
+
+    OMPL checks an edge at a fraction of the whole space's extent (0.005 of it: 0.05 rad
+    for one Baxter arm, about 5 cm at the fingertips), so a path it calls valid can graze
+    an obstacle between its checks: on MotionBenchMaker's Baxter shelves 9 of 12 such
+    paths touched the shelf (0.3-0.8 mm) at 10x MuJoCo samples.
+    """
+    path = np.asarray(path, float)
+    lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+    fine = float(step) / float(np.linalg.norm(hi - lo))
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        if not _edge_valid(valid, a, b, step):
+            sub = rrt_connect(valid, lo, hi, a, b, time_limit=time_limit, seed=seed,
+                              resolution=fine)
+            if sub is None or not all(_edge_valid(valid, c, d, step)
+                                      for c, d in zip(sub[:-1], sub[1:])):
+                return None
+            out.extend(sub[1:-1])
+        out.append(b)
+    return np.array(out)
+
+
+def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], bool]],
+               blocks: list, lower, upper, q_start, q_goal, *, time_limit: float = 1.0,
+               seed: int = 0, resolution: float = 0.005,
+               step: float | None = 0.002) -> np.ndarray | None:
+    """A joint path (K, m) [rad] of several arms moved one at a time (prioritized
+    planning): each arm's RRT-Connect path (:func:`rrt_connect`, shortcut) with the arms
+    moved before it at their goals and the others at their starts, first in the given
+    order, then in the reverse one; None when neither order finds every arm's path.
+
+    Args:
+      valid_for: ``(i, q)`` -> the state validity of arm ``i``'s joints alone, (m_i,)
+        [rad] -> bool, with the other joints at ``q`` (m,) [rad].
+      blocks: each arm's joint columns (index arrays into the m joints).
+      lower, upper, q_start, q_goal: (m,) joint bounds and ends [rad].
+      time_limit: each arm's RRT-Connect budget [s].
+      seed: OMPL's random seed.
+      resolution: edge checking step, a fraction of each arm's joint-space extent
+        (:func:`rrt_connect`).
+      step: each arm's path is then made valid at joint steps of this size [rad]
+        (:func:`dense_path`); None: OMPL's own check only.
+
+    On MotionBenchMaker's Baxter both-arm shelves (14 joints, MuJoCo on the meshes) one
+    RRT-Connect over all 14 joints found 1 path in 9 problems at 5 s; arm by arm, 10 of
+    12 at 2 s an arm (one of the other two has its goal in contact on the meshes).
+    """
+    lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+    qa, qb = np.asarray(q_start, float), np.asarray(q_goal, float)
+    for order in (list(range(len(blocks))), list(range(len(blocks)))[::-1]):
+        q, pieces = qa.copy(), [qa[None]]
+        for i in order:
+            cols = np.asarray(blocks[i])
+            valid = valid_for(i, q.copy())
+            if not (valid(qa[cols]) and valid(qb[cols])):
+                break
+            p = rrt_connect(valid, lo[cols], hi[cols], qa[cols], qb[cols],
+                            time_limit=time_limit, seed=seed, resolution=resolution)
+            if p is not None and step:
+                p = dense_path(valid, p, lo[cols], hi[cols], step=step,
+                               time_limit=time_limit, seed=seed)
+            if p is None:
+                break
+            seg = np.repeat(q[None], len(p), axis=0)
+            seg[:, cols] = p
+            pieces.append(seg[1:])
+            q = seg[-1].copy()
+        else:
+            return np.vstack(pieces)
+    return None
+
+
 def path_waypoints(path: np.ndarray, n: int) -> np.ndarray:
     """``n`` interior waypoints (n, m) on a piecewise-linear joint path (K, m) [rad], the
     ends excluded (CHOMP keeps them fixed): its K - 2 interior vertices and, on each of
@@ -142,13 +226,17 @@ def sphere_validity(problem, margin: float = 0.0) -> Callable[[np.ndarray], bool
 
 
 def ompl_start(valid: Callable[[np.ndarray], bool], chain, q_start, q_goal, n: int, *,
-               time_limit: float = 1.0, seed: int = 0) -> np.ndarray | None:
+               time_limit: float = 1.0, seed: int = 0,
+               step: float | None = 0.002) -> np.ndarray | None:
     """A CHOMP start (n, m) [rad]: an RRT-Connect path from ``q_start`` to ``q_goal`` within
     ``chain``'s joint limits (continuous joints bounded to [-pi, pi]) under the state
     validity ``valid`` (:func:`chompjax.verify.state_validity` on the meshes, or
-    :func:`sphere_validity`), at ``n`` equally spaced interior waypoints; None when OMPL
-    finds no path in ``time_limit`` [s]."""
+    :func:`sphere_validity`), made valid at joint steps of ``step`` [rad]
+    (:func:`dense_path`; None: OMPL's check only), at ``n`` interior waypoints
+    (:func:`path_waypoints`); None when OMPL finds no path in ``time_limit`` [s]."""
     lo = np.where(np.isfinite(chain.lower), chain.lower, -np.pi)
     hi = np.where(np.isfinite(chain.upper), chain.upper, np.pi)
     path = rrt_connect(valid, lo, hi, q_start, q_goal, time_limit=time_limit, seed=seed)
+    if path is not None and step:
+        path = dense_path(valid, path, lo, hi, step=step, time_limit=time_limit, seed=seed)
     return None if path is None else path_waypoints(path, n)

@@ -247,6 +247,61 @@ def test_rrt_connect_finds_a_valid_path_in_a_plane():
         rrt_connect(valid, [-1, -1], [1, 1], [0.9, 0], [-0.9, 0], time_limit=0.0)
 
 
+def test_arm_by_arm_moves_one_arm_at_a_time_in_the_order_that_works():
+    """Two one-joint "arms" x and y in [0, 1]^2: x cannot pass 0.4-0.6 while y < 0.5, so
+    x first fails and y first (the reversed order) succeeds; the path moves one joint
+    at a time, every vertex valid. With x blocked whatever y is, None."""
+    from chompjax.ompl_seed import arm_by_arm
+
+    def full(q):
+        return not (0.4 < q[0] < 0.6 and q[1] < 0.5)
+
+    def valid_for(i, q):
+        def valid(qi):
+            s = np.array(q, float)
+            s[[i]] = qi
+            return full(s)
+        return valid
+
+    blocks = [np.array([0]), np.array([1])]
+    path = arm_by_arm(valid_for, blocks, [0, 0], [1, 1], [0.1, 0.1], [0.9, 0.9],
+                      time_limit=0.5)
+    assert path is not None
+    np.testing.assert_allclose(path[[0, -1]], [[0.1, 0.1], [0.9, 0.9]])
+    moved = np.abs(np.diff(path, axis=0)) > 0
+    assert np.all(moved.sum(1) <= 1)                   # one joint per segment
+    first = np.flatnonzero(moved.any(1))[0]
+    assert moved[first, 1] and not moved[first, 0]    # y first
+    dense = np.concatenate([np.linspace(a, b, 50) for a, b in zip(path[:-1], path[1:])])
+    assert all(full(q) for q in dense)
+    wall = lambda i, q: (lambda qi: not (i == 0 and 0.4 < qi[0] < 0.6))
+    assert arm_by_arm(wall, blocks, [0, 0], [1, 1], [0.1, 0.1], [0.9, 0.9],
+                      time_limit=0.2) is None
+
+
+def test_dense_path_mends_an_edge_that_crosses_a_thin_wall():
+    """A 2 cm wall at x = 0.5 (y < 0.8) that an edge from (0, 0.5) to (1, 0.5) crosses
+    between checks 5 cm apart: the mended path keeps the ends, goes round the wall and is
+    valid at 2 mm steps;
+    with the wall across the whole square it cannot be mended (None)."""
+    from chompjax.ompl_seed import dense_path
+
+    thin = lambda q: not (abs(q[0] - 0.5) < 0.01 and q[1] < 0.8)
+    path = np.array([[0.0, 0.5], [0.45, 0.5], [1.0, 0.5]])
+    assert all(thin(q) for q in path)
+    out = dense_path(thin, path, [0, 0], [1, 1], step=0.002, time_limit=1.0)
+    assert out is not None
+    np.testing.assert_allclose(out[[0, -1]], path[[0, -1]])
+    def samples(p):   # every edge at steps of at most 2 mm
+        return np.concatenate([np.linspace(a, b, int(np.ceil(np.linalg.norm(b - a) / 0.002))
+                                           + 1) for a, b in zip(p[:-1], p[1:])])
+
+    assert not all(thin(q) for q in samples(path))
+    assert all(thin(q) for q in samples(out)) and out[:, 1].max() > 0.8
+    full = lambda q: not abs(q[0] - 0.5) < 0.01
+    assert dense_path(full, path, [0, 0], [1, 1], step=0.002, time_limit=0.2) is None
+
+
 def test_plan_motion_with_an_ompl_start(panda):
     scene = chompjax.make_scene(boxes=[WALL])
     plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B,
@@ -308,8 +363,10 @@ def test_mesh_verdict_with_an_allowed_collision_matrix(panda, monkeypatch):
     (``mesh_free``): on the wall problem the returned path is clear there, also at 20x.
     With a stand-in check that rejects every trajectory of the first round and the
     first of the second, the search runs a second round and returns that round's
-    second start in the check's order; rejecting all, OMPL's own path is returned when
-    the check clears it (seed -1), and otherwise the verdict is false."""
+    second start in the check's order. With an OMPL start whose path the check clears,
+    CHOMP runs from it alone and the path is returned (seed -1) where the check rejects
+    CHOMP's trajectory; rejecting all, the rounds run as before and the verdict is
+    false."""
     scene = chompjax.make_scene(boxes=[WALL])
     small = motion.default_params(**SMALL)
     plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, params=small, seeds=4,
@@ -336,16 +393,27 @@ def test_mesh_verdict_with_an_allowed_collision_matrix(panda, monkeypatch):
     assert plan.collision_free and plan.mesh_free
     np.testing.assert_array_equal(plan.trajectory, calls[-1])
 
+    # OMPL's path is checked first; clear, CHOMP runs from it alone, and where CHOMP's
+    # trajectory is not clear the path is returned as it is (seed -1)
     calls.clear()
-    monkeypatch.setattr(motion, "mujoco_check", fake(lambda k, t: k == 5))
+    monkeypatch.setattr(motion, "mujoco_check", fake(lambda k, t: k == 1))
     plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, params=small, seeds=4,
                                 allowed_collision=[], ompl_time=1.0)
-    assert len(calls) == 5 and plan.ompl_found
+    assert len(calls) == 2 and plan.ompl_found and plan.seeds_run == 1
     assert plan.seed == -1 and plan.iterations == 0
     assert plan.collision_free and plan.mesh_free and np.isfinite(plan.objective)
-    np.testing.assert_array_equal(plan.trajectory, calls[-1])
+    np.testing.assert_array_equal(plan.trajectory, calls[0])
     np.testing.assert_array_equal(plan.trajectory[[0, -1]], [Q_A, Q_B])
+    calls.clear()
+    monkeypatch.setattr(motion, "mujoco_check", fake(lambda k, t: k <= 2))
+    plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, params=small, seeds=4,
+                                allowed_collision=[], ompl_time=1.0)
+    assert len(calls) == 2 and plan.seed == 0 and plan.iterations > 0
+    np.testing.assert_array_equal(plan.trajectory, calls[1])
+    # OMPL's path not clear: the rounds of starts as without it, none clear
+    calls.clear()
     monkeypatch.setattr(motion, "mujoco_check", fake(lambda k, t: False))
     plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, params=small, seeds=4,
                                 allowed_collision=[], ompl_time=1.0)
+    assert len(calls) == 5 and plan.seeds_run == 4
     assert not plan.collision_free and plan.mesh_free is False and plan.seed >= 0

@@ -126,3 +126,38 @@ def test_state_validity_prunes_only_pairs_that_never_count(pr2):
         got.append(valid(q))
     assert got == want
     assert 0 < sum(want) < len(want)          # both verdicts occur
+
+
+MBM = __import__("pathlib").Path(__file__).parent / "data" / "mbm_baxter"
+
+
+def test_motionbenchmaker_baxter_both_arms_problem():
+    """One MotionBenchMaker problem as shipped (bookshelf_tall_both_arms_easy, problem 3;
+    tests/data/mbm_baxter): MBM's URDF, SRDF, scene and start state through the public
+    API, the OMPL start moving one arm at a time: the plan is called collision-free on
+    the meshes, MuJoCo finds no contact at 10x on the URDF's collision geometry with the
+    SRDF's pairs allowed, it stays within the joint limits, it ends at the request's
+    goal, and the joints the URDF lacks (head_pan, the fingers) are reported."""
+    from chompjax import moveit
+
+    arms = {"left_arm": ("left_arm_mount", "left_gripper"),
+            "right_arm": ("right_arm_mount", "right_gripper")}
+    rb = chompjax.load_robot(str(MBM / "baxter.urdf"), arms=arms, package_dirs=[str(MBM)])
+    acm = moveit.srdf_allowed_collisions(str(MBM / "baxter.srdf"))
+    ps = chompjax.planning_scene_from_moveit(str(MBM / "scene0003.yaml"))
+    rq = moveit.motion_request_from_moveit(str(MBM / "request0003.yaml"))
+    both = ("left_arm", "right_arm")
+    names = [j for a in both for j in rb.joint_names(a)]
+    qa, qb = rq.joints(names, "start"), rq.joints(names)
+    state, allowed = {**ps.joint_positions, **rq.start}, acm | ps.allowed_collision
+    plan = chompjax.plan_motion(rb, both, ps.scene, qa, qb, joint_positions=state,
+                                allowed_collision=allowed, ompl_time=3.0)
+    assert plan.ompl_found and plan.collision_free and plan.mesh_free
+    assert {"head_pan", "l_gripper_l_finger_joint"} <= set(plan.ignored_joints)
+    np.testing.assert_allclose(plan.trajectory[[0, -1]], [qa, qb], atol=1e-9)
+    chain, _, _ = motion.combined_chain(rb, both)
+    assert np.all(plan.trajectory >= np.asarray(chain.lower) - 1e-9)
+    assert np.all(plan.trajectory <= np.asarray(chain.upper) + 1e-9)
+    chk = mujoco_check(rb, both, ps.scene, plan.trajectory, factor=10,
+                       joint_positions=state, allowed_collision=allowed)
+    assert chk.collision_free, chk

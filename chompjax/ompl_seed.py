@@ -106,13 +106,36 @@ def _edge_valid(valid, a: np.ndarray, b: np.ndarray, step: float) -> bool:
     return all(valid(a + (b - a) * t) for t in np.arange(1, k + 1) / k)
 
 
+def _mend(valid, a: np.ndarray, b: np.ndarray, step: float, lo, hi, rng,
+          depth: int = 3, tries: int = 24) -> list | None:
+    """Vertices after ``a`` up to ``b`` of a path valid at ``step`` [rad]: the edge itself
+    if it is, else a valid via point near its middle (normal, spread 0.1 of its length
+    + 0.02 rad) with both halves mended, ``depth`` levels at most."""
+    if _edge_valid(valid, a, b, step):
+        return [b]
+    if depth == 0:
+        return None
+    mid, spread = 0.5 * (a + b), 0.1 * float(np.linalg.norm(b - a)) + 0.02
+    for _ in range(tries):
+        c = np.clip(mid + rng.normal(0.0, spread, mid.shape), lo, hi)
+        if not valid(c):
+            continue
+        left = _mend(valid, a, c, step, lo, hi, rng, depth - 1, tries)
+        right = None if left is None else _mend(valid, c, b, step, lo, hi, rng,
+                                                 depth - 1, tries)
+        if right is not None:
+            return left + right
+    return None
+
+
 def dense_path(valid: Callable[[np.ndarray], bool], path: np.ndarray, lower, upper, *,
                step: float = 0.002, time_limit: float = 1.0,
                seed: int = 0) -> np.ndarray | None:
     """``path`` (K, m) [rad] with every edge valid at joint steps of at most ``step`` [rad]
-    (joint-space norm): an edge with an invalid sample is replaced by an RRT-Connect path
-    between its ends (:func:`rrt_connect`, edges checked at ``step``), itself checked so;
-    None when such an edge cannot be mended.
+    (joint-space norm): an edge with an invalid sample is mended through via points near
+    its middle (:func:`_mend`), else replaced by an RRT-Connect path between its ends
+    (:func:`rrt_connect`, edges checked at ``step``, within ``time_limit`` [s]), itself
+    checked so; None when an edge cannot be mended.
 
     OMPL checks an edge at a fraction of the whole space's extent (0.005 of it: 0.05 rad
     for one Baxter arm, about 5 cm at the fingertips), so a path it calls valid can graze
@@ -122,27 +145,30 @@ def dense_path(valid: Callable[[np.ndarray], bool], path: np.ndarray, lower, upp
     path = np.asarray(path, float)
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     fine = float(step) / float(np.linalg.norm(hi - lo))
+    rng = np.random.default_rng(seed)
     out = [path[0]]
     for a, b in zip(path[:-1], path[1:]):
-        if not _edge_valid(valid, a, b, step):
+        mended = _mend(valid, a, b, step, lo, hi, rng)
+        if mended is None:
             sub = rrt_connect(valid, lo, hi, a, b, time_limit=time_limit, seed=seed,
                               resolution=fine)
             if sub is None or not all(_edge_valid(valid, c, d, step)
                                       for c, d in zip(sub[:-1], sub[1:])):
                 return None
-            out.extend(sub[1:-1])
-        out.append(b)
+            mended = list(sub[1:])
+        out.extend(mended)
     return np.array(out)
 
 
 def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], bool]],
                blocks: list, lower, upper, q_start, q_goal, *, time_limit: float = 1.0,
                seed: int = 0, resolution: float = 0.005,
-               step: float | None = 0.002) -> np.ndarray | None:
+               step: float | None = 0.002, attempts: int = 3) -> np.ndarray | None:
     """A joint path (K, m) [rad] of several arms moved one at a time (prioritized
     planning): each arm's RRT-Connect path (:func:`rrt_connect`, shortcut) with the arms
     moved before it at their goals and the others at their starts, first in the given
-    order, then in the reverse one; None when neither order finds every arm's path.
+    order, then in the reverse one, ``attempts`` times (OMPL's seed ``seed``, ``seed``
+    + 1, ...); None when none finds every arm's path.
 
     Args:
       valid_for: ``(i, q)`` -> the state validity of arm ``i``'s joints alone, (m_i,)
@@ -155,6 +181,7 @@ def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], boo
         (:func:`rrt_connect`).
       step: each arm's path is then made valid at joint steps of this size [rad]
         (:func:`dense_path`); None: OMPL's own check only.
+      attempts: how many times both orders are tried.
 
     On MotionBenchMaker's Baxter both-arm shelves (14 joints, MuJoCo on the meshes) one
     RRT-Connect over all 14 joints found 1 path in 9 problems at 5 s; arm by arm, 10 of
@@ -162,27 +189,37 @@ def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], boo
     """
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     qa, qb = np.asarray(q_start, float), np.asarray(q_goal, float)
-    for order in (list(range(len(blocks))), list(range(len(blocks)))[::-1]):
-        q, pieces = qa.copy(), [qa[None]]
-        for i in order:
-            cols = np.asarray(blocks[i])
-            valid = valid_for(i, q.copy())
-            if not (valid(qa[cols]) and valid(qb[cols])):
-                break
-            p = rrt_connect(valid, lo[cols], hi[cols], qa[cols], qb[cols],
-                            time_limit=time_limit, seed=seed, resolution=resolution)
-            if p is not None and step:
-                p = dense_path(valid, p, lo[cols], hi[cols], step=step,
-                               time_limit=time_limit, seed=seed)
-            if p is None:
-                break
-            seg = np.repeat(q[None], len(p), axis=0)
-            seg[:, cols] = p
-            pieces.append(seg[1:])
-            q = seg[-1].copy()
-        else:
-            return np.vstack(pieces)
+    orders = (list(range(len(blocks))), list(range(len(blocks)))[::-1])
+    for attempt in range(int(attempts)):
+        for order in orders:
+            path = _in_order(valid_for, blocks, order, lo, hi, qa, qb, time_limit,
+                             seed + attempt, resolution, step)
+            if path is not None:
+                return path
     return None
+
+
+def _in_order(valid_for, blocks, order, lo, hi, qa, qb, time_limit, seed, resolution,
+              step) -> np.ndarray | None:
+    """:func:`arm_by_arm`'s path with the arms moved in ``order`` (None: one not found)."""
+    q, pieces = qa.copy(), [qa[None]]
+    for i in order:
+        cols = np.asarray(blocks[i])
+        valid = valid_for(i, q.copy())
+        if not (valid(qa[cols]) and valid(qb[cols])):
+            return None
+        p = rrt_connect(valid, lo[cols], hi[cols], qa[cols], qb[cols],
+                        time_limit=time_limit, seed=seed, resolution=resolution)
+        if p is not None and step:
+            p = dense_path(valid, p, lo[cols], hi[cols], step=step,
+                           time_limit=time_limit, seed=seed)
+        if p is None:
+            return None
+        seg = np.repeat(q[None], len(p), axis=0)
+        seg[:, cols] = p
+        pieces.append(seg[1:])
+        q = seg[-1].copy()
+    return np.vstack(pieces)
 
 
 def path_waypoints(path: np.ndarray, n: int) -> np.ndarray:

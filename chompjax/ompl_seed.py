@@ -139,7 +139,7 @@ def dense_path(valid: Callable[[np.ndarray], bool], path: np.ndarray, lower, upp
 
     OMPL checks an edge at a fraction of the whole space's extent (0.005 of it: 0.05 rad
     for one Baxter arm, about 5 cm at the fingertips), so a path it calls valid can graze
-    an obstacle between its checks: on MotionBenchMaker's Baxter shelves 9 of 12 such
+    an obstacle between its checks: on MotionBenchMaker's Baxter shelves 7 of 10 such
     paths touched the shelf (0.3-0.8 mm) at 10x MuJoCo samples.
     """
     path = np.asarray(path, float)

@@ -180,7 +180,8 @@ def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], boo
       resolution: edge checking step, a fraction of each arm's joint-space extent
         (:func:`rrt_connect`).
       step: each arm's path is then made valid at joint steps of this size [rad]
-        (:func:`dense_path`); None: OMPL's own check only.
+        where :func:`dense_path` can (else kept as OMPL gave it); None: OMPL's own
+        check only.
       attempts: how many times both orders are tried.
 
     On MotionBenchMaker's Baxter both-arm shelves (14 joints, MuJoCo on the meshes) one
@@ -210,11 +211,12 @@ def _in_order(valid_for, blocks, order, lo, hi, qa, qb, time_limit, seed, resolu
             return None
         p = rrt_connect(valid, lo[cols], hi[cols], qa[cols], qb[cols],
                         time_limit=time_limit, seed=seed, resolution=resolution)
-        if p is not None and step:
-            p = dense_path(valid, p, lo[cols], hi[cols], step=step,
-                           time_limit=time_limit, seed=seed)
         if p is None:
             return None
+        if step:    # unmended, still a start for CHOMP (the meshes judge it at 10x)
+            mended = dense_path(valid, p, lo[cols], hi[cols], step=step,
+                                time_limit=time_limit, seed=seed)
+            p = p if mended is None else mended
         seg = np.repeat(q[None], len(p), axis=0)
         seg[:, cols] = p
         pieces.append(seg[1:])
@@ -264,16 +266,22 @@ def sphere_validity(problem, margin: float = 0.0) -> Callable[[np.ndarray], bool
 
 def ompl_start(valid: Callable[[np.ndarray], bool], chain, q_start, q_goal, n: int, *,
                time_limit: float = 1.0, seed: int = 0,
-               step: float | None = 0.002) -> np.ndarray | None:
+               step: float | None = None) -> np.ndarray | None:
     """A CHOMP start (n, m) [rad]: an RRT-Connect path from ``q_start`` to ``q_goal`` within
     ``chain``'s joint limits (continuous joints bounded to [-pi, pi]) under the state
     validity ``valid`` (:func:`chompjax.verify.state_validity` on the meshes, or
-    :func:`sphere_validity`), made valid at joint steps of ``step`` [rad]
-    (:func:`dense_path`; None: OMPL's check only), at ``n`` interior waypoints
-    (:func:`path_waypoints`); None when OMPL finds no path in ``time_limit`` [s]."""
+    :func:`sphere_validity`), made valid at joint steps of ``step`` [rad] where
+    :func:`dense_path` can (None, the default for one arm: OMPL's check only; on
+    MotionBenchMaker's Panda cage family, 20 problems, plan_motion with an OMPL start
+    solved 70 % with 2 mm steps and 75 % without, one run each), at ``n`` interior
+    waypoints (:func:`path_waypoints`); None when OMPL finds no path in ``time_limit``
+    [s]."""
     lo = np.where(np.isfinite(chain.lower), chain.lower, -np.pi)
     hi = np.where(np.isfinite(chain.upper), chain.upper, np.pi)
     path = rrt_connect(valid, lo, hi, q_start, q_goal, time_limit=time_limit, seed=seed)
-    if path is not None and step:
-        path = dense_path(valid, path, lo, hi, step=step, time_limit=time_limit, seed=seed)
-    return None if path is None else path_waypoints(path, n)
+    if path is None:
+        return None
+    if step:        # unmended, still a start for CHOMP
+        mended = dense_path(valid, path, lo, hi, step=step, time_limit=time_limit, seed=seed)
+        path = path if mended is None else mended
+    return path_waypoints(path, n)

@@ -6,7 +6,9 @@ in a box of joint space, with any state validity function, then shortcuts the pa
 (OMPL's ``simplifySolution``). :func:`ompl_start` turns such a path, planned on the
 URDF's meshes (:func:`chompjax.verify.state_validity`, MuJoCo) or on the planner's sphere
 model (:func:`sphere_validity`), into a CHOMP start: ``n`` interior waypoints equally
-spaced along the path's joint-space length.
+spaced along the path's joint-space length. :func:`arm_by_arm` plans several arms one at a
+time (prioritized planning), and :func:`dense_path` mends the edges of a path that graze
+an obstacle between OMPL's checks.
 
 The meshes are the default validity for plan_motion's OMPL start: measured on a
 MotionBenchMaker cage problem (panda, 142 spheres), one MuJoCo state check takes 7 us,
@@ -25,7 +27,8 @@ import numpy as np
 
 from chompjax import functional as _functional
 
-__all__ = ["arm_by_arm", "dense_path", "ompl_start", "path_waypoints", "rrt_connect", "sphere_validity"]
+__all__ = ["arm_by_arm", "dense_path", "ompl_start", "path_waypoints", "rrt_connect",
+           "sphere_validity"]
 
 
 def _ompl():

@@ -127,8 +127,7 @@ def solve_ompl(rb, acm, scene_path, request_path, time_limit: float = 1.0) -> di
     t0 = time.perf_counter()
     valid = verify.state_validity(rb, arm, ps.scene, joint_positions=start,
                                   allowed_collision=allowed)
-    lo = np.where(np.isfinite(chain.lower), chain.lower, -np.pi)
-    hi = np.where(np.isfinite(chain.upper), chain.upper, np.pi)
+    lo, hi = ompl_seed.joint_box(chain)
     path = ompl_seed.rrt_connect(valid, lo, hi, qa, qb, time_limit=time_limit)
     wall = time.perf_counter() - t0
     if path is None:

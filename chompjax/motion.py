@@ -768,18 +768,11 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     problem64, terms, shrunk = _motion_problem(robot, arms, chain, padded, qa, qb, params,
                                                tuple(terms), dtype, allowed, joint_positions)
     chain = problem64.chain
-    xi0 = initial_trajectories(chain, padded, qa, qb, params.n, int(seeds), key, sigma=sigma,
-                               margin=float(np.max(params.eps)))
-    if len(arms) == 1 and retreats:
-        xi0 = _with_retreats(xi0, retreat_starts(chain, padded, qa, qb, robot.approach_axis,
-                                                 params.n, int(retreats), key))
     ompl_found, path = None, None
     if ompl_time > 0:
         path = _ompl_path(robot, arms, scene, chain, qa, qb, params.n, ompl_time, key,
                           joint_positions, allowed)
         ompl_found = path is not None
-        if ompl_found:
-            xi0 = xi0.at[0].set(jnp.asarray(path, xi0.dtype))
     problem = _functional.cast_floats(problem64, dtype)
     check = None
     if mesh_check or (mesh_check is None and allowed is not None):
@@ -790,9 +783,12 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
                                 allowed_collision=allowed)
     path_clear = (check is not None and path is not None
                   and check(_with_ends(path, qa, qb)).collision_free)
-    size = int(seeds) if batch is None else int(batch)
     if path_clear:     # MoveIt's CHOMP adapter: optimise OMPL's path, else keep it
-        xi0, size = xi0[:1], 1
+        xi0, size = jnp.asarray(path)[None], 1
+    else:
+        xi0 = _starts(robot, arms, chain, padded, qa, qb, params, seeds, key, sigma,
+                      retreats, path)
+        size = int(seeds) if batch is None else int(batch)
     res, fine, clear = _solve_rounds(problem, params, terms, xi0.astype(dtype), size,
                                      problem64, check)
     plan = _motion_plan(robot, arms, names, res, fine, qa, qb, float(params.dt), ignored,
@@ -801,6 +797,18 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         plan = _mesh_verdict(robot, plan, clear, path if path_clear else None, problem64,
                              params, terms)
     return dataclasses.replace(plan, shrunk_spheres=shrunk)
+
+
+def _starts(robot, arms, chain, padded, qa, qb, params, seeds, key, sigma, retreats,
+            path) -> jax.Array:
+    """plan_motion's starts (S, n, m) [rad]: :func:`initial_trajectories`, the retreat
+    starts in places 1, 4, 7, ... (one arm) and OMPL's ``path`` (or None) as start 0."""
+    xi0 = initial_trajectories(chain, padded, qa, qb, params.n, int(seeds), key, sigma=sigma,
+                               margin=float(np.max(params.eps)))
+    if len(arms) == 1 and retreats:
+        xi0 = _with_retreats(xi0, retreat_starts(chain, padded, qa, qb, robot.approach_axis,
+                                                 params.n, int(retreats), key))
+    return xi0 if path is None else xi0.at[0].set(jnp.asarray(path, xi0.dtype))
 
 
 def _with_ends(path, qa, qb) -> np.ndarray:
@@ -907,7 +915,7 @@ def _ompl_path(robot, arms, scene, chain, qa, qb, n: int, ompl_time: float, key,
     """OMPL RRT-Connect's shortcut path (n, m) on the URDF's collision meshes within
     ``ompl_time`` [s], or None (:func:`chompjax.ompl_seed.ompl_start`); several arms are
     planned one at a time, ``ompl_time`` each (:func:`chompjax.ompl_seed.arm_by_arm`)."""
-    from chompjax.ompl_seed import arm_by_arm, ompl_start, path_waypoints
+    from chompjax.ompl_seed import arm_by_arm, joint_box, ompl_start, path_waypoints
     from chompjax.verify import state_validity
 
     seed = int(jax.random.randint(key, (), 0, 2**30))
@@ -924,8 +932,7 @@ def _ompl_path(robot, arms, scene, chain, qa, qb, n: int, ompl_time: float, key,
         return state_validity(robot, arms[i], scene, joint_positions=state,
                               allowed_collision=allowed)
 
-    lo = np.where(np.isfinite(chain.lower), chain.lower, -np.pi)
-    hi = np.where(np.isfinite(chain.upper), chain.upper, np.pi)
+    lo, hi = joint_box(chain)
     path = arm_by_arm(valid_for, blocks, lo, hi, qa, qb, time_limit=float(ompl_time),
                       seed=seed)
     return None if path is None else path_waypoints(path, n)

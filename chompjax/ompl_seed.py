@@ -27,7 +27,7 @@ import numpy as np
 
 from chompjax import functional as _functional
 
-__all__ = ["arm_by_arm", "dense_path", "ompl_start", "path_waypoints", "rrt_connect",
+__all__ = ["arm_by_arm", "dense_path", "joint_box", "ompl_start", "path_waypoints", "rrt_connect",
            "sphere_validity"]
 
 
@@ -104,6 +104,13 @@ def rrt_connect(valid: Callable[[np.ndarray], bool], lower, upper, q_start, q_go
                      for i in range(path.getStateCount())])
 
 
+def joint_box(chain) -> tuple[np.ndarray, np.ndarray]:
+    """``chain``'s joint bounds (lower, upper) [rad] for OMPL's box: continuous joints
+    (infinite limits) bounded to [-pi, pi]."""
+    return (np.where(np.isfinite(chain.lower), chain.lower, -np.pi),
+            np.where(np.isfinite(chain.upper), chain.upper, np.pi))
+
+
 def _edge_valid(valid, a: np.ndarray, b: np.ndarray, step: float) -> bool:
     k = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
     return all(valid(a + (b - a) * t) for t in np.arange(1, k + 1) / k)
@@ -163,6 +170,15 @@ def dense_path(valid: Callable[[np.ndarray], bool], path: np.ndarray, lower, upp
     return np.array(out)
 
 
+def _mended(valid, path, lo, hi, step, time_limit, seed) -> np.ndarray:
+    """``path`` made valid at ``step`` (:func:`dense_path`) where it can be, else as OMPL
+    gave it: still a CHOMP start (the meshes judge the result at 10x)."""
+    if not step:
+        return path
+    mended = dense_path(valid, path, lo, hi, step=step, time_limit=time_limit, seed=seed)
+    return path if mended is None else mended
+
+
 def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], bool]],
                blocks: list, lower, upper, q_start, q_goal, *, time_limit: float = 1.0,
                seed: int = 0, resolution: float = 0.005,
@@ -188,8 +204,9 @@ def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], boo
       attempts: how many times both orders are tried.
 
     On MotionBenchMaker's Baxter both-arm shelves (14 joints, MuJoCo on the meshes) one
-    RRT-Connect over all 14 joints found 1 path in 9 problems at 5 s; arm by arm, 10 of
-    12 at 2 s an arm (one of the other two has its goal in contact on the meshes).
+    RRT-Connect over all 14 joints found 1 path in 9 problems at 5 s; arm by arm (one
+    attempt, no mending), 10 of 12 at 2 s an arm (one of the other two has its goal in
+    contact on the meshes).
     """
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     qa, qb = np.asarray(q_start, float), np.asarray(q_goal, float)
@@ -216,10 +233,7 @@ def _in_order(valid_for, blocks, order, lo, hi, qa, qb, time_limit, seed, resolu
                         time_limit=time_limit, seed=seed, resolution=resolution)
         if p is None:
             return None
-        if step:    # unmended, still a start for CHOMP (the meshes judge it at 10x)
-            mended = dense_path(valid, p, lo[cols], hi[cols], step=step,
-                                time_limit=time_limit, seed=seed)
-            p = p if mended is None else mended
+        p = _mended(valid, p, lo[cols], hi[cols], step, time_limit, seed)
         seg = np.repeat(q[None], len(p), axis=0)
         seg[:, cols] = p
         pieces.append(seg[1:])
@@ -279,12 +293,8 @@ def ompl_start(valid: Callable[[np.ndarray], bool], chain, q_start, q_goal, n: i
     solved 70 % with 2 mm steps and 75 % without, one run each), at ``n`` interior
     waypoints (:func:`path_waypoints`); None when OMPL finds no path in ``time_limit``
     [s]."""
-    lo = np.where(np.isfinite(chain.lower), chain.lower, -np.pi)
-    hi = np.where(np.isfinite(chain.upper), chain.upper, np.pi)
+    lo, hi = joint_box(chain)
     path = rrt_connect(valid, lo, hi, q_start, q_goal, time_limit=time_limit, seed=seed)
     if path is None:
         return None
-    if step:        # unmended, still a start for CHOMP
-        mended = dense_path(valid, path, lo, hi, step=step, time_limit=time_limit, seed=seed)
-        path = path if mended is None else mended
-    return path_waypoints(path, n)
+    return path_waypoints(_mended(valid, path, lo, hi, step, time_limit, seed), n)

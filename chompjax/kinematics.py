@@ -890,6 +890,9 @@ def _dae_geoms(urdf_text: str, model) -> dict:
     return out
 
 
+# the user's sphere cache (CHOMPJAX_SPHERE_CACHE: another folder, empty: none); read-only
+# stores after it: the package's fits (chompjax.sphere_store), then CHOMPJAX_SPHERE_STORE's
+# folders (os.pathsep-separated)
 SPHERE_CACHE = os.path.join("~", ".cache", "chompjax", "spheres")
 
 
@@ -907,8 +910,11 @@ def _fit_robot_spheres(text: str, mj_text: str, model, data, groups: dict, movin
         links[name], parts[name] = gs, {name: (list(range(len(gs))), "body")}
         fixed.append((b, name))
     cache = os.environ.get("CHOMPJAX_SPHERE_CACHE", SPHERE_CACHE)
+    stores = [d for d in os.environ.get("CHOMPJAX_SPHERE_STORE", "").split(os.pathsep) if d]
     fits = _spheres.fit_links(links, parts, params or _spheres.SphereFitParams(),
-                              cache_dir=cache or None, content=text + mj_text)
+                              cache_dir=cache or None,
+                              content=_robots.path_free(text + mj_text),
+                              store_dirs=(_spheres.SHIPPED_STORE, *stores))
     fc, fr = [], []
     for b, name in fixed:
         t = _pose(data, b)

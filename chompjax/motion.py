@@ -552,6 +552,7 @@ def fine_problem_clearance(problem, traj: jax.Array, factor: int = 10) -> jax.Ar
 
 
 @jax.jit
+@jax.jit
 def _batch_init(problem, params, terms, xi0):
     return jax.vmap(lambda xi: _functional.solve_init(problem, params, terms, xi))(xi0)
 
@@ -831,11 +832,15 @@ def _mesh_verdict(robot, plan: MotionPlan, clear, path, problem64, params,
     return dataclasses.replace(plan, collision_free=False, mesh_free=False)
 
 
+# one program (op by op, the 14-joint objective took 11.6 s: hundreds of small compiles)
+_objective = jax.jit(_functional.objective)
+
+
 def _ompl_plan(robot, plan: MotionPlan, traj, problem64, params, terms) -> MotionPlan:
     """``plan`` with OMPL's path ``traj`` (n + 2, m) [rad] in place of the optimised one:
     its objective and sphere clearances (float64), its velocity check."""
     xi = jnp.asarray(traj[1:-1])
-    costs = _functional.objective(problem64, params, xi, terms)
+    costs = _objective(problem64, params, xi, terms)
     fine = float(np.asarray(fine_problem_clearance(problem64, jnp.asarray(traj)[None]))[0])
     viol, min_dur = velocity_violations(traj, plan.dt, velocity_limits(robot, plan.arms),
                                         plan.joint_names)

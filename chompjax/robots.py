@@ -7,6 +7,8 @@ table: arms, grasp frames and defaults of PR2 and Baxter.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import importlib.metadata
 import os
 import re
@@ -259,6 +261,28 @@ def clean_urdf(urdf_text: str, urdf_dir: str, package_dirs=None) -> str:
     text = re.sub(r"<transmission.*?</transmission>", "", urdf_text, flags=re.S)
     text = re.sub(r"<gazebo.*?</gazebo>", "", text, flags=re.S)
     return resolve_package_paths(text, urdf_dir, package_dirs)
+
+
+@functools.lru_cache(maxsize=1024)
+def _digest(path: str, mtime: float, size: int) -> str:
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()[:16]
+
+
+def _file_digest(path: str) -> str:
+    st = os.stat(path)
+    return _digest(path, st.st_mtime, st.st_size)
+
+
+def path_free(urdf_text: str) -> str:
+    """``urdf_text`` with each file it names (absolute ``filename="..."``) replaced by the
+    digest of the file's bytes: the same robot installed elsewhere gives the same text
+    (the sphere cache's key)."""
+    def digest(m):
+        path = m.group(2)
+        return (f'{m.group(1)}"sha256:{_file_digest(path)}"' if os.path.isfile(path)
+                else m.group(0))
+    return re.sub(r'(filename=)"([^"]+)"', digest, urdf_text)
 
 
 def mujoco_urdf(urdf_text: str) -> str:

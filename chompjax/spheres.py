@@ -29,8 +29,10 @@ the solid relative to the solid's volume). Units: metres.
 
 :func:`fit_links` fits a whole robot and caches it per content hash (the robot loader uses
 ``~/.cache/chompjax/spheres/<hash>.npz``; the environment variable
-``CHOMPJAX_SPHERE_CACHE`` names another folder, or, empty, turns the cache off). Bump
-:data:`CACHE_VERSION` whenever the fitting changes.
+``CHOMPJAX_SPHERE_CACHE`` names another folder, or, empty, turns the cache off), and
+reads the fits shipped with the package for its built-in robots (:data:`SHIPPED_STORE`,
+written by ``python -m chompjax.sphere_store``). Bump :data:`CACHE_VERSION` whenever the
+fitting changes.
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ from scipy.spatial import ConvexHull, QhullError
 
 SPHERE, CAPSULE, CYLINDER, BOX, CONVEX = "sphere", "capsule", "cylinder", "box", "convex"
 CACHE_VERSION = "spheres-v1"
+# fits of the built-in robots and scenarios, read when the user cache has none
+SHIPPED_STORE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "spheres")
 
 
 @dataclass(frozen=True)
@@ -513,7 +517,8 @@ def links_key(geoms: list) -> tuple:
 
 
 def fit_links(links: dict, parts: dict, params: SphereFitParams = SphereFitParams(),
-              cache_dir: str | None = None, content: str = "") -> dict:
+              cache_dir: str | None = None, content: str = "",
+              store_dirs: tuple = (SHIPPED_STORE,)) -> dict:
     """Fit every link: name -> (centres (S, 3), radii (S,), reports, bodies (S,)).
 
     ``links``: name -> list of :class:`Geom` in the link's frame (a link may be a rigid
@@ -526,16 +531,17 @@ def fit_links(links: dict, parts: dict, params: SphereFitParams = SphereFitParam
     of a fitted one (reflection in a coordinate plane of the link frame) gets the mirrored
     spheres. With ``cache_dir``, the result is stored in ``<cache_dir>/<hash>.npz`` keyed
     by ``content`` (e.g. the URDF text), ``parts`` and ``params``, and read back on the
-    next call.
+    next call; ``store_dirs`` are read-only folders of such files, read after it (the
+    fits shipped with the package).
     """
     path = None
     if cache_dir is not None:
-        h = hashlib.sha256(repr((CACHE_VERSION, content, sorted(
-            (k, sorted(v.items())) for k, v in parts.items()), params)).encode()).hexdigest()
-        path = os.path.join(os.path.expanduser(cache_dir), f"{h[:24]}.npz")
-        got = _read_cache(path, links)
-        if got is not None:
-            return got
+        name = f"{fit_key(content, parts, params)}.npz"
+        path = os.path.join(os.path.expanduser(cache_dir), name)
+        for p in (path, *(os.path.join(d, name) for d in store_dirs)):
+            got = _read_cache(p, links)
+            if got is not None:
+                return got
     done: dict = {}                       # geometry key -> (centres, radii)
     out = {}
     for name, geoms in links.items():
@@ -561,6 +567,13 @@ def fit_links(links: dict, parts: dict, params: SphereFitParams = SphereFitParam
     if path is not None:
         _write_cache(path, out)
     return out
+
+
+def fit_key(content: str, parts: dict, params: SphereFitParams) -> str:
+    """The cache file's name (24 hex digits) of a fit of ``content`` (the robot's text,
+    path-free), ``parts`` and ``params``."""
+    return hashlib.sha256(repr((CACHE_VERSION, content, sorted(
+        (k, sorted(v.items())) for k, v in parts.items()), params)).encode()).hexdigest()[:24]
 
 
 def _part_key(geoms: list, idx: list, kind: str) -> tuple:

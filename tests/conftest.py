@@ -10,6 +10,10 @@ import tempfile
 if not os.environ.get("CHOMPJAX_TEST_CACHE_DIR"):
     os.environ["CHOMPJAX_TEST_CACHE_DIR"] = tempfile.mkdtemp(prefix="chompjax-test-xla-")
 os.environ["CHOMPJAX_CACHE_DIR"] = os.environ["CHOMPJAX_TEST_CACHE_DIR"]
+# the sphere fits of the test data's robots (python -m chompjax.sphere_store --out ...,
+# tests/data/README.md), read after the user cache and the package's store
+os.environ.setdefault("CHOMPJAX_SPHERE_STORE", os.path.join(
+    os.path.dirname(os.path.abspath(__file__)), "data", "spheres"))
 
 # XLA's CPU backend without its LLVM optimisation passes, with its classic (not the MLIR
 # fusion) emitters and each module compiled in one piece: the suite spends most of its

@@ -284,3 +284,43 @@ def test_spheres_are_conservative_against_mujoco(pr2_planner):
             measured += 1
             assert float(pl.arm_arm_clearance("left", ql, qr)) <= mj + TOL
     assert measured >= 4
+
+
+def test_shipped_store_serves_the_built_in_robots_and_scenarios(tmp_path, monkeypatch):
+    """With an empty user cache, the built-in robots, the Panda and the built-in scenarios' robots
+    (holders) load without fitting: their fits are in the package's store under the key
+    the loader computes now (a stale store, after a change of the fitting or the key, fails
+    here: ``python -m chompjax.sphere_store`` writes it again)."""
+    from chompjax import kinematics, scenario
+
+    monkeypatch.setenv("CHOMPJAX_SPHERE_CACHE", str(tmp_path))
+
+    def no_fit(*a, **k):
+        raise AssertionError("fitted instead of read from the shipped store")
+
+    monkeypatch.setattr(sp, "fit_solid", no_fit)
+    kinematics._load_cached.cache_clear()
+    try:
+        for name in ("pr2", "baxter"):
+            assert len(load_robot(name).chain("left").sphere_radii) > 0
+        load_robot(os.path.join(rb.robots_root(), PANDA[0]), arms=PANDA[1])
+        for name in scenario.builtin_scenarios():
+            sc = load_scenario(name)
+            load_robot(sc.robot, torso_height=sc.torso_height, holder=sc.holder)
+    finally:
+        kinematics._load_cached.cache_clear()
+    assert os.listdir(tmp_path) == []            # nothing written to the user cache
+
+
+def test_path_free_text_is_the_same_wherever_the_meshes_lie(tmp_path):
+    """The sphere cache's key names each mesh by its bytes, not its path: a copy of the
+    same file elsewhere gives the same text, a changed file another."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    for d in (a, b):
+        d.mkdir()
+        (d / "m.stl").write_bytes(b"solid x\nendsolid x\n")
+    text = '<mesh filename="{}"/><mesh filename="package://gone/m.stl"/>'
+    ta, tb = (rb.path_free(text.format(d / "m.stl")) for d in (a, b))
+    assert ta == tb and str(a) not in ta and "package://gone/m.stl" in ta
+    (b / "m.stl").write_bytes(b"solid y\nendsolid y\n")
+    assert rb.path_free(text.format(b / "m.stl")) != ta

@@ -97,6 +97,14 @@ def _load(rb, scene_path, request_path, acm):
     return ps, arms, rq.joints(names, "start"), rq.joints(names), start, allowed
 
 
+def ends_clear(rb, arm, ps, qa, qb, start, allowed) -> bool:
+    """Whether the request's start and goal are clear on the URDF meshes (MuJoCo): three
+    of Baxter's bookshelf_tall_both_arms_hard goals hold a finger box 6-18 mm inside a
+    shelf as shipped (no method can solve them)."""
+    return verify.mujoco_check(rb, arm, ps.scene, np.stack([qa, qb]), factor=1,
+                               joint_positions=start, allowed_collision=allowed).collision_free
+
+
 def within_limits(rb, arms, traj) -> bool:
     chain, _, _ = combined_chain(rb, arms)
     return bool(np.all(traj >= np.asarray(chain.lower) - 1e-6)
@@ -116,7 +124,8 @@ def solve(rb, acm, scene_path, request_path, **plan_kw) -> dict:
     limits = within_limits(rb, arms, plan.trajectory)
     return dict(wall=wall, planner_free=plan.collision_free, mujoco_free=chk.collision_free,
                 limits=limits, solved=plan.collision_free and chk.collision_free and limits,
-                ompl_found=plan.ompl_found, ignored=plan.ignored_joints)
+                ompl_found=plan.ompl_found, ignored=plan.ignored_joints,
+                ends_clear=ends_clear(rb, arm, ps, qa, qb, start, allowed))
 
 
 def solve_ompl(rb, acm, scene_path, request_path, time_limit: float = 1.0) -> dict:
@@ -130,13 +139,14 @@ def solve_ompl(rb, acm, scene_path, request_path, time_limit: float = 1.0) -> di
     lo, hi = ompl_seed.joint_box(chain)
     path = ompl_seed.rrt_connect(valid, lo, hi, qa, qb, time_limit=time_limit)
     wall = time.perf_counter() - t0
+    ends = ends_clear(rb, arm, ps, qa, qb, start, allowed)
     if path is None:
         return dict(wall=wall, planner_free=False, mujoco_free=False, limits=True,
-                    solved=False)
+                    solved=False, ends_clear=ends)
     # checked as densely as a plan_motion trajectory of 40 waypoints, at 10x
     path = np.vstack([qa, ompl_seed.path_waypoints(path, 40), qb])
     chk = verify.mujoco_check(rb, arm, ps.scene, path, factor=10, joint_positions=start,
                               allowed_collision=allowed)
     limits = within_limits(rb, arms, path)
     return dict(wall=wall, planner_free=True, mujoco_free=chk.collision_free, limits=limits,
-                solved=chk.collision_free and limits)
+                solved=chk.collision_free and limits, ends_clear=ends)

@@ -246,7 +246,10 @@ def _mbm_rows(rows: list) -> list:
     walls = [r["wall"] for r in rows]
     ff = sum(r["planner_free"] and not r["mujoco_free"] for r in rows)
     fc = sum(not r["planner_free"] and r["mujoco_free"] for r in rows)
+    clear = [r for r in rows if r.get("ends_clear", True)]
+    of_clear = (f"{100 * np.mean([r['solved'] for r in clear]):.0f} %" if clear else "-")
     return [len(rows), f"{100 * np.mean([r['solved'] for r in rows]):.0f} %",
+            len(rows) - len(clear), of_clear,
             f"{statistics.median(walls):.2f}", f"{np.percentile(walls, 95):.2f}", ff, fc]
 
 
@@ -293,8 +296,8 @@ def main_mbm(args) -> int:
                       f"{'SOLVED' if r['solved'] else 'failed'} (planner "
                       f"{'free' if r['planner_free'] else 'hit'}, MuJoCo "
                       f"{'free' if r['mujoco_free'] else 'hit'})", flush=True)
-    head = ["method", "family", "problems", "solved", "median s", "p95 s", "false free",
-            "false collision"]
+    head = ["method", "family", "problems", "solved", "ends in contact",
+            "solved of ends clear", "median s", "p95 s", "false free", "false collision"]
     table = markdown_table(head, [[m, f, *_mbm_rows(v)] for (m, f), v in rows.items()])
     robot_of = {f: r for r, f in fams}
     tot, targets = [], []
@@ -306,13 +309,16 @@ def main_mbm(args) -> int:
             best = max(per, key=lambda t: float(t[3].rstrip(" %")))
             tot += per
             targets.append([f"solved, {rname} families", goal,
-                            f"{best[3]}, median {best[4]} s ({best[0]})", "see table"])
+                            f"{best[3]} ({best[5]} of those with clear ends), median "
+                            f"{best[6]} s ({best[0]})", "see table"])
     total = markdown_table(head, tot)
     notes = (f"MotionBenchMaker problems of vamp-planner 0.6.4 (sha256 {_mbm.SHA256[:12]}...),"
              f" the first {args.per_family} of each family; MBM's own URDFs and SRDFs "
              f"(disabled pairs as the allowed-collision matrix), the request's start state "
              f"applied. Solved: the method calls the path collision-free, MuJoCo finds no "
-             f"contact on the URDF meshes at 10x its waypoints, within joint limits. False "
+             f"contact on the URDF meshes at 10x its waypoints, within joint limits. Ends in "
+             f"contact: the request's start or goal already in contact on the meshes "
+             f"(unsolvable as shipped). False "
              f"free: called free, MuJoCo finds contact; false collision: the reverse. "
              f"plan_motion: n = {params.n}, max_iters = {params.max_iters}, 16 starts in "
              f"rounds of 4 ({args.retreats} through retreat configurations), a round "

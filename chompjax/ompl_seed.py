@@ -44,7 +44,7 @@ def _ompl():
 
 def rrt_connect(valid: Callable[[np.ndarray], bool], lower, upper, q_start, q_goal, *,
                 time_limit: float = 1.0, resolution: float = 0.005, seed: int = 0,
-                simplify: bool = True) -> np.ndarray | None:
+                simplify: bool = True, step_range: float = 0.0) -> np.ndarray | None:
     """A collision-free joint path (K, m) [rad] from ``q_start`` to ``q_goal`` by OMPL's
     RRT-Connect, shortcut by ``simplifySolution`` when ``simplify``; None when none is
     found within ``time_limit`` [s].
@@ -57,6 +57,8 @@ def rrt_connect(valid: Callable[[np.ndarray], bool], lower, upper, q_start, q_go
       resolution: edge checking step as a fraction of the space's extent (OMPL's
         ``setStateValidityCheckingResolution``; its default is 0.01).
       seed: OMPL's random seed (one process-wide generator: set before each plan).
+      step_range: the longest edge a tree grows at once [rad] (OMPL's ``setRange``; 0:
+        OMPL's default, 0.2 of the space's largest extent).
 
     Raises:
       ValueError: non-finite or inconsistent bounds or ends, a non-positive budget.
@@ -70,6 +72,9 @@ def rrt_connect(valid: Callable[[np.ndarray], bool], lower, upper, q_start, q_go
                          f"lower {lo.tolist()}, upper {hi.tolist()}")
     if not (np.isfinite(time_limit) and time_limit > 0):
         raise ValueError(f"time_limit must be > 0 [s], got {time_limit!r}")
+    if not (np.isfinite(step_range) and step_range >= 0):
+        raise ValueError(f"step_range must be >= 0 [rad] (0: OMPL's default), got "
+                         f"{step_range!r}")
     ob, og, ou = _ompl()
     ou.setLogLevel(ou.LogLevel.LOG_NONE)
     ou.RNG.setSeed(int(seed) + 1)      # OMPL's seed must be > 0
@@ -94,7 +99,10 @@ def rrt_connect(valid: Callable[[np.ndarray], bool], lower, upper, q_start, q_go
     for j in range(m):
         start[j], goal[j] = float(qa[j]), float(qb[j])
     ss.setStartAndGoalStates(start, goal)
-    ss.setPlanner(og.RRTConnect(si))
+    planner = og.RRTConnect(si)
+    if step_range > 0:
+        planner.setRange(float(step_range))
+    ss.setPlanner(planner)
     if not ss.solve(float(time_limit)) or not ss.haveExactSolutionPath():
         return None
     if simplify:
@@ -102,6 +110,15 @@ def rrt_connect(valid: Callable[[np.ndarray], bool], lower, upper, q_start, q_go
     path = ss.getSolutionPath()
     return np.array([[path.getState(i)[j] for j in range(m)]
                      for i in range(path.getStateCount())])
+
+
+#: RRT-Connect's longest edge [rad] for plan_motion's OMPL starts. OMPL's default (0.2 of
+#: the space's largest extent: about 1.3 rad for a Baxter arm) grows long edges that the
+#: shelves cut; measured on 7 MotionBenchMaker Baxter both-arm problems where one arm found
+#: no path (its 7 joints, the other arm at its start, 3 s, 3 seeds each): paths found in
+#: 5 / 21 attempts with the default range, 15 / 21 at 1.0 rad, 17 / 21 at 0.5, 18 / 21 at
+#: 0.25, the found ones in 0.3-2.4 s on average.
+STEP_RANGE = 0.25
 
 
 def joint_box(chain) -> tuple[np.ndarray, np.ndarray]:
@@ -182,7 +199,8 @@ def _mended(valid, path, lo, hi, step, time_limit, seed) -> np.ndarray:
 def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], bool]],
                blocks: list, lower, upper, q_start, q_goal, *, time_limit: float = 1.0,
                seed: int = 0, resolution: float = 0.005,
-               step: float | None = 0.002, attempts: int = 3) -> np.ndarray | None:
+               step: float | None = 0.002, attempts: int = 3,
+               step_range: float = STEP_RANGE) -> np.ndarray | None:
     """A joint path (K, m) [rad] of several arms moved one at a time (prioritized
     planning): each arm's RRT-Connect path (:func:`rrt_connect`, shortcut) with the arms
     moved before it at their goals and the others at their starts, first in the given
@@ -202,6 +220,7 @@ def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], boo
         where :func:`dense_path` can (else kept as OMPL gave it); None: OMPL's own
         check only.
       attempts: how many times both orders are tried.
+      step_range: RRT-Connect's longest edge [rad] (:data:`STEP_RANGE`).
 
     On MotionBenchMaker's Baxter both-arm shelves (14 joints, MuJoCo on the meshes) one
     RRT-Connect over all 14 joints found 1 path in 9 problems at 5 s; arm by arm (one
@@ -214,14 +233,14 @@ def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], boo
     for attempt in range(int(attempts)):
         for order in orders:
             path = _in_order(valid_for, blocks, order, lo, hi, qa, qb, time_limit,
-                             seed + attempt, resolution, step)
+                             seed + attempt, resolution, step, step_range)
             if path is not None:
                 return path
     return None
 
 
 def _in_order(valid_for, blocks, order, lo, hi, qa, qb, time_limit, seed, resolution,
-              step) -> np.ndarray | None:
+              step, step_range) -> np.ndarray | None:
     """:func:`arm_by_arm`'s path with the arms moved in ``order`` (None: one not found)."""
     q, pieces = qa.copy(), [qa[None]]
     for i in order:
@@ -230,7 +249,8 @@ def _in_order(valid_for, blocks, order, lo, hi, qa, qb, time_limit, seed, resolu
         if not (valid(qa[cols]) and valid(qb[cols])):
             return None
         p = rrt_connect(valid, lo[cols], hi[cols], qa[cols], qb[cols],
-                        time_limit=time_limit, seed=seed, resolution=resolution)
+                        time_limit=time_limit, seed=seed, resolution=resolution,
+                        step_range=step_range)
         if p is None:
             return None
         p = _mended(valid, p, lo[cols], hi[cols], step, time_limit, seed)
@@ -282,8 +302,8 @@ def sphere_validity(problem, margin: float = 0.0) -> Callable[[np.ndarray], bool
 
 
 def ompl_start(valid: Callable[[np.ndarray], bool], chain, q_start, q_goal, n: int, *,
-               time_limit: float = 1.0, seed: int = 0,
-               step: float | None = None) -> np.ndarray | None:
+               time_limit: float = 1.0, seed: int = 0, step: float | None = None,
+               step_range: float = STEP_RANGE) -> np.ndarray | None:
     """A CHOMP start (n, m) [rad]: an RRT-Connect path from ``q_start`` to ``q_goal`` within
     ``chain``'s joint limits (continuous joints bounded to [-pi, pi]) under the state
     validity ``valid`` (:func:`chompjax.verify.state_validity` on the meshes, or
@@ -292,9 +312,10 @@ def ompl_start(valid: Callable[[np.ndarray], bool], chain, q_start, q_goal, n: i
     MotionBenchMaker's Panda cage family, 20 problems, plan_motion with an OMPL start
     solved 70 % with 2 mm steps and 75 % without, one run each), at ``n`` interior
     waypoints (:func:`path_waypoints`); None when OMPL finds no path in ``time_limit``
-    [s]."""
+    [s]. ``step_range``: RRT-Connect's longest edge [rad] (:data:`STEP_RANGE`)."""
     lo, hi = joint_box(chain)
-    path = rrt_connect(valid, lo, hi, q_start, q_goal, time_limit=time_limit, seed=seed)
+    path = rrt_connect(valid, lo, hi, q_start, q_goal, time_limit=time_limit, seed=seed,
+                       step_range=step_range)
     if path is None:
         return None
     return path_waypoints(_mended(valid, path, lo, hi, step, time_limit, seed), n)

@@ -245,6 +245,13 @@ def test_rrt_connect_finds_a_valid_path_in_a_plane():
         rrt_connect(valid, [1, -1], [-1, 1], [0, 0], [0, 0])
     with pytest.raises(ValueError, match="time_limit"):
         rrt_connect(valid, [-1, -1], [1, 1], [0.9, 0], [-0.9, 0], time_limit=0.0)
+    with pytest.raises(ValueError, match="step_range"):
+        rrt_connect(valid, [-1, -1], [1, 1], [0.9, 0], [-0.9, 0], step_range=-1.0)
+    # the trees grow edges of at most step_range (OMPL's default here: 0.2 x 2.83 = 0.57)
+    raw = rrt_connect(lambda q: True, [-1, -1], [1, 1], [-0.9, 0.0], [0.9, 0.0],
+                      simplify=False, step_range=0.05)
+    assert np.linalg.norm(np.diff(raw, axis=0), axis=1).max() <= 0.05 + 1e-9
+    assert len(raw) >= 37
 
 
 def test_arm_by_arm_moves_one_arm_at_a_time_in_the_order_that_works():

@@ -266,7 +266,7 @@ def main_mbm(args) -> int:
     if args.families:
         fams = [(r, f) for r, f in fams if f in args.families.split(",")]
     changes = {k: v for k, v in (("n", args.n), ("max_iters", args.max_iters)) if v}
-    params = motion.default_params(**changes)
+    params = motion.default_params(**changes) if changes else None   # per arm: plan_motion
     methods = {"chompjax": dict(params=params, retreats=args.retreats),
                f"chompjax + OMPL start ({args.ompl_time:g} s)":
                    dict(params=params, ompl_time=args.ompl_time, retreats=args.retreats),
@@ -320,7 +320,8 @@ def main_mbm(args) -> int:
              f"contact: the request's start or goal already in contact on the meshes "
              f"(unsolvable as shipped). False "
              f"free: called free, MuJoCo finds contact; false collision: the reverse. "
-             f"plan_motion: n = {params.n}, max_iters = {params.max_iters}, 16 starts in "
+             f"plan_motion: n = {params.n if params else '24 per arm'}, max_iters = "
+             f"{params.max_iters if params else motion.default_params().max_iters}, 16 starts in "
              f"rounds of 4 ({args.retreats} through retreat configurations), a round "
              f"stopped at its first success; with an OMPL path clear on the meshes, CHOMP "
              f"from it alone, else that path. OMPL on the meshes (MuJoCo state checks), "

@@ -49,13 +49,25 @@ __all__ = ["MotionPlan", "VelocityViolation", "combined_chain", "default_params"
            "velocity_limits", "velocity_violations"]
 
 
-def default_params(**changes) -> Any:
+#: interior waypoints of a motion per planned arm (:func:`default_params`)
+N_PER_ARM = 24
+
+
+def default_params(arms: int = 1, **changes) -> Any:
     """ChompParams for joint-goal motions (a 7-DOF arm in clutter on a 2-core CPU): 24
-    interior waypoints at dt = 0.1 s (a 2.5 s motion), the original CHOMP cost (eq. 16,
-    linear inside obstacles) with a 5 cm margin, at most 80 iterations per start;
-    ``changes`` override fields."""
-    base = dict(n=24, dt=0.1, max_iters=80, min_iters=5, eta=1.0, w_c=1.0, w_s=1e-3,
-                eps=0.05, d_clear=0.05, cost_form="original", max_step=0.15, rel_tol=1e-3)
+    interior waypoints per arm (``arms`` of them) at dt = 0.1 s (a 2.5 s motion of one
+    arm), the original CHOMP cost (eq. 16, linear inside obstacles) with a 5 cm margin, at
+    most 80 iterations per start; ``changes`` override fields.
+
+    Several arms get 24 waypoints each: their OMPL start moves one arm at a time
+    (:func:`chompjax.ompl_seed.arm_by_arm`), with about as many vertices per arm as one
+    arm's path; on MotionBenchMaker's Baxter shelves paths of 27-35 vertices at 24
+    waypoints (spaced by length, corners cut) went 60-69 mm into a shelf, while 14 of 14
+    were clear at 48."""
+    if not (isinstance(arms, (int, np.integer)) and arms >= 1):
+        raise ValueError(f"arms must be an integer >= 1, got {arms!r}")
+    base = dict(n=N_PER_ARM * int(arms), dt=0.1, max_iters=80, min_iters=5, eta=1.0, w_c=1.0,
+                w_s=1e-3, eps=0.05, d_clear=0.05, cost_form="original", max_step=0.15, rel_tol=1e-3)
     fields = {f.name for f in dataclasses.fields(_functional.ChompParams)}
     base.update(changes)
     unknown = sorted(set(base) - fields)
@@ -698,8 +710,8 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         :func:`chompjax.scene_from_moveit`).
       q_start, q_goal: (m,) joint positions [rad] within the joint limits (several arms:
         the first arm's joints, then the next one's, as ``plan.joint_names``).
-      params: :class:`chompjax.functional.ChompParams` (default :func:`default_params`);
-        ``params.n`` waypoints one ``params.dt`` apart [s].
+      params: :class:`chompjax.functional.ChompParams` (default :func:`default_params`
+        for the number of arms); ``params.n`` waypoints one ``params.dt`` apart [s].
       seeds: number of starts (>= 1; 1 is plain CHOMP from the straight line).
       key: ``jax.random.PRNGKey`` for the perturbed starts (default PRNGKey(0)).
       terms: extra cost terms (pytree dataclasses with a ``weight``, see functional).
@@ -763,7 +775,7 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     qa = _check_q(names, lo, hi, q_start, "q_start", label)
     qb = _check_q(names, lo, hi, q_goal, "q_goal", label)
     _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats)
-    params = default_params() if params is None else params
+    params = default_params(len(arms)) if params is None else params
     key = jax.random.PRNGKey(0) if key is None else key
     padded = pad_scene(scene)
     problem64, terms, shrunk = _motion_problem(robot, arms, chain, padded, qa, qb, params,

@@ -27,8 +27,8 @@ import numpy as np
 
 from chompjax import functional as _functional
 
-__all__ = ["arm_by_arm", "dense_path", "joint_box", "ompl_start", "path_waypoints", "rrt_connect",
-           "sphere_validity"]
+__all__ = ["STEP_RANGE", "arm_by_arm", "dense_path", "fewer_vertices", "joint_box", "ompl_start",
+           "path_waypoints", "rrt_connect", "sphere_validity"]
 
 
 def _ompl():
@@ -187,13 +187,31 @@ def dense_path(valid: Callable[[np.ndarray], bool], path: np.ndarray, lower, upp
     return np.array(out)
 
 
+def fewer_vertices(valid: Callable[[np.ndarray], bool], path: np.ndarray,
+                   step: float) -> np.ndarray:
+    """``path`` (K, m) [rad] without the vertices it can skip: in one pass, vertex k is
+    dropped when the edge from the last kept vertex to vertex k + 1 is valid at joint
+    steps of ``step`` [rad] (so a path valid at ``step`` stays so). The mending adds via
+    points; a CHOMP start keeps at most ``n`` of them (:func:`path_waypoints` spaces its
+    points by length where there are more, and cuts corners: on a MotionBenchMaker Baxter
+    problem a path of 35 vertices at 24 waypoints went 69 mm into the shelf)."""
+    path = np.asarray(path, float)
+    out = [path[0]]
+    for k in range(1, len(path) - 1):
+        if not _edge_valid(valid, out[-1], path[k + 1], step):
+            out.append(path[k])
+    out.append(path[-1])
+    return np.array(out)
+
+
 def _mended(valid, path, lo, hi, step, time_limit, seed) -> np.ndarray:
-    """``path`` made valid at ``step`` (:func:`dense_path`) where it can be, else as OMPL
-    gave it: still a CHOMP start (the meshes judge the result at 10x)."""
+    """``path`` made valid at ``step`` (:func:`dense_path`) with the vertices it can skip
+    dropped (:func:`fewer_vertices`) where it can be, else as OMPL gave it: still a CHOMP
+    start (the meshes judge the result at 10x)."""
     if not step:
         return path
     mended = dense_path(valid, path, lo, hi, step=step, time_limit=time_limit, seed=seed)
-    return path if mended is None else mended
+    return path if mended is None else fewer_vertices(valid, mended, step)
 
 
 def arm_by_arm(valid_for: Callable[[int, np.ndarray], Callable[[np.ndarray], bool]],

@@ -116,8 +116,14 @@ def solve(rb, acm, scene_path, request_path, **plan_kw) -> dict:
     ps, arms, qa, qb, start, allowed = _load(rb, scene_path, request_path, acm)
     arm = arms[0] if len(arms) == 1 else arms
     t0 = time.perf_counter()
-    plan = chompjax.plan_motion(rb, arm, ps.scene, qa, qb, joint_positions=start,
-                                allowed_collision=allowed, **plan_kw)
+    try:
+        plan = chompjax.plan_motion(rb, arm, ps.scene, qa, qb, joint_positions=start,
+                                    allowed_collision=allowed, **plan_kw)
+    except ValueError as err:        # an end in contact on the meshes: refused
+        if "in contact on the URDF's collision meshes" not in str(err):
+            raise
+        return dict(wall=time.perf_counter() - t0, planner_free=False, mujoco_free=False,
+                    limits=True, solved=False, ompl_found=None, ends_clear=False)
     wall = time.perf_counter() - t0
     chk = verify.mujoco_check(rb, arm, ps.scene, plan.trajectory, factor=10,
                               joint_positions=start, allowed_collision=allowed)

@@ -39,6 +39,7 @@ from chompjax import collision_sdf as sdf
 from chompjax import functional as _functional
 from chompjax import kinematics as _kinematics
 from chompjax import robots as _robots
+from chompjax import verify as _verify
 from chompjax.kinematics import FIXED, ArmChain, sphere_centres
 from chompjax.pair_blocks import pair_blocks
 from chompjax.retreat import retreat_starts
@@ -761,7 +762,8 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     Raises:
       ValueError: unknown arm, q of the wrong shape, non-finite or outside the limits,
         seeds < 1 or batch < 1, a scene that is not a Scene, malformed allowed pairs, a
-        value outside its joint's limits in ``joint_positions``.
+        value outside its joint's limits in ``joint_positions``; with the mesh check, a
+        start or goal already in contact on the meshes.
     """
     arms = _arm_names(robot, arm)
     ignored: tuple = ()
@@ -781,6 +783,9 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     problem64, terms, shrunk = _motion_problem(robot, arms, chain, padded, qa, qb, params,
                                                tuple(terms), dtype, allowed, joint_positions)
     chain = problem64.chain
+    meshes = bool(mesh_check or (mesh_check is None and allowed is not None))
+    if meshes:
+        _check_ends_clear(robot, arms, scene, qa, qb, joint_positions, allowed)
     ompl_found, path = None, None
     if ompl_time > 0:
         path = _ompl_path(robot, arms, scene, chain, qa, qb, params.n, ompl_time, key,
@@ -788,7 +793,7 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         ompl_found = path is not None
     problem = _functional.cast_floats(problem64, dtype)
     check = None
-    if mesh_check or (mesh_check is None and allowed is not None):
+    if meshes:
         def check(traj):   # the path as returned: exactly the given ends
             traj = np.vstack([qa, np.asarray(traj, np.float64)[1:-1], qb])
             return mujoco_check(robot, arms if len(arms) > 1 else arms[0], scene, traj,
@@ -810,6 +815,21 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         plan = _mesh_verdict(robot, plan, clear, path if path_clear else None, problem64,
                              params, terms)
     return dataclasses.replace(plan, shrunk_spheres=shrunk)
+
+
+def _check_ends_clear(robot, arms, scene, qa, qb, joint_positions, allowed) -> None:
+    """A ValueError naming the end (start or goal) in contact on the URDF's meshes and the
+    bodies in contact: no path from or to it is collision-free there (MoveIt refuses such
+    a request: START_STATE_IN_COLLISION, GOAL_IN_COLLISION). Three goals of MotionBenchMaker's
+    Baxter bookshelf_tall_both_arms_hard hold a finger box 6-18 mm inside a shelf."""
+    for name, q in (("q_start", qa), ("q_goal", qb)):
+        chk = _verify.mujoco_check(robot, arms if len(arms) > 1 else arms[0], scene,
+                                   np.stack([q, q]), factor=1,
+                                   joint_positions=joint_positions, allowed_collision=allowed)
+        if not chk.collision_free:
+            raise ValueError(f"{name} is in contact on the URDF's collision meshes (bodies "
+                             f"{', '.join(chk.bodies)}; {chk.deepest * 1e3:.1f} mm deep): no "
+                             f"path from or to it can be collision-free")
 
 
 def _starts(robot, arms, chain, padded, qa, qb, params, seeds, key, sigma, retreats,

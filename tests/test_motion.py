@@ -309,6 +309,29 @@ def test_dense_path_mends_an_edge_that_crosses_a_thin_wall():
     assert dense_path(full, path, [0, 0], [1, 1], step=0.002, time_limit=0.2) is None
 
 
+def test_fewer_vertices_skips_what_it_can_and_keeps_the_corner_round_a_wall():
+    """Collinear vertices in free space go; round the thin wall the corner above it stays,
+    and the result is still valid at 2 mm steps."""
+    from chompjax.ompl_seed import _edge_valid, fewer_vertices
+
+    line = np.linspace([0.0, 0.0], [1.0, 1.0], 9)
+    np.testing.assert_allclose(fewer_vertices(lambda q: True, line, 0.002), line[[0, -1]])
+    thin = lambda q: not (abs(q[0] - 0.5) < 0.01 and q[1] < 0.8)
+    path = np.array([[0.0, 0.5], [0.2, 0.7], [0.5, 0.85], [0.8, 0.7], [1.0, 0.5]])
+    out = fewer_vertices(thin, path, 0.002)
+    np.testing.assert_allclose(out[[0, -1]], path[[0, -1]])
+    assert 3 <= len(out) < len(path) and any(np.allclose(q, [0.5, 0.85]) for q in out)
+    assert all(_edge_valid(thin, a, b, 0.002) for a, b in zip(out[:-1], out[1:]))
+
+
+def test_default_params_give_each_arm_its_waypoints():
+    assert motion.default_params().n == motion.N_PER_ARM
+    assert motion.default_params(2).n == 2 * motion.N_PER_ARM
+    assert motion.default_params(2, n=10).n == 10
+    with pytest.raises(ValueError, match="arms must be an integer >= 1, got 0"):
+        motion.default_params(0)
+
+
 def test_plan_motion_with_an_ompl_start(panda):
     scene = chompjax.make_scene(boxes=[WALL])
     plan = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B,
@@ -383,6 +406,13 @@ def test_mesh_verdict_with_an_allowed_collision_matrix(panda, monkeypatch):
     off = chompjax.plan_motion(panda, "arm", scene, Q_A, Q_B, params=small, seeds=4,
                                allowed_collision=[], mesh_check=False)
     assert off.mesh_free is None
+    # a goal in contact on the meshes is refused, naming it (MoveIt: GOAL_IN_COLLISION)
+    hand = np.asarray(panda.fk("arm", Q_B)[0])
+    inside = chompjax.make_scene(boxes=[dict(centre=hand, half_extents=[0.05, 0.05, 0.05])])
+    with pytest.raises(ValueError, match="q_goal is in contact on the URDF's collision "
+                                         "meshes .*panda_"):
+        chompjax.plan_motion(panda, "arm", inside, Q_A, Q_B, params=small, seeds=4,
+                             allowed_collision=[])
 
     calls = []
 

@@ -27,8 +27,8 @@ import numpy as np
 
 from chompjax import functional as _functional
 
-__all__ = ["STEP_RANGE", "arm_by_arm", "dense_path", "fewer_vertices", "joint_box", "ompl_start",
-           "path_waypoints", "rrt_connect", "sphere_validity"]
+__all__ = ["ONE_ARM_RANGE", "STEP_RANGE", "arm_by_arm", "dense_path", "fewer_vertices",
+           "joint_box", "ompl_start", "path_waypoints", "rrt_connect", "sphere_validity"]
 
 
 def _ompl():
@@ -119,6 +119,8 @@ def rrt_connect(valid: Callable[[np.ndarray], bool], lower, upper, q_start, q_go
 #: 5 / 21 attempts with the default range, 15 / 21 at 1.0 rad, 17 / 21 at 0.5, 18 / 21 at
 #: 0.25, the found ones in 0.3-2.4 s on average.
 STEP_RANGE = 0.25
+#: the same for one arm's OMPL start (:func:`ompl_start`; measured there)
+ONE_ARM_RANGE = 0.5
 
 
 def joint_box(chain) -> tuple[np.ndarray, np.ndarray]:
@@ -320,17 +322,20 @@ def sphere_validity(problem, margin: float = 0.0) -> Callable[[np.ndarray], bool
 
 
 def ompl_start(valid: Callable[[np.ndarray], bool], chain, q_start, q_goal, n: int, *,
-               time_limit: float = 1.0, seed: int = 0, step: float | None = None,
-               step_range: float = STEP_RANGE) -> np.ndarray | None:
+               time_limit: float = 1.0, seed: int = 0, step: float | None = 0.002,
+               step_range: float = ONE_ARM_RANGE) -> np.ndarray | None:
     """A CHOMP start (n, m) [rad]: an RRT-Connect path from ``q_start`` to ``q_goal`` within
     ``chain``'s joint limits (continuous joints bounded to [-pi, pi]) under the state
     validity ``valid`` (:func:`chompjax.verify.state_validity` on the meshes, or
-    :func:`sphere_validity`), made valid at joint steps of ``step`` [rad] where
-    :func:`dense_path` can (None, the default for one arm: OMPL's check only; on
-    MotionBenchMaker's Panda cage family, 20 problems, plan_motion with an OMPL start
-    solved 70 % with 2 mm steps and 75 % without, one run each), at ``n`` interior
-    waypoints (:func:`path_waypoints`); None when OMPL finds no path in ``time_limit``
-    [s]. ``step_range``: RRT-Connect's longest edge [rad] (:data:`STEP_RANGE`)."""
+    :func:`sphere_validity`), edges at most ``step_range`` [rad] long, made valid at joint
+    steps of ``step`` [rad] where :func:`dense_path` can (None: OMPL's check only), at
+    ``n`` interior waypoints (:func:`path_waypoints`); None when OMPL finds no path in
+    ``time_limit`` [s].
+
+    The defaults, measured on the 6 MotionBenchMaker Panda cage problems plan_motion
+    failed with OMPL's default range and no mending (3 seeds each, 1 s, paths found /
+    clear on the meshes at 10x at 24 waypoints): OMPL's range 9 / 7 (mended 8 / 8); 0.25
+    rad 16 / 9 (mended 16 / 16); 0.5 rad 17 / 11 (mended 18 / 18)."""
     lo, hi = joint_box(chain)
     path = rrt_connect(valid, lo, hi, q_start, q_goal, time_limit=time_limit, seed=seed,
                        step_range=step_range)

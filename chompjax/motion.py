@@ -565,7 +565,6 @@ def fine_problem_clearance(problem, traj: jax.Array, factor: int = 10) -> jax.Ar
 
 
 @jax.jit
-@jax.jit
 def _batch_init(problem, params, terms, xi0):
     return jax.vmap(lambda xi: _functional.solve_init(problem, params, terms, xi))(xi0)
 

@@ -4,7 +4,8 @@ The clone is of this repository's committed HEAD (``git clone``: no untracked fi
 build output, no compilation cache); the command is the second of README.md's two, run
 in phases so each is timed: ``python3 -m venv .venv``, ``.venv/bin/pip install -q -e
 ".[test]"``, ``.venv/bin/python -m pytest``. Pip's own download cache is the machine's
-(a machine that has never downloaded the wheels adds their download time). Target (issue
+(a machine that has never downloaded the wheels adds their download time); the sphere
+cache is an empty folder, as on a fresh machine. Target (issue
 "Speed, round two"): the whole command <= 10 min on this 2-core CPU.
 
     python benchmarks/bench_suite.py
@@ -42,10 +43,10 @@ def phases(command: str) -> list[str]:
     return parts
 
 
-def run_phase(cmd: str, cwd: str) -> tuple[float, str]:
+def run_phase(cmd: str, cwd: str, env: dict | None = None) -> tuple[float, str]:
     """Wall time [s] of ``cmd`` (a shell command) in ``cwd``, and its output's last line."""
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, shell=True, cwd=cwd, capture_output=True, text=True)
+    p = subprocess.run(cmd, shell=True, cwd=cwd, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
     tail = (p.stdout.strip().splitlines() or [""])[-1]
     if p.returncode != 0:
@@ -68,9 +69,11 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="chompjax-fresh-") as tmp:
         clone = os.path.join(tmp, "chompjax")
         subprocess.run(["git", "clone", "-q", REPO, clone], check=True)
+        # a fresh machine's sphere cache is empty (this one's would spare the fits)
+        env = {**os.environ, "CHOMPJAX_SPHERE_CACHE": os.path.join(tmp, "sphere-cache")}
         for cmd in phases(command):
             print(f"$ {cmd}", flush=True)
-            wall, tail = run_phase(cmd, clone)
+            wall, tail = run_phase(cmd, clone, env)
             total += wall
             print(f"  {wall:.1f} s  {tail}", flush=True)
             rows.append([f"`{cmd}`", f"{wall:.1f}", tail])

@@ -136,26 +136,10 @@ def _fresh_jax_caches():
     jax.clear_caches()
 
 
-# the longest groups, longest first (seconds of one fresh run on the 2-core CPU: pr2_plan
-# ~280, test_sweep ~200, test_scenarios ~150, test_motion_arms ~125, test_motion ~85,
-# test_viz ~65): handed out first (pyproject's --no-loadscope-reorder keeps this order),
-# so no long group starts last while the other worker idles
-LONGEST_GROUPS = ("pr2_plan", "test_sweep", "test_scenarios", "test_motion_arms",
-                  "test_motion", "test_viz", "test_kinematics", "test_functional",
-                  "test_ring_energy")
-
-
-def _group(item) -> str:
-    return item.get_closest_marker("xdist_group").args[0]
-
-
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Each test module is a pytest-xdist group of its own unless it names one (the
-    modules sharing the pr2-paper plan name "pr2_plan"): module fixtures are computed once.
-    The longest groups come first (:data:`LONGEST_GROUPS`), the rest in file order."""
+    modules sharing the pr2-paper plan name "pr2_plan"): module fixtures are computed once."""
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
-    rank = {g: i for i, g in enumerate(LONGEST_GROUPS)}
-    items.sort(key=lambda it: rank.get(_group(it), len(rank)))

@@ -776,15 +776,15 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     qa = _check_q(names, lo, hi, q_start, "q_start", label)
     qb = _check_q(names, lo, hi, q_goal, "q_goal", label)
     _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats)
+    meshes = bool(mesh_check or (mesh_check is None and allowed is not None))
+    if meshes:      # before anything is built or compiled
+        _check_ends_clear(robot, arms, scene, qa, qb, joint_positions, allowed)
     params = default_params(len(arms)) if params is None else params
     key = jax.random.PRNGKey(0) if key is None else key
     padded = pad_scene(scene)
     problem64, terms, shrunk = _motion_problem(robot, arms, chain, padded, qa, qb, params,
                                                tuple(terms), dtype, allowed, joint_positions)
     chain = problem64.chain
-    meshes = bool(mesh_check or (mesh_check is None and allowed is not None))
-    if meshes:
-        _check_ends_clear(robot, arms, scene, qa, qb, joint_positions, allowed)
     ompl_found, path = None, None
     if ompl_time > 0:
         path = _ompl_path(robot, arms, scene, chain, qa, qb, params.n, ompl_time, key,

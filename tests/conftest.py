@@ -37,13 +37,14 @@ from chompjax.kinematics import load_robot
 from chompjax.ring_step import StepProblem
 
 chompjax.enable_compilation_cache()
-# ... but not the exported-program store (chompjax.exported): every program of this run is
-# new to it, so exporting each first (an extra lowering and a file per signature) only
-# adds time; tests/test_exported.py turns it on in a folder of its own, and the CLI runs
-# the tests start keep it on (they inherit CHOMPJAX_CACHE_DIR)
-from chompjax import exported  # noqa: E402
-
-exported.set_store(None)
+# ... with the exported-program store (chompjax.exported) in it, as the CLI has it: after
+# each module's jax.clear_caches() below, and in the other pytest-xdist worker and the
+# CLI runs the tests start (they inherit CHOMPJAX_CACHE_DIR), the planner's largest
+# programs are loaded instead of traced and lowered again. Measured (python -m pytest,
+# two workers, an empty sphere cache, the same machine an hour apart): 15:42 wall (user
+# CPU 1735 s) with the store off, 13:02 (1427 s) with it on and the sweep and
+# MotionBenchMaker tests cut; the modules whose code did not change took 20-40 % less
+# (test_viz 115 -> 72 s, test_reference 73 -> 52 s, test_task 34 -> 18 s)
 
 # gripper pointing down: tool x -> world -z, tool z (the held strand) -> world x
 DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])

@@ -150,8 +150,12 @@ def test_motionbenchmaker_baxter_both_arms_problem():
     names = [j for a in both for j in rb.joint_names(a)]
     qa, qb = rq.joints(names, "start"), rq.joints(names)
     state, allowed = {**ps.joint_positions, **rq.start}, acm | ps.allowed_collision
+    # 20 CHOMP iterations, not default_params' 80, for the suite's time: from OMPL's path
+    # clear on the meshes plan_motion returns CHOMP's trajectory where that is clear, else
+    # the path (bench_motion.py --mbm runs the defaults on 60 such problems)
     plan = chompjax.plan_motion(rb, both, ps.scene, qa, qb, joint_positions=state,
-                                allowed_collision=allowed, ompl_time=3.0)
+                                allowed_collision=allowed, ompl_time=3.0,
+                                params=motion.default_params(arms=2, max_iters=20))
     assert plan.ompl_found and plan.collision_free and plan.mesh_free
     assert {"head_pan", "l_gripper_l_finger_joint"} <= set(plan.ignored_joints)
     np.testing.assert_allclose(plan.trajectory[[0, -1]], [qa, qb], atol=1e-9)

@@ -37,6 +37,11 @@ def test_grid_members_and_validation():
         sweep.SweepGrid(w_c=(-1.0,))
     with pytest.raises(ValueError, match="cost form 'fancy'"):
         sweep.SweepGrid(cost_forms=("fancy",))
+    sc = load_scenario("pr2-paper")
+    with pytest.raises(ValueError, match="sweep mode must be one of"):
+        sweep.run_sweep(sc, g, "unused", mode="fancy")
+    with pytest.raises(ValueError, match="workers"):
+        next(sweep_members.run_members(sc, [], workers=0))
 
 
 @pytest.fixture(scope="module")
@@ -65,26 +70,6 @@ def test_a_sweep_member_is_the_plan_of_its_weights(reduced_sweep):
                                          rel=1e-6)
     assert row["max_deformation_m"] == pytest.approx(
         max(float(s.result["max_deformation"]) for s in plan.steps), rel=1e-6)
-
-
-def test_two_worker_processes_give_the_rows_of_one(reduced_sweep, tmp_path):
-    """The default way (members one at a time, a worker process per core): the same rows
-    as in this process, and each row appended as its member finishes."""
-    _, _, rows, sc, grid = reduced_sweep
-    summ = sweep.run_sweep(sc, grid, str(tmp_path), workers=2, show_progress=False,
-                           plot_paths=False)
-    assert summ["mode"] == "members" and summ["workers"] == 2
-    got = {sweep.member_key(r): r for r in sweep.read_rows(summ["csv"])}
-    assert set(got) == {sweep.member_key(r) for r in rows}
-    for r in rows:
-        g = got[sweep.member_key(r)]
-        for k in sweep.CSV_FIELDS[5:-1]:
-            assert (g[k] == r[k]) if isinstance(r[k], bool) else \
-                g[k] == pytest.approx(r[k], rel=1e-9), k
-    with pytest.raises(ValueError, match="sweep mode must be one of"):
-        sweep.run_sweep(sc, grid, str(tmp_path), mode="fancy")
-    with pytest.raises(ValueError, match="workers"):
-        next(sweep_members.run_members(sc, [], workers=0))
 
 
 def test_reduced_sweep_rows_and_findings(reduced_sweep):
@@ -143,7 +128,11 @@ def test_batched_step_equals_single_solves():
         sweep.stack_problems([prob, other])
 
 
-def test_resume_after_kill_and_four_devices_give_the_same_rows(tmp_path):
+def test_resume_in_two_worker_processes_and_four_devices_give_the_same_rows(tmp_path):
+    """A batched sweep killed after its first row, resumed the default way (members one
+    at a time, a worker process per core, each row appended as its member finishes),
+    gives the rows of the same sweep batched at once on four (host) devices: the worker
+    processes plan as this process and as the batched solve do."""
     out = tmp_path / "sw"
     # 4 one-member chunks: the kill lands after the first row and before the last
     grid = ["--w-e", "0,0.002", "--w-s", "1e-5,2e-5", "--w-c", "1", "--runs", "1",
@@ -161,12 +150,12 @@ def test_resume_after_kill_and_four_devices_give_the_same_rows(tmp_path):
     proc.wait()
     done = len(_rows(csv_path))
     assert 1 <= done < 4
-    res = _run([*args, "--resume"])
+    res = _run([*grid, "--mode", "members", "--workers", "2", "--out", str(out), "--resume"])
     assert res.returncode == 0, res.stderr
     rows = _rows(csv_path)
     keys = [(r["w_e"], r["w_s"], r["run"], r["cost_form"]) for r in rows]
     assert len(rows) == 4 and len(set(keys)) == 4
-    assert f"{4 - done} members" in res.stdout
+    assert f"{4 - done} members" in res.stdout and "2 worker process(es)" in res.stdout
     # the same sweep at once on four (host) devices: the same rows as the resumed one
     four = _run([*grid, "--mode", "batched", "--out", str(tmp_path / "four")],
                 env={"XLA_FLAGS": os.environ.get("XLA_FLAGS", "")
@@ -178,7 +167,8 @@ def test_resume_after_kill_and_four_devices_give_the_same_rows(tmp_path):
     for a in rows:
         b = by_key[(a["w_e"], a["w_s"])]
         for k in ("collision_cost", "energy_cost", "smoothness_cost", "path_left_m"):
-            # one device runs the members mapped (sweep.mapped_solver), four vmapped: in
-            # the float32 solve the two programs round apart (3e-6 of a path length seen)
+            # one device runs the members mapped (sweep.mapped_solver) or one at a time,
+            # four vmapped: in the float32 solve the programs round apart (3e-6 of a path
+            # length seen)
             assert float(a[k]) == pytest.approx(float(b[k]), rel=2e-5, abs=1e-12), k
         assert a["inserted"] == b["inserted"] and a["steps"] == b["steps"]

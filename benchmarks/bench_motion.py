@@ -270,13 +270,18 @@ def main_mbm(args) -> int:
     methods = {"chompjax": dict(params=params, retreats=args.retreats),
                f"chompjax + OMPL start ({args.ompl_time:g} s)":
                    dict(params=params, ompl_time=args.ompl_time, retreats=args.retreats),
-               f"OMPL RRT-Connect ({args.ompl_time:g} s)": None}
+               f"OMPL RRT-Connect ({args.ompl_time:g} s)": None,
+               f"chompjax + OMPL start ({args.ompl_time:g} s), smoothed to rel_tol 1e-3":
+                   dict(params=params, ompl_time=args.ompl_time, retreats=args.retreats,
+                        smooth_rel_tol=1e-3)}
     if args.methods:
-        keys = dict(zip(("chompjax", "ompl-start", "ompl"), methods))
+        keys = dict(zip(("chompjax", "ompl-start", "ompl", "ompl-start-1e-3"), methods))
         bad = [m for m in args.methods.split(",") if m not in keys]
         if bad:
             raise SystemExit(f"--methods: unknown {bad}; allowed: {', '.join(keys)}")
         methods = {keys[m]: methods[keys[m]] for m in args.methods.split(",")}
+    else:      # the comparison's three; ompl-start-1e-3 (the tighter smoothing) on request
+        methods = dict(list(methods.items())[:3])
     rows, robots = {}, {}
     for rname, fam in fams:
         if rname not in robots:
@@ -324,7 +329,9 @@ def main_mbm(args) -> int:
              f"{params.max_iters if params else motion.default_params().max_iters}, 16 starts in "
              f"rounds of 4 ({args.retreats} through retreat configurations), a round "
              f"stopped at its first success; with an OMPL path clear on the meshes, CHOMP "
-             f"from it alone, else that path. OMPL on the meshes (MuJoCo state checks), "
+             f"from it alone (until |dU| < smooth_rel_tol = {motion.SMOOTH_REL_TOL:g} of U, "
+             f"unless the method says otherwise), else that path. OMPL on the meshes "
+             f"(MuJoCo state checks), "
              f"path shortcut; plan_motion's OMPL start for both arms moves one arm at a "
              f"time ({args.ompl_time:g} s each), OMPL alone plans all joints at once. "
              f"Methods run: {', '.join(methods)}.")
@@ -344,7 +351,8 @@ def main(argv=None) -> int:
     ap.add_argument("--ompl-time", type=float, default=1.0,
                     help="OMPL budget [s] (several arms: each arm's, plan_motion's start)")
     ap.add_argument("--methods", default="",
-                    help="comma-separated of chompjax, ompl-start, ompl (default all)")
+                    help="comma-separated of chompjax, ompl-start, ompl, ompl-start-1e-3 "
+                         "(default: the first three)")
     ap.add_argument("--retreats", type=int, default=4,
                     help="plan_motion starts through retreat configurations (0: none; "
                          "default 4, plan_motion's)")

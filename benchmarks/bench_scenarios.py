@@ -26,6 +26,11 @@ minimum.
 
     python benchmarks/bench_scenarios.py --draws 30 --seed 0
     python benchmarks/bench_scenarios.py --draws 4 --n 100 --no-append   # a quick look
+    python benchmarks/bench_scenarios.py --floors      # the same draws' bounds, no planning
+
+``--floors`` plans nothing: per draw it states the taut-loop minimum, sec. 4.2's ending
+floor and their ratio, which bounds what the 2x target can reach with that ending (a plan
+that ends by sec. 4.2 with a firmly held ring stretches it at least to the floor).
 """
 
 from __future__ import annotations
@@ -199,6 +204,37 @@ def _why(said: list) -> str:
     return ": max_steps"
 
 
+def floors(a) -> int:
+    """``--floors``: the draws' taut-loop minima and ending floors, no planning."""
+    t0, load0 = time.perf_counter(), "%.2f %.2f %.2f" % os.getloadavg()
+    rng, rows, ratios = np.random.default_rng(a.seed), [], []
+    with tempfile.TemporaryDirectory(prefix="chompjax-floors-") as tmp:
+        for k in range(a.draws):
+            d = draw(rng, k)
+            path = os.path.join(tmp, f"draw{k:02d}.toml")
+            with open(path, "w", encoding="utf-8") as f:
+                f.write(scenario_text(d, a.ending))
+            sc = load_scenario(path)
+            lo, fl = taut_loop_minimum(sc.ring, d["R"]), ending_floor(sc)
+            ratios.append(fl / lo)
+            rows.append([k, d["base"].split("-")[0], f"{1e3 * d['R']:.0f}",
+                         f"{d['ratio']:.3f}", d["preset"], f"{100 * lo:.1f}",
+                         f"{100 * fl:.1f}", f"{fl / lo:.1f}"])
+    med, below = float(np.median(ratios)), sum(r <= 2.0 for r in ratios)
+    section = markdown_table(["draw", "robot", "R [mm]", "d_ring / 2R", "ring",
+                              "taut-loop min [%]", "ending floor [%]", "floor / min"], rows)
+    targets = [["median peak strain <= 2x taut-loop minimum, for a plan ending by sec. 4.2 "
+                "with the firm grasp", f"floor / min: median {med:.1f}x, least "
+                f"{min(ratios):.1f}x; {below} of {len(rows)} draws <= 2x", med <= 2.0]]
+    publish(f"Ending floors of the scenario draws (bench_scenarios --floors, seed {a.seed})",
+            [f"{len(rows)} draws, nothing planned: the least strain any plan ending by sec. "
+             "4.2 with the scenario's firm grasp and holder reaches "
+             "(chompjax.ending_strain_floor), against the taut-loop minimum", section],
+            target_headers=["target", "bound", "reachable"], targets=targets,
+            total_s=time.perf_counter() - t0, load_at_start=load0, append=not a.no_append)
+    return 0
+
+
 def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None,
              ending: str = "replay", refine: bool = False) -> dict:
     t0 = time.perf_counter()
@@ -259,10 +295,14 @@ def main(argv=None) -> int:
     ap.add_argument("--refine", action="store_true", help="replay each planner-inserted "
                     "draw again at half the time step and with twice the ring's vertices "
                     "(physics.refinement_check)")
+    ap.add_argument("--floors", action="store_true", help="only the draws' taut-loop minima "
+                    "and ending floors (nothing planned)")
     ap.add_argument("--no-append", action="store_true", help="do not append to RESULTS.md")
     a = ap.parse_args(argv)
     if a.draws < 1:
         ap.error(f"--draws must be >= 1, got {a.draws}")
+    if a.floors:
+        return floors(a)
     only = None
     if a.only is not None:
         try:

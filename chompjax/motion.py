@@ -54,6 +54,16 @@ __all__ = ["MotionPlan", "VelocityViolation", "combined_chain", "default_params"
 N_PER_ARM = 24
 
 
+#: plan_motion's stop for CHOMP smoothing OMPL's path clear on the meshes: |dU| < 1 % of U
+#: per iteration (default_params' 1e-3 elsewhere). On the first 10 box and 10 table_pick
+#: MotionBenchMaker Panda problems (1 s OMPL, ad hoc) at 1e-3 CHOMP ran to its 80
+#: iterations on 7 (U still falling by 0.1 % an iteration, the path long clear); at 1e-2
+#: on 2, a median 0.56 s against 0.86 s, every path clear on the meshes at 10x.
+#: `bench_motion.py --mbm --methods ompl-start,ompl-start-1e-3`, all 7 families side by
+#: side: 98 % at 0.76 s against 98 % at 0.91 s (docs/speed.md)
+SMOOTH_REL_TOL = 1.0e-2
+
+
 def default_params(arms: int = 1, **changes) -> Any:
     """ChompParams for joint-goal motions (a 7-DOF arm in clutter on a 2-core CPU): 24
     interior waypoints per arm (``arms`` of them) at dt = 0.1 s (a 2.5 s motion of one
@@ -688,7 +698,8 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
                 seeds: int = 16, key=None, terms: tuple = (), sigma: float = 0.6,
                 batch: int | None = 4, dtype=jnp.float32, allowed_collision=None,
                 joint_positions=None, ompl_time: float = 0.0,
-                retreats: int = 4, mesh_check: bool | None = None) -> MotionPlan:
+                retreats: int = 4, mesh_check: bool | None = None,
+                smooth_rel_tol: float = SMOOTH_REL_TOL) -> MotionPlan:
     """Plan a collision-free joint motion of one arm, or of several arms at once, from
     ``q_start`` to ``q_goal``.
 
@@ -754,6 +765,9 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
         MotionBenchMaker's Baxter both-arm shelves a round of 4 starts of 14 joints took
         20 s, and 4 rounds found none clear where OMPL's path was). False: the spheres'
         verdict alone (no MuJoCo).
+      smooth_rel_tol: when CHOMP optimises OMPL's path alone (above), it stops once that
+        path is collision-free and U changes by less than this fraction per iteration
+        (at least ``params.rel_tol``): the path is feasible already and CHOMP smooths it.
 
     Returns:
       :class:`MotionPlan`.
@@ -776,6 +790,9 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     qa = _check_q(names, lo, hi, q_start, "q_start", label)
     qb = _check_q(names, lo, hi, q_goal, "q_goal", label)
     _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats)
+    if not (np.isfinite(smooth_rel_tol) and smooth_rel_tol >= 0):
+        raise ValueError(f"smooth_rel_tol must be a finite fraction >= 0, got "
+                         f"{smooth_rel_tol!r}")
     meshes = bool(mesh_check or (mesh_check is None and allowed is not None))
     if meshes:      # before anything is built or compiled
         _check_ends_clear(robot, arms, scene, qa, qb, joint_positions, allowed)
@@ -800,13 +817,16 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
                                 allowed_collision=allowed)
     path_clear = (check is not None and path is not None
                   and check(_with_ends(path, qa, qb)).collision_free)
+    solve_params = params
     if path_clear:     # MoveIt's CHOMP adapter: optimise OMPL's path, else keep it
         xi0, size = jnp.asarray(path)[None], 1
+        solve_params = dataclasses.replace(
+            params, rel_tol=max(float(params.rel_tol), float(smooth_rel_tol)))
     else:
         xi0 = _starts(robot, arms, chain, padded, qa, qb, params, seeds, key, sigma,
                       retreats, path)
         size = int(seeds) if batch is None else int(batch)
-    res, fine, clear = _solve_rounds(problem, params, terms, xi0.astype(dtype), size,
+    res, fine, clear = _solve_rounds(problem, solve_params, terms, xi0.astype(dtype), size,
                                      problem64, check)
     plan = _motion_plan(robot, arms, names, res, fine, qa, qb, float(params.dt), ignored,
                         ompl_found, pick=clear)

@@ -141,6 +141,8 @@ def test_default_self_pairs(panda):
     (dict(batch=0), r"batch must be None or an integer >= 1"),
     (dict(scene={"boxes": []}), r"scene must be a chompjax Scene"),
     (dict(arm="left"), r"unknown arm 'left'"),
+    (dict(smooth_rel_tol=-0.01), r"smooth_rel_tol must be a finite fraction >= 0, got -0.01"),
+    (dict(smooth_rel_tol=np.nan), r"smooth_rel_tol must be a finite fraction >= 0, got nan"),
 ])
 def test_plan_motion_bad_input(panda, kw, match):
     args = dict(arm="arm", scene=chompjax.make_scene(boxes=[WALL]), q_start=Q_A, q_goal=Q_B)

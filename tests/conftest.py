@@ -44,7 +44,8 @@ chompjax.enable_compilation_cache()
 # two workers, an empty sphere cache, the same machine an hour apart): 15:42 wall (user
 # CPU 1735 s) with the store off, 13:02 (1427 s) with it on and the sweep and
 # MotionBenchMaker tests cut; the modules whose code did not change took 20-40 % less
-# (test_viz 115 -> 72 s, test_reference 73 -> 52 s, test_task 34 -> 18 s)
+# (test_viz 115 -> 72 s, test_reference 73 -> 52 s, test_task 34 -> 18 s); 15:04 in a
+# later run on a slower hour (docs/speed.md)
 
 # gripper pointing down: tool x -> world -z, tool z (the held strand) -> world x
 DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])

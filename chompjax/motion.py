@@ -789,10 +789,7 @@ def plan_motion(robot, arm, scene: sdf.Scene, q_start, q_goal, *, params=None,
     lo, hi = np.asarray(chain.lower), np.asarray(chain.upper)
     qa = _check_q(names, lo, hi, q_start, "q_start", label)
     qb = _check_q(names, lo, hi, q_goal, "q_goal", label)
-    _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats)
-    if not (np.isfinite(smooth_rel_tol) and smooth_rel_tol >= 0):
-        raise ValueError(f"smooth_rel_tol must be a finite fraction >= 0, got "
-                         f"{smooth_rel_tol!r}")
+    _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats, smooth_rel_tol)
     meshes = bool(mesh_check or (mesh_check is None and allowed is not None))
     if meshes:      # before anything is built or compiled
         _check_ends_clear(robot, arms, scene, qa, qb, joint_positions, allowed)
@@ -902,7 +899,8 @@ def _ompl_plan(robot, plan: MotionPlan, traj, problem64, params, terms) -> Motio
         min_duration=min_dur)
 
 
-def _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats=0) -> None:
+def _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats=0,
+                       smooth_rel_tol=0.0) -> None:
     """:func:`plan_motion`'s argument checks (a ValueError naming the bad value)."""
     if not isinstance(scene, sdf.Scene):
         raise ValueError(f"scene must be a chompjax Scene (make_scene, scene_from_moveit), "
@@ -917,6 +915,9 @@ def _check_motion_args(scene, seeds, ompl_time, sigma, batch, retreats=0) -> Non
         raise ValueError(f"batch must be None or an integer >= 1, got {batch!r}")
     if not (isinstance(retreats, (int, np.integer)) and retreats >= 0):
         raise ValueError(f"retreats must be an integer >= 0, got {retreats!r}")
+    if not (np.isfinite(smooth_rel_tol) and smooth_rel_tol >= 0):
+        raise ValueError(f"smooth_rel_tol must be a finite fraction >= 0, got "
+                         f"{smooth_rel_tol!r}")
 
 
 END_GAP = 1.0e-3  # [m] clearance at the start and goal of a sphere shrunk there

@@ -429,6 +429,17 @@ def read_done(csv_path: str) -> set:
     return done
 
 
+def drop_torn_tail(csv_path: str) -> None:
+    """Cut a sweep CSV back to its last whole line: an interrupted write leaves a line
+    without its newline, which the next appended row would run into."""
+    if not os.path.isfile(csv_path) or os.path.getsize(csv_path) == 0:
+        return
+    with open(csv_path, "rb+") as f:
+        data = f.read()
+        if not data.endswith(b"\n"):
+            f.truncate(data.rfind(b"\n") + 1)
+
+
 def append_rows(csv_path: str, rows: list) -> None:
     """Append finished rows at once (one write, flushed and synced)."""
     new = not os.path.isfile(csv_path) or os.path.getsize(csv_path) == 0
@@ -473,6 +484,8 @@ def run_sweep(sc: Scenario, grid: SweepGrid, out_dir: str, *, mode: str = "membe
     csv_path = os.path.join(out_dir, "sweep.csv")
     if not resume and os.path.exists(csv_path):
         os.remove(csv_path)
+    if resume:
+        drop_torn_tail(csv_path)
     done = read_done(csv_path) if resume else set()
     todo = [m for m in grid.members() if member_key(m) not in done]
     t0 = time.perf_counter()

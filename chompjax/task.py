@@ -853,68 +853,80 @@ class Planner:
             plan.start_check = _detail(verify(self, "left", q["left"][None], q["right"]))
         for i in range(1, self.sc.task.max_steps + 1):
             arm = ARMS[(i - 1) % 2]
-            other = ARMS[i % 2]
             t0 = time.perf_counter()
             cands = self.key_pose_search(arm, q, ring_state)
             if not cands:
                 say(f"step {i}: {arm} arm: no feasible key pose ({self.search_counts}); "
                     "stopping")
                 break
-            chosen = None
-            for attempt, (P, q_goal, D, al, fb) in enumerate(cands[:self.sc.task.retries],
-                                                             start=1):
-                prob = self.problem(arm, q[arm], q_goal, q[other], ring_state)
-                res = {k: np.asarray(v, np.float64) if np.asarray(v).dtype.kind == "f"
-                       else np.asarray(v) for k, v in _solve(prob, params)._asdict().items()}
-                ok_sdf, ok_mj, detail = True, True, {}
-                if res["max_deformation"] > self.strain_limit():
-                    say(f"step {i}: {arm} arm: trajectory to {np.round(P, 3).tolist()} "
-                        f"stretches the ring by x_d = {res['max_deformation'] * 1e3:.1f} mm, "
-                        f"more than task.max_strain = {self.sc.task.max_strain:g} of L0; "
-                        "trying the next key pose")
-                    continue
-                if not self.catch_path_ok(arm, res["trajectory"], q[other], ring_state):
-                    say(f"step {i}: {arm} arm: trajectory to {np.round(P, 3).tolist()} "
-                        "leaves the catch (a strand off the top face or onto it); trying "
-                        "the next key pose")
-                    continue
-                if verify is not None and bool(res["collision_free"]):
-                    out = verify(self, arm, res["trajectory"], q[other])
-                    ok_sdf, ok_mj, detail = out[0], out[1], _detail(out)
-                if bool(res["collision_free"]) and ok_sdf and ok_mj:
-                    chosen = (P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj)
-                    break
-                say(f"step {i}: {arm} arm: trajectory to {np.round(P, 3).tolist()} in "
-                    f"collision (clearance {float(res['min_clearance']) * 1e3:.1f} mm, "
-                    f"sdf {ok_sdf}, mujoco {ok_mj}); trying the next key pose")
+            chosen = self._first_clear_step(i, arm, q, cands, ring_state, params, verify, say)
             if chosen is None:
                 say(f"step {i}: {arm} arm: no collision-free trajectory; stopping")
                 break
-            P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj = chosen
-            traj = res.pop("trajectory")
-            q[arm] = traj[-1].copy()
-            rec = StepRecord(i, arm, P, D, al, fb, res, traj, time.perf_counter() - t0,
-                             attempt, ok_sdf, ok_mj)
-            rec.check = detail
-            rec.caught_after = self.caught(q)
-            rec.inserted_after = self._ending(probe, plan, rec, q)
-            rec.ring_state = {"in_caught": bool(ring_state.in_caught),
-                              "out_front": bool(ring_state.out_front)}
+            rec = self._record_step(i, arm, chosen, q, ring_state, probe, plan,
+                                    time.perf_counter() - t0, say)
             ring_state = self.advance_ring_state(ring_state, q)
             plan.steps.append(rec)
-            pose = ("fall-back (Alg. 1 lines 20-21)" if fb
-                    else f"D={D:.3f} alpha={np.degrees(al):.0f}deg")
-            say(f"step {i}: {arm:5s} -> key pose {np.round(P, 3).tolist()} "
-                f"{pose} iters={int(res['iterations'])} "
-                f"x_d={float(res['max_deformation']) * 1e3:.1f}mm "
-                f"clearance={float(res['min_clearance']) * 1e3:.1f}mm "
-                f"({rec.time_s:.1f}s){'  caught' if rec.caught_after else ''}"
-                f"{'  inserted' if rec.inserted_after else ''}")
             if rec.inserted_after:
                 plan.inserted = True
                 break
         plan.total_time_s = time.perf_counter() - t_all
         return plan
+
+    def _first_clear_step(self, i, arm, q, cands, ring_state, params, verify, say):
+        """Step planning (sec. 5) to the first of ``task.retries`` key poses whose
+        trajectory is collision-free (spheres, then ``verify``: the exact SDF and MuJoCo),
+        keeps the catch and stretches the ring at most ``task.max_strain``; trajectories
+        in collision are discarded. Returns (P, q_goal, D, alpha, fall-back, result,
+        attempt, sdf ok, MuJoCo ok, detail), or None."""
+        other = ARMS[i % 2]
+        for attempt, (P, q_goal, D, al, fb) in enumerate(cands[:self.sc.task.retries],
+                                                         start=1):
+            prob = self.problem(arm, q[arm], q_goal, q[other], ring_state)
+            res = {k: np.asarray(v, np.float64) if np.asarray(v).dtype.kind == "f"
+                   else np.asarray(v) for k, v in _solve(prob, params)._asdict().items()}
+            where = f"step {i}: {arm} arm: trajectory to {np.round(P, 3).tolist()}"
+            if res["max_deformation"] > self.strain_limit():
+                say(f"{where} stretches the ring by x_d = "
+                    f"{res['max_deformation'] * 1e3:.1f} mm, more than task.max_strain = "
+                    f"{self.sc.task.max_strain:g} of L0; trying the next key pose")
+                continue
+            if not self.catch_path_ok(arm, res["trajectory"], q[other], ring_state):
+                say(f"{where} leaves the catch (a strand off the top face or onto it); "
+                    "trying the next key pose")
+                continue
+            ok_sdf, ok_mj, detail = True, True, {}
+            if verify is not None and bool(res["collision_free"]):
+                out = verify(self, arm, res["trajectory"], q[other])
+                ok_sdf, ok_mj, detail = out[0], out[1], _detail(out)
+            if bool(res["collision_free"]) and ok_sdf and ok_mj:
+                return P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj, detail
+            say(f"{where} in collision (clearance {float(res['min_clearance']) * 1e3:.1f} "
+                f"mm, sdf {ok_sdf}, mujoco {ok_mj}); trying the next key pose")
+        return None
+
+    def _record_step(self, i, arm, chosen, q, ring_state, probe, plan, time_s, say):
+        """Move ``arm`` to the chosen trajectory's end (``q`` updated in place) and return
+        the step's :class:`StepRecord`: the catch, the ending condition (sec. 4.2 or the
+        replay's, :meth:`_ending`) and the ring state the step started from."""
+        P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj, detail = chosen
+        traj = res.pop("trajectory")
+        q[arm] = traj[-1].copy()
+        rec = StepRecord(i, arm, P, D, al, fb, res, traj, time_s, attempt, ok_sdf, ok_mj)
+        rec.check = detail
+        rec.caught_after = self.caught(q)
+        rec.inserted_after = self._ending(probe, plan, rec, q)
+        rec.ring_state = {"in_caught": bool(ring_state.in_caught),
+                          "out_front": bool(ring_state.out_front)}
+        pose = ("fall-back (Alg. 1 lines 20-21)" if fb
+                else f"D={D:.3f} alpha={np.degrees(al):.0f}deg")
+        say(f"step {i}: {arm:5s} -> key pose {np.round(P, 3).tolist()} "
+            f"{pose} iters={int(res['iterations'])} "
+            f"x_d={float(res['max_deformation']) * 1e3:.1f}mm "
+            f"clearance={float(res['min_clearance']) * 1e3:.1f}mm "
+            f"({rec.time_s:.1f}s){'  caught' if rec.caught_after else ''}"
+            f"{'  inserted' if rec.inserted_after else ''}")
+        return rec
 
 
 #: the step solver as one program, kept exported between runs (chompjax.exported)

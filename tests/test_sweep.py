@@ -3,10 +3,8 @@ several devices."""
 
 import csv
 import os
-import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -128,40 +126,34 @@ def test_batched_step_equals_single_solves():
         sweep.stack_problems([prob, other])
 
 
-def test_resume_in_two_worker_processes_and_four_devices_give_the_same_rows(tmp_path):
-    """A batched sweep killed after its first row, resumed the default way (members one
-    at a time, a worker process per core, each row appended as its member finishes),
-    gives the rows of the same sweep batched at once on four (host) devices: the worker
-    processes plan as this process and as the batched solve do."""
-    out = tmp_path / "sw"
-    # 4 one-member chunks: the kill lands after the first row and before the last
+def test_resume_in_two_worker_processes_gives_the_rows_of_four_devices(tmp_path):
+    """A sweep batched at once on four (host) devices, and the same sweep cut off after
+    its first row (the CSV as an interrupted run leaves it: that row, then a torn line)
+    and resumed the default way (members one at a time, a worker process per core, each
+    row appended as its member finishes): the same rows. The worker processes plan as
+    this process and as the batched solve do."""
     grid = ["--w-e", "0,0.002", "--w-s", "1e-5,2e-5", "--w-c", "1", "--runs", "1",
             "--forms", "original", *TINY]
-    args = [*grid, "--mode", "batched", "--chunk-size", "1", "--out", str(out)]
-    proc = subprocess.Popen([sys.executable, "-m", "chompjax.cli", "sweep", *args], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    csv_path = out / "sweep.csv"
-    t0 = time.time()
-    while time.time() - t0 < 600:
-        if csv_path.exists() and len(_rows(csv_path)) >= 1:
-            break
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    done = len(_rows(csv_path))
-    assert 1 <= done < 4
-    res = _run([*grid, "--mode", "members", "--workers", "2", "--out", str(out), "--resume"])
-    assert res.returncode == 0, res.stderr
-    rows = _rows(csv_path)
-    keys = [(r["w_e"], r["w_s"], r["run"], r["cost_form"]) for r in rows]
-    assert len(rows) == 4 and len(set(keys)) == 4
-    assert f"{4 - done} members" in res.stdout and "2 worker process(es)" in res.stdout
-    # the same sweep at once on four (host) devices: the same rows as the resumed one
     four = _run([*grid, "--mode", "batched", "--out", str(tmp_path / "four")],
                 env={"XLA_FLAGS": os.environ.get("XLA_FLAGS", "")
                      + " --xla_force_host_platform_device_count=4"})
     assert four.returncode == 0, four.stderr
     assert "4 device(s)" in four.stdout
+    lines = (tmp_path / "four" / "sweep.csv").read_text().splitlines(keepends=True)
+    assert len(lines) == 5
+    out = tmp_path / "sw"
+    out.mkdir()
+    csv_path = out / "sweep.csv"
+    csv_path.write_text("".join(lines[:2]) + lines[2][: len(lines[2]) // 2])
+    assert len(sweep.read_done(str(csv_path))) == 1
+    res = _run([*grid, "--mode", "members", "--workers", "2", "--out", str(out), "--resume"])
+    assert res.returncode == 0, res.stderr
+    # the torn line dropped before the first row appended: five whole lines
+    assert csv_path.read_text().count("\n") == 5
+    rows = _rows(csv_path)
+    keys = [(r["w_e"], r["w_s"], r["run"], r["cost_form"]) for r in rows]
+    assert len(rows) == 4 and len(set(keys)) == 4
+    assert "3 members" in res.stdout and "2 worker process(es)" in res.stdout
     by_key = {(r["w_e"], r["w_s"]): r for r in _rows(tmp_path / "four" / "sweep.csv")}
     assert len(by_key) == 4
     for a in rows:

@@ -422,6 +422,8 @@ def read_done(csv_path: str) -> set:
     done = set()
     with open(csv_path, newline="") as f:
         for row in csv.DictReader(f):
+            if None in row.values():
+                continue                      # a torn line (fields missing)
             try:
                 done.add(member_key(row))
             except (KeyError, ValueError, TypeError):
@@ -551,7 +553,7 @@ def read_rows(csv_path: str) -> list:
             out.append({k: (r[k] if k == "cost_form" else
                             (r[k] == "True") if k in ("inserted", "collision_free")
                             else float(r[k])) for k in CSV_FIELDS})
-        except (KeyError, ValueError):
+        except (KeyError, ValueError, TypeError):     # a torn line
             continue
     return out
 

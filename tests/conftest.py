@@ -131,7 +131,12 @@ def _fresh_jax_caches():
     """Drop JAX's compiled programs after each test module. Without this, one pytest
     process holding every module's programs crashed (SIGSEGV in XLA's compile-and-load
     of the step solver, tests/test_sweep.py, at the same test in three full runs: CI and
-    here, with and without the persistent cache); that test passes in a fresh process."""
+    here, with and without the persistent cache); that test passes in a fresh process.
+    Measured without it (2026-12-23, a whole run but for its last test, with the
+    exported-program store): no faster, 431 s of XLA compiles and 296 s of tracing and
+    lowering over the same 460 tests against 412 s and 276 s with it (the persistent
+    cache spares the compiles either way); up to 25 k memory maps and 4.4 GiB resident
+    in a worker."""
     yield
     import jax
 
@@ -145,3 +150,17 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+    # the longest groups first (pytest-xdist hands the groups out in this order, each to
+    # the next free worker): a long group started last kept one worker busy alone, the
+    # Baxter plan with its replay (115 s) starting 784 s into an 837 s run
+    items.sort(key=lambda item: -LONG_GROUPS.get(
+        item.get_closest_marker("xdist_group").args[0], 0.0))
+
+
+#: seconds per pytest-xdist group (a module unless it names one), measured in a full
+#: run (python -m pytest with a per-test timeline, two workers, 2026-12-23); groups not
+#: named here are shorter and keep the collection order
+LONG_GROUPS = {"pr2_plan": 250.0, "test_scenarios": 163.0, "test_motion_arms": 154.0,
+               "test_kinematics": 110.0, "test_motion": 109.0, "test_viz": 95.0,
+               "test_functional": 94.0, "test_sweep": 73.0, "test_core": 71.0,
+               "test_ring_energy": 65.0, "test_reference": 60.0}

@@ -120,8 +120,9 @@ def test_stretch_agrees_with_x_d_in_every_step(pr2_validation):
     The CI plan has n = 100 waypoints, 1 s per step at dt = 0.01; played at the paper's
     3 s per step (``REAL_TIME``) the replay is quasi-static as the model is. Measured: at
     1 s per step the error reaches 17.2 mm early in step 9 (tolerance there about 16 mm),
-    as s_out comes off the top face; at 3 s per step 12.7 mm, within tolerance everywhere,
-    as the n = 300 plan at its own pace (12.6 mm)."""
+    as s_out comes off the top face; at 2 s per step 15.8 mm, 1.3 mm over it; at 3 s per
+    step 12.7-13.7 mm, within tolerance everywhere, as the n = 300 plan at its own pace
+    (12.6 mm)."""
     v = pr2_validation
     sim = np.asarray(v["series"]["stretch_sim_m"])
     pred = np.asarray(v["series"]["x_d_pred_m"])

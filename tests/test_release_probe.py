@@ -14,13 +14,18 @@ from chompjax.report import load_plan_scenario
 from chompjax.scenario import load_scenario
 
 PTS = ("gl_in", "gl_out", "gr_in", "gr_out")
+SPEED = 3.0       # replay speed of the step-by-step probe and the whole replay beside it
 
 
 @pytest.mark.xdist_group("pr2_plan")
 def test_probe_driven_step_by_step_gives_the_replays_verdict(pr2_plan_dir):
     """Driven one step at a time along the CI pr2-paper plan, the probe's release test
     after the last step is the whole replay's verdict (physics.validate at the same pace),
-    and after step 2 (the ring still above and behind the cylinder) not inserted."""
+    and after step 2 (the ring still above and behind the cylinder) not inserted.
+
+    Both played 3x as fast as planned (``SPEED``), for the suite's time: measured on the
+    CI plan, inserted both ways at 1x, 3x and 5x (winding -1, final strain 0.35-0.49 %),
+    71 s of replay at 1x against 30 s at 3x."""
     arr, _, sc = load_plan_scenario(pr2_plan_dir, PTS + ("step",))
     steps, t = np.asarray(arr["step"]), np.asarray(arr["t"])
     probe = rp.release_probe(sc)
@@ -30,12 +35,12 @@ def test_probe_driven_step_by_step_gives_the_replays_verdict(pr2_plan_dir):
     for s in range(1, int(steps.max()) + 1):
         idx = np.nonzero(steps == s)[0]
         idx = np.concatenate([[idx[0] - 1], idx])       # from the previous step's end
-        rp.drive(probe, t[idx], {k: np.asarray(arr[k])[idx] for k in PTS})
+        rp.drive(probe, t[idx] / SPEED, {k: np.asarray(arr[k])[idx] for k in PTS})
         if s in (2, int(steps.max())):
             verdicts[s] = rp.release_verdict(probe)
-    assert probe.t_plan == pytest.approx(float(t[-1]))
+    assert probe.t_plan == pytest.approx(float(t[-1]) / SPEED)
     assert not verdicts[2]["inserted"] and verdicts[2]["winding_number"] == 0
-    whole = physics.validate(pr2_plan_dir, realtime_factor=1.0, settle_s=1.0, write=False)
+    whole = physics.validate(pr2_plan_dir, realtime_factor=SPEED, settle_s=1.0, write=False)
     last = verdicts[int(steps.max())]
     print(last, whole["criteria"])
     assert last["inserted"] == whole["inserted_physics"]

@@ -29,7 +29,8 @@ def test_baxter_with_holders_inserts_in_physics(tmp_path):
     assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
     assert plan.inserted
     report.write_plan(plan, str(tmp_path))
-    # played three times as fast as planned, for the suite's time (measured on this plan:
-    # inserted at 27.95 % at real time, examples/validation, 28.07 % at 2x, 28.09 % at 3x)
-    v = physics.validate(str(tmp_path), write=False, realtime_factor=3.0)
+    # played five times as fast as planned, for the suite's time (measured on this plan:
+    # inserted at 27.95 % at real time, examples/validation, 28.07 % at 2x, 28.09 % at 3x;
+    # on a later plan of the same scenario 28.08 % at both 3x and 5x, 19.5 s and 12.1 s)
+    v = physics.validate(str(tmp_path), write=False, realtime_factor=5.0)
     assert v["inserted_physics"] and v["max_strain_while_held"] <= 0.40

@@ -150,9 +150,11 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
-    # the longest groups first (pytest-xdist hands the groups out in this order, each to
-    # the next free worker): a long group started last kept one worker busy alone, the
-    # Baxter plan with its replay (115 s) starting 784 s into an 837 s run
+    # the longest groups first (with --no-loadscope-reorder, pyproject.toml, pytest-xdist
+    # hands the groups out in this order, each to the next free worker; by default it
+    # orders them by their number of tests): a long group started last kept one worker
+    # busy alone, the Baxter plan with its replay (114-126 s) starting 643 s into a 775 s
+    # run, 784 s into a 909 s one
     items.sort(key=lambda item: -LONG_GROUPS.get(
         item.get_closest_marker("xdist_group").args[0], 0.0))
 

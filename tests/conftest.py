@@ -155,8 +155,13 @@ def pytest_collection_modifyitems(config, items):
     # orders them by their number of tests): a long group started last kept one worker
     # busy alone, the Baxter plan with its replay (114-126 s) starting 643 s into a 775 s
     # run, 784 s into a 909 s one
-    items.sort(key=lambda item: -LONG_GROUPS.get(
-        item.get_closest_marker("xdist_group").args[0], 0.0))
+    items.sort(key=lambda item: -LONG_GROUPS.get(_group(item), 0.0))
+
+
+def _group(item) -> str:
+    """The pytest-xdist group an item is in (its xdist_group marker, either form)."""
+    mark = item.get_closest_marker("xdist_group")
+    return mark.args[0] if mark.args else mark.kwargs.get("name", "default")
 
 
 #: seconds per pytest-xdist group (a module unless it names one), measured in a full

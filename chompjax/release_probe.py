@@ -92,6 +92,30 @@ def drive(probe: ReleaseProbe, t: np.ndarray, pts: dict) -> None:
     probe.t_plan = float(t[-1])
 
 
+#: the least share of s_out's free vertices over the top face that keeps a catch step
+#: (:func:`s_out_over_top`); see :meth:`chompjax.task.Planner.plan` with the replay ending
+CATCH_OVER_TOP = 0.25
+
+
+def fork(probe: ReleaseProbe) -> ReleaseProbe:
+    """A copy of ``probe`` whose simulation goes on apart from it (the model shared, the
+    data copied): a step can be tried on it and kept or dropped."""
+    return dataclasses.replace(probe, rm=dataclasses.replace(probe.rm,
+                                                             data=copy.copy(probe.rm.data)))
+
+
+def s_out_over_top(probe: ReleaseProbe) -> float:
+    """The share of s_out's free vertices (from the left gripper's last held vertex to the
+    right gripper's first) within the cylinder's footprint, so over its top face [0, 1]:
+    the strand the catch keeps on the top while s_in is lowered behind (sec. 4.1). A
+    vertex within the footprint cannot be below the top face (the cylinder is solid), so
+    the test is the radius alone, ``sqrt(x^2 + y^2) < R`` in the cylinder frame."""
+    rm = probe.rm
+    a, b = int(rm.hold_left[-1]) + 1, int(rm.hold_right[0])
+    p = rm.data.flexvert_xpos[a:b]
+    return float(np.mean(np.hypot(p[:, 0], p[:, 1]) < probe.tube[0]))
+
+
 def release_verdict(probe: ReleaseProbe, settle_s: float = 1.0,
                     release_s: float = physics.RELEASE_S) -> dict:
     """Let go of the ring in a copy of the driven simulation, settle it ``settle_s`` [s]

@@ -69,7 +69,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -311,6 +311,22 @@ def _arm_clearance(chain, scene, q):
 # --------------------------------------------------------------------------------------
 # The planner's records
 # --------------------------------------------------------------------------------------
+class _Chosen(NamedTuple):
+    """A step's chosen key pose and trajectory (:meth:`Planner._first_clear_step`)."""
+
+    P: np.ndarray            # key pose, cylinder frame [m]
+    q_goal: np.ndarray       # its IK solution [rad]
+    D: float                 # D [m] (nan: the fall-back)
+    alpha: float             # alpha [rad] (nan: the fall-back)
+    fallback: bool
+    res: dict                # the step solver's result (numpy)
+    attempt: int             # 1-based index among the key poses tried
+    ok_sdf: bool
+    ok_mj: bool
+    detail: dict             # the verifier's detail
+    driven: list | None      # the replay ending's probes driven along it (catch steps)
+
+
 @dataclass
 class StepRecord:
     """One executed assembly step."""
@@ -808,21 +824,40 @@ class Planner:
             gl_out, gr_out, self.grasp_cyl("left", q["left"]),
             self.grasp_cyl("right", q["right"]), self.cyl.radius, self.cyl.height)
 
-    def _ending(self, probe, plan: AssemblyPlan, rec: StepRecord, q: dict) -> bool:
+    def _drive_probes(self, probes, plan: AssemblyPlan, arm: str, traj, q: dict) -> None:
+        """Drive each of ``probes`` (:class:`chompjax.release_probe.ReleaseProbe`) along a
+        step of ``arm`` on ``traj`` (n, 7) [rad], the other arm at ``q``, at the plan's
+        pace after the steps of ``plan`` (:func:`chompjax.release_probe.drive`)."""
+        k0 = sum(len(s.trajectory) - 1 for s in plan.steps)
+        rows = np.repeat(np.concatenate([q["left"], q["right"]])[None], len(traj), 0)
+        rows[:, slice(0, 7) if arm == "left" else slice(7, 14)] = traj
+        _, pts = grasp_points(self.robot, self.sc, rows)
+        t = (k0 + np.arange(len(rows))) * float(self.sc.planner.dt)
+        for p in probes:
+            rp.drive(p, t, pts)
+
+    def _catch_in_replay(self, probe, plan: AssemblyPlan, arm: str, traj, q: dict):
+        """With the replay ending, a catch step (the ring not caught before it) kept only
+        where the replay keeps s_out over the top face: copies of the probes driven along
+        ``traj`` (:func:`chompjax.release_probe.fork`), each with at least
+        ``CATCH_OVER_TOP`` of s_out's free vertices over it at the step's end. Returns
+        the driven copies, or None (the step is dropped, the probes untouched)."""
+        forks = [rp.fork(p) for p in probe]
+        self._drive_probes(forks, plan, arm, traj, q)
+        over = [rp.s_out_over_top(f) for f in forks]
+        return forks if min(over) >= rp.CATCH_OVER_TOP else None
+
+    def _ending(self, probe, plan: AssemblyPlan, rec: StepRecord, q: dict,
+                driven: bool = False) -> bool:
         """Whether the assembly ends after step ``rec`` (both arms now at ``q``): sec.
         4.2's test (:meth:`inserted`), or with ``task.ending = "replay"`` the release
         tests of the physics replays driven along the plan (``probe``: the probes of
-        :func:`chompjax.release_probe.release_probes`; all must hold) once the ring is
-        caught."""
+        :func:`chompjax.release_probe.release_probes`, driven along ``rec`` here unless
+        ``driven``; all must hold) once the ring is caught."""
         if probe is None:
             return self.inserted(q)
-        k0 = sum(len(s.trajectory) - 1 for s in plan.steps)
-        rows = np.repeat(np.concatenate([q["left"], q["right"]])[None], len(rec.trajectory), 0)
-        rows[:, slice(0, 7) if rec.arm == "left" else slice(7, 14)] = rec.trajectory
-        _, pts = grasp_points(self.robot, self.sc, rows)
-        t = (k0 + np.arange(len(rows))) * float(self.sc.planner.dt)
-        for p in probe:
-            rp.drive(p, t, pts)
+        if not driven:
+            self._drive_probes(probe, plan, rec.arm, rec.trajectory, q)
         if not rec.caught_after:
             return False
         v = rp.release_verdict(probe[0])
@@ -848,7 +883,8 @@ class Planner:
         plan = AssemblyPlan(self.sc, self.robot, {k: v.copy() for k, v in q.items()})
         params = self.sc.planner if params is None else params
         ring_state = re.RingState.initial()
-        probe = rp.release_probes(self.sc) if self.sc.task.ending == "replay" else None
+        probe = (list(rp.release_probes(self.sc)) if self.sc.task.ending == "replay"
+                 else None)
         if verify is not None:
             plan.start_check = _detail(verify(self, "left", q["left"][None], q["right"]))
         for i in range(1, self.sc.task.max_steps + 1):
@@ -859,7 +895,8 @@ class Planner:
                 say(f"step {i}: {arm} arm: no feasible key pose ({self.search_counts}); "
                     "stopping")
                 break
-            chosen = self._first_clear_step(i, arm, q, cands, ring_state, params, verify, say)
+            chosen = self._first_clear_step(i, arm, q, cands, ring_state, params, verify, say,
+                                            probe, plan)
             if chosen is None:
                 say(f"step {i}: {arm} arm: no collision-free trajectory; stopping")
                 break
@@ -873,12 +910,14 @@ class Planner:
         plan.total_time_s = time.perf_counter() - t_all
         return plan
 
-    def _first_clear_step(self, i, arm, q, cands, ring_state, params, verify, say):
+    def _first_clear_step(self, i, arm, q, cands, ring_state, params, verify, say,
+                          probe=None, plan=None) -> _Chosen | None:
         """Step planning (sec. 5) to the first of ``task.retries`` key poses whose
         trajectory is collision-free (spheres, then ``verify``: the exact SDF and MuJoCo),
-        keeps the catch and stretches the ring at most ``task.max_strain``; trajectories
-        in collision are discarded. Returns (P, q_goal, D, alpha, fall-back, result,
-        attempt, sdf ok, MuJoCo ok, detail), or None."""
+        keeps the catch (in the ring model and, with the replay ending's ``probe``
+        before the ring is caught, in the replay: :meth:`_catch_in_replay`) and stretches
+        the ring at most ``task.max_strain``; trajectories in collision are discarded.
+        Returns the chosen step (:class:`_Chosen`), or None."""
         other = ARMS[i % 2]
         for attempt, (P, q_goal, D, al, fb) in enumerate(cands[:self.sc.task.retries],
                                                          start=1):
@@ -899,23 +938,36 @@ class Planner:
             if verify is not None and bool(res["collision_free"]):
                 out = verify(self, arm, res["trajectory"], q[other])
                 ok_sdf, ok_mj, detail = out[0], out[1], _detail(out)
-            if bool(res["collision_free"]) and ok_sdf and ok_mj:
-                return P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj, detail
-            say(f"{where} in collision (clearance {float(res['min_clearance']) * 1e3:.1f} "
-                f"mm, sdf {ok_sdf}, mujoco {ok_mj}); trying the next key pose")
+            if not (bool(res["collision_free"]) and ok_sdf and ok_mj):
+                say(f"{where} in collision (clearance "
+                    f"{float(res['min_clearance']) * 1e3:.1f} mm, sdf {ok_sdf}, mujoco "
+                    f"{ok_mj}); trying the next key pose")
+                continue
+            driven = None
+            if probe is not None and not bool(ring_state.in_caught):
+                driven = self._catch_in_replay(probe, plan, arm, res["trajectory"], q)
+                if driven is None:
+                    say(f"{where} loses s_out off the top face in the replay (less than "
+                        f"{rp.CATCH_OVER_TOP:g} of it over the face in a probe); trying the "
+                        "next key pose")
+                    continue
+            return _Chosen(P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj, detail, driven)
         return None
 
-    def _record_step(self, i, arm, chosen, q, ring_state, probe, plan, time_s, say):
+    def _record_step(self, i, arm, chosen: _Chosen, q, ring_state, probe, plan, time_s, say):
         """Move ``arm`` to the chosen trajectory's end (``q`` updated in place) and return
         the step's :class:`StepRecord`: the catch, the ending condition (sec. 4.2 or the
-        replay's, :meth:`_ending`) and the ring state the step started from."""
-        P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj, detail = chosen
+        replay's, :meth:`_ending`; the probes replaced by the chosen step's driven copies
+        where it has them) and the ring state the step started from."""
+        P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj, detail, driven = chosen
         traj = res.pop("trajectory")
         q[arm] = traj[-1].copy()
         rec = StepRecord(i, arm, P, D, al, fb, res, traj, time_s, attempt, ok_sdf, ok_mj)
         rec.check = detail
         rec.caught_after = self.caught(q)
-        rec.inserted_after = self._ending(probe, plan, rec, q)
+        if driven is not None:
+            probe[:] = driven
+        rec.inserted_after = self._ending(probe, plan, rec, q, driven=driven is not None)
         rec.ring_state = {"in_caught": bool(ring_state.in_caught),
                           "out_front": bool(ring_state.out_front)}
         pose = ("fall-back (Alg. 1 lines 20-21)" if fb

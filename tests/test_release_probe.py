@@ -31,15 +31,28 @@ def test_probe_driven_step_by_step_gives_the_replays_verdict(pr2_plan_dir):
     probe = rp.release_probe(sc)
     with pytest.raises(ValueError, match="not been driven"):
         rp.release_verdict(probe)
-    verdicts = {}
+    verdicts, over = {}, {}
     for s in range(1, int(steps.max()) + 1):
         idx = np.nonzero(steps == s)[0]
         idx = np.concatenate([[idx[0] - 1], idx])       # from the previous step's end
-        rp.drive(probe, t[idx] / SPEED, {k: np.asarray(arr[k])[idx] for k in PTS})
+        seg = (t[idx] / SPEED, {k: np.asarray(arr[k])[idx] for k in PTS})
+        if s == 3:       # a fork tried on step 3 goes on apart from the probe
+            f = rp.fork(probe)
+            pos = probe.rm.data.flexvert_xpos.copy()
+            rp.drive(f, *seg)
+            assert f.t_plan > probe.t_plan
+            np.testing.assert_array_equal(probe.rm.data.flexvert_xpos, pos)
+        rp.drive(probe, *seg)
+        over[s] = rp.s_out_over_top(probe)
         if s in (2, int(steps.max())):
             verdicts[s] = rp.release_verdict(probe)
     assert probe.t_plan == pytest.approx(float(t[-1]) / SPEED)
     assert not verdicts[2]["inserted"] and verdicts[2]["winding_number"] == 0
+    # the catch keeps s_out over the top face (the replay ending's catch test); inserted,
+    # the ring is below it
+    print(over)
+    assert min(over[s] for s in range(1, 5)) >= rp.CATCH_OVER_TOP
+    assert over[int(steps.max())] == 0.0
     whole = physics.validate(pr2_plan_dir, realtime_factor=SPEED, settle_s=1.0, write=False)
     last = verdicts[int(steps.max())]
     print(last, whole["criteria"])
@@ -82,6 +95,9 @@ def test_replay_ending_ends_at_the_first_release_that_holds(monkeypatch):
     # the replay's numerics hold from step 3, the twice-vertices probe from step 4
     holds = {0: 3, 1: 3, 2: 4}
     monkeypatch.setattr(rp, "drive", drive)
+    # the catch steps' copies (the ring not caught before the step): s_out stays on top
+    monkeypatch.setattr(rp, "fork", lambda p: SimpleNamespace(k=p.k, steps=p.steps))
+    monkeypatch.setattr(rp, "s_out_over_top", lambda p: 1.0)
     monkeypatch.setattr(rp, "release_verdict", lambda p: {
         "inserted": p.steps >= holds[p.k], "winding_number": 0, "all_below_top": True,
         "flew_off": False, "final_strain": 0.01})
@@ -97,6 +113,54 @@ def test_replay_ending_ends_at_the_first_release_that_holds(monkeypatch):
         for a, b in zip(times[k], times[k][1:]):
             assert b[0] == pytest.approx(a[-1]) and len(b) == 4
             np.testing.assert_allclose(np.diff(b), dt)
+
+
+def test_replay_ending_drops_a_catch_step_that_loses_s_out(monkeypatch):
+    """With the replay ending, a step taken before the ring is caught is tried on copies of
+    the probes (``release_probe.fork``); where any copy has less than ``CATCH_OVER_TOP``
+    of s_out over the top face at the step's end the step is dropped and the next key pose
+    tried; the kept step's copies replace the probes (not driven again)."""
+    from chompjax import task as task_mod
+
+    sc = load_scenario("pr2-paper")
+    sc = dataclasses.replace(sc, task=dataclasses.replace(sc.task, ending="replay",
+                                                          max_steps=1))
+    pl = task_mod.Planner(sc)
+    q0 = {a: np.asarray(pl.robot.home(a), float) for a in ("left", "right")}
+    cands = [(np.full(3, float(k)), q0["left"], 0.1, 0.0, False) for k in range(3)]
+    monkeypatch.setattr(pl, "key_pose_search", lambda arm, q, state=None: cands)
+    monkeypatch.setattr(pl, "problem", lambda *a, **k: None)
+    monkeypatch.setattr(pl, "catch_path_ok", lambda *a, **k: True)
+    monkeypatch.setattr(pl, "caught", lambda q: False)
+    ok = SimpleNamespace(_asdict=lambda: {"trajectory": np.stack([q0["left"]] * 4),
+                                          "collision_free": np.asarray(True),
+                                          "min_clearance": np.asarray(0.01),
+                                          "max_deformation": np.asarray(0.0),
+                                          "iterations": np.asarray(5)})
+    monkeypatch.setattr(task_mod, "_solve", lambda prob, params: ok)
+    probes = tuple(SimpleNamespace(k=k, tries=0, fork=None) for k in range(3))
+    monkeypatch.setattr(rp, "release_probes", lambda sc: probes)
+    forks = []
+
+    def fork(p):
+        forks.append(SimpleNamespace(k=p.k, tries=len(forks) // 3, fork=True, driven=0))
+        return forks[-1]
+
+    def drive(p, t, pts):
+        assert p.fork, "a catch step drives copies, not the probes"
+        p.driven += 1
+
+    # the first key pose loses s_out in the twice-vertices probe, the second keeps it
+    monkeypatch.setattr(rp, "fork", fork)
+    monkeypatch.setattr(rp, "drive", drive)
+    monkeypatch.setattr(rp, "s_out_over_top",
+                        lambda p: 0.1 if (p.tries == 0 and p.k == 2) else 0.5)
+    said = []
+    plan = pl.plan(q_start=q0, progress=said.append)
+    assert len(plan.steps) == 1 and plan.steps[0].attempts == 2
+    np.testing.assert_array_equal(plan.steps[0].key_pose, cands[1][0])
+    assert any("loses s_out off the top face in the replay" in m for m in said)
+    assert len(forks) == 6 and all(f.driven == 1 for f in forks)
 
 
 def test_ending_choice_is_checked(tmp_path):

@@ -199,8 +199,11 @@ def _why(said: list) -> str:
         step = last.split(":", 1)[0]
         tried = [m for m in said if m.startswith(step + ":")]
         left = sum("leaves the catch" in m for m in tried)
-        return (": no collision-free trajectory" if not left else
-                f": no trajectory ({left} of {len(tried) - 1} left the catch)")
+        lost = sum("loses s_out off the top face" in m for m in tried)
+        why = [f"{left} left the catch"] * bool(left) + [
+            f"{lost} lost s_out in the replay"] * bool(lost)
+        return (": no collision-free trajectory" if not why else
+                f": no trajectory ({', '.join(why)} of {len(tried) - 1})")
     return ": max_steps"
 
 
@@ -280,6 +283,45 @@ def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None,
     return row
 
 
+def _one(args) -> tuple:
+    """Plan and replay draw ``k`` in a folder of its own (a worker process's task)."""
+    k, d, n, max_iters, ending, refine = args
+    chompjax.enable_compilation_cache()
+    with tempfile.TemporaryDirectory(prefix=f"chompjax-draw{k:02d}-") as folder:
+        return k, d, run_draw(d, folder, n, max_iters, ending, refine)
+
+
+def _each_draw(todo: list, a):
+    """(k, draw, row) for each of ``todo`` [(k, draw)], in this process or, with
+    ``--workers`` > 1, in that many spawned processes (as each finishes)."""
+    tasks = [(k, d, a.n, a.max_iters, a.ending, a.refine) for k, d in todo]
+    if a.workers <= 1:
+        yield from map(_one, tasks)
+        return
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    with cf.ProcessPoolExecutor(a.workers, mp_context=mp.get_context("spawn")) as ex:
+        for fut in cf.as_completed([ex.submit(_one, t) for t in tasks]):
+            yield fut.result()
+
+
+def _row(k: int, d: dict, r: dict) -> list:
+    """The table row of draw ``k`` (parameters ``d``, result ``r``)."""
+    pct = lambda x: f"{100 * x:.1f}" if x is not None else "-"
+    return [k, d["base"].split("-")[0], f"{1e3 * d['R']:.0f}",
+            (f"{1e2 * r['moved'][0]:+.0f}, {1e2 * r['moved'][2]:+.0f}"
+             if "moved" in r else "-"),
+            f"{d['ratio']:.3f}", d["preset"], f"{d['tilt_deg']:.0f}",
+            r["planner"], r["physics"], pct(r.get("strain")),
+            pct(r.get("strand")), pct(r.get("minimum")),
+            f"{r['strain'] / r['minimum']:.1f}" if r.get("strain") and
+            r.get("minimum", 0) > 1e-3 else "-", pct(r.get("floor")),
+            r.get("within", "-"),
+            r.get("refined_runs", "-") if "refined" in r else "-",
+            r["reason"]]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--draws", type=int, default=30, help="number of draws (default 30)")
@@ -297,10 +339,14 @@ def main(argv=None) -> int:
                     "(physics.refinement_check)")
     ap.add_argument("--floors", action="store_true", help="only the draws' taut-loop minima "
                     "and ending floors (nothing planned)")
+    ap.add_argument("--workers", type=int, default=1, help="draws planned at once, each in "
+                    "a process of its own (default 1)")
     ap.add_argument("--no-append", action="store_true", help="do not append to RESULTS.md")
     a = ap.parse_args(argv)
     if a.draws < 1:
         ap.error(f"--draws must be >= 1, got {a.draws}")
+    if a.workers < 1:
+        ap.error(f"--workers must be >= 1, got {a.workers}")
     if a.floors:
         return floors(a)
     only = None
@@ -315,30 +361,16 @@ def main(argv=None) -> int:
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
     t0 = time.perf_counter()
     rng = np.random.default_rng(a.seed)
+    todo = [(k, d) for k, d in ((k, draw(rng, k)) for k in range(a.draws))
+            if only is None or k in only]
     rows, res = [], []
-    with tempfile.TemporaryDirectory(prefix="chompjax-draws-") as tmp:
-        for k in range(a.draws):
-            d = draw(rng, k)
-            if only is not None and k not in only:
-                continue
-            folder = os.path.join(tmp, f"draw{k:02d}")
-            os.makedirs(folder)
-            r = run_draw(d, folder, a.n, a.max_iters, a.ending, a.refine)
-            res.append(r)
-            pct = lambda x: f"{100 * x:.1f}" if x is not None else "-"
-            rows.append([k, d["base"].split("-")[0], f"{1e3 * d['R']:.0f}",
-                         (f"{1e2 * r['moved'][0]:+.0f}, {1e2 * r['moved'][2]:+.0f}"
-                          if "moved" in r else "-"),
-                         f"{d['ratio']:.3f}", d["preset"], f"{d['tilt_deg']:.0f}",
-                         r["planner"], r["physics"], pct(r.get("strain")),
-                         pct(r.get("strand")), pct(r.get("minimum")),
-                         f"{r['strain'] / r['minimum']:.1f}" if r.get("strain") and
-                         r.get("minimum", 0) > 1e-3 else "-", pct(r.get("floor")),
-                         r.get("within", "-"),
-                         r.get("refined_runs", "-") if "refined" in r else "-",
-                         r["reason"]])
-            print(f"[{k + 1}/{a.draws}] {time.perf_counter() - t0:.0f} s:", rows[-1],
-                  flush=True)
+    for k, d, r in _each_draw(todo, a):
+        res.append(r)
+        rows.append(_row(k, d, r))
+        print(f"[{len(rows)}/{len(todo)}] {time.perf_counter() - t0:.0f} s:", rows[-1],
+              flush=True)
+    order = np.argsort([row[0] for row in rows], kind="stable")
+    rows, res = [rows[i] for i in order], [res[i] for i in order]
     planned = [r for r in res if r["planner"]]
     phys = [r for r in planned if r["physics"]]
     ratios = [r["strain"] / r["minimum"] for r in phys if r.get("minimum", 0) > 1e-3]

@@ -841,11 +841,12 @@ class Planner:
         where the replay keeps s_out over the top face: copies of the probes driven along
         ``traj`` (:func:`chompjax.release_probe.fork`), each with at least
         ``CATCH_OVER_TOP`` of s_out's free vertices over it at the step's end. Returns
-        the driven copies, or None (the step is dropped, the probes untouched)."""
+        the driven copies (None: the step is dropped, the probes untouched) and each
+        copy's share of s_out over the face."""
         forks = [rp.fork(p) for p in probe]
         self._drive_probes(forks, plan, arm, traj, q)
         over = [rp.s_out_over_top(f) for f in forks]
-        return forks if min(over) >= rp.CATCH_OVER_TOP else None
+        return (forks if min(over) >= rp.CATCH_OVER_TOP else None), over
 
     def _ending(self, probe, plan: AssemblyPlan, rec: StepRecord, q: dict,
                 driven: bool = False) -> bool:
@@ -945,11 +946,12 @@ class Planner:
                 continue
             driven = None
             if probe is not None and not bool(ring_state.in_caught):
-                driven = self._catch_in_replay(probe, plan, arm, res["trajectory"], q)
+                driven, over = self._catch_in_replay(probe, plan, arm, res["trajectory"], q)
                 if driven is None:
-                    say(f"{where} loses s_out off the top face in the replay (less than "
-                        f"{rp.CATCH_OVER_TOP:g} of it over the face in a probe); trying the "
-                        "next key pose")
+                    say(f"{where} loses s_out off the top face in the replay (share over "
+                        f"the face {' / '.join(f'{v:.2f}' for v in over)} in the three "
+                        f"probes, less than {rp.CATCH_OVER_TOP:g} in one); trying the next "
+                        "key pose")
                     continue
             return _Chosen(P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj, detail, driven)
         return None

@@ -836,17 +836,25 @@ class Planner:
         for p in probes:
             rp.drive(p, t, pts)
 
-    def _catch_in_replay(self, probe, plan: AssemblyPlan, arm: str, traj, q: dict):
-        """With the replay ending, a catch step (the ring not caught before it) kept only
-        where the replay keeps s_out over the top face: copies of the probes driven along
-        ``traj`` (:func:`chompjax.release_probe.fork`), each with at least
-        ``CATCH_OVER_TOP`` of s_out's free vertices over it at the step's end. Returns
-        the driven copies (None: the step is dropped, the probes untouched) and each
-        copy's share of s_out over the face."""
+    def _catch_in_replay(self, probe, plan: AssemblyPlan, arm: str, traj, q: dict,
+                         ring_state, where: str, say) -> tuple:
+        """With the replay ending (``probe``), a catch step (the ring not caught in
+        ``ring_state`` before it) is kept only where the replay keeps s_out over the top
+        face: copies of the probes driven along ``traj`` (:func:`chompjax.release_probe.
+        fork`), each with at least ``CATCH_OVER_TOP`` of s_out's free vertices over it at
+        the step's end. Returns (kept, the driven copies or None); a dropped step is
+        said with each copy's share, the probes untouched."""
+        if probe is None or bool(ring_state.in_caught):
+            return True, None
         forks = [rp.fork(p) for p in probe]
         self._drive_probes(forks, plan, arm, traj, q)
         over = [rp.s_out_over_top(f) for f in forks]
-        return (forks if min(over) >= rp.CATCH_OVER_TOP else None), over
+        if min(over) >= rp.CATCH_OVER_TOP:
+            return True, forks
+        say(f"{where} loses s_out off the top face in the replay (share over the face "
+            f"{' / '.join(f'{v:.2f}' for v in over)} in the three probes, less than "
+            f"{rp.CATCH_OVER_TOP:g} in one); trying the next key pose")
+        return False, None
 
     def _ending(self, probe, plan: AssemblyPlan, rec: StepRecord, q: dict,
                 driven: bool = False) -> bool:
@@ -944,16 +952,11 @@ class Planner:
                     f"{float(res['min_clearance']) * 1e3:.1f} mm, sdf {ok_sdf}, mujoco "
                     f"{ok_mj}); trying the next key pose")
                 continue
-            driven = None
-            if probe is not None and not bool(ring_state.in_caught):
-                driven, over = self._catch_in_replay(probe, plan, arm, res["trajectory"], q)
-                if driven is None:
-                    say(f"{where} loses s_out off the top face in the replay (share over "
-                        f"the face {' / '.join(f'{v:.2f}' for v in over)} in the three "
-                        f"probes, less than {rp.CATCH_OVER_TOP:g} in one); trying the next "
-                        "key pose")
-                    continue
-            return _Chosen(P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj, detail, driven)
+            kept, driven = self._catch_in_replay(probe, plan, arm, res["trajectory"], q,
+                                                 ring_state, where, say)
+            if kept:
+                return _Chosen(P, q_goal, D, al, fb, res, attempt, ok_sdf, ok_mj, detail,
+                               driven)
         return None
 
     def _record_step(self, i, arm, chosen: _Chosen, q, ring_state, probe, plan, time_s, say):

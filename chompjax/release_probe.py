@@ -123,7 +123,7 @@ def release_verdict(probe: ReleaseProbe, settle_s: float = 1.0,
     held. Returns the criteria (``inserted``, ``winding_number``, ...)."""
     if probe.t_plan is None:
         raise ValueError("release_verdict: the probe has not been driven (call drive first)")
-    rm = dataclasses.replace(probe.rm, data=copy.copy(probe.rm.data))
+    rm = fork(probe).rm
     rec = physics._Recorder(rm)
     flew = probe.flew or physics._release(rm, release_s, rec) or physics._settle(
         rm, settle_s, rec)

@@ -61,29 +61,38 @@ def test_probe_driven_step_by_step_gives_the_replays_verdict(pr2_plan_dir):
     assert last["final_strain"] == pytest.approx(whole["criteria"]["final_strain"], abs=5e-3)
 
 
-def test_replay_ending_ends_at_the_first_release_that_holds(monkeypatch):
-    """With ``task.ending = "replay"`` the assembly ends after the first caught step whose
-    release test holds in all three probes (the replay's numerics, half its time step,
-    twice its vertices; sec. 4.2's test is not asked); every probe is driven along every
-    step, its samples continuing in time; the verdicts go into the step record."""
+def _stub_planner(monkeypatch, n_cands: int, caught: bool, **task):
+    """A pr2-paper planner with the replay ending (and ``task`` settings) whose key-pose
+    search returns ``n_cands`` key poses (key pose k at (k, k, k)), each step solved at
+    once as a clear 4-sample trajectory at home, the catch as ``caught``: (planner, q0,
+    scenario, the key poses)."""
     from chompjax import task as task_mod
 
     sc = load_scenario("pr2-paper")
-    sc = dataclasses.replace(sc, task=dataclasses.replace(sc.task, ending="replay"))
+    sc = dataclasses.replace(sc, task=dataclasses.replace(sc.task, ending="replay", **task))
     pl = task_mod.Planner(sc)
     q0 = {a: np.asarray(pl.robot.home(a), float) for a in ("left", "right")}
-    cands = [(np.zeros(3), q0["left"], 0.1, 0.0, False)]
+    cands = [(np.full(3, float(k)), q0["left"], 0.1, 0.0, False) for k in range(n_cands)]
     monkeypatch.setattr(pl, "key_pose_search", lambda arm, q, state=None: cands)
     monkeypatch.setattr(pl, "problem", lambda *a, **k: None)
     monkeypatch.setattr(pl, "catch_path_ok", lambda *a, **k: True)
-    monkeypatch.setattr(pl, "caught", lambda q: True)
-    monkeypatch.setattr(pl, "inserted", lambda q: pytest.fail("sec. 4.2's test asked"))
+    monkeypatch.setattr(pl, "caught", lambda q: caught)
     ok = SimpleNamespace(_asdict=lambda: {"trajectory": np.stack([q0["left"]] * 4),
                                           "collision_free": np.asarray(True),
                                           "min_clearance": np.asarray(0.01),
                                           "max_deformation": np.asarray(0.0),
                                           "iterations": np.asarray(5)})
     monkeypatch.setattr(task_mod, "_solve", lambda prob, params: ok)
+    return pl, q0, sc, cands
+
+
+def test_replay_ending_ends_at_the_first_release_that_holds(monkeypatch):
+    """With ``task.ending = "replay"`` the assembly ends after the first caught step whose
+    release test holds in all three probes (the replay's numerics, half its time step,
+    twice its vertices; sec. 4.2's test is not asked); every probe is driven along every
+    step, its samples continuing in time; the verdicts go into the step record."""
+    pl, q0, sc, _ = _stub_planner(monkeypatch, 1, caught=True)
+    monkeypatch.setattr(pl, "inserted", lambda q: pytest.fail("sec. 4.2's test asked"))
     probes = tuple(SimpleNamespace(k=k, steps=0) for k in range(3))
     monkeypatch.setattr(rp, "release_probes", lambda sc: probes)
     times = {k: [] for k in range(3)}
@@ -120,24 +129,7 @@ def test_replay_ending_drops_a_catch_step_that_loses_s_out(monkeypatch):
     the probes (``release_probe.fork``); where any copy has less than ``CATCH_OVER_TOP``
     of s_out over the top face at the step's end the step is dropped and the next key pose
     tried; the kept step's copies replace the probes (not driven again)."""
-    from chompjax import task as task_mod
-
-    sc = load_scenario("pr2-paper")
-    sc = dataclasses.replace(sc, task=dataclasses.replace(sc.task, ending="replay",
-                                                          max_steps=1))
-    pl = task_mod.Planner(sc)
-    q0 = {a: np.asarray(pl.robot.home(a), float) for a in ("left", "right")}
-    cands = [(np.full(3, float(k)), q0["left"], 0.1, 0.0, False) for k in range(3)]
-    monkeypatch.setattr(pl, "key_pose_search", lambda arm, q, state=None: cands)
-    monkeypatch.setattr(pl, "problem", lambda *a, **k: None)
-    monkeypatch.setattr(pl, "catch_path_ok", lambda *a, **k: True)
-    monkeypatch.setattr(pl, "caught", lambda q: False)
-    ok = SimpleNamespace(_asdict=lambda: {"trajectory": np.stack([q0["left"]] * 4),
-                                          "collision_free": np.asarray(True),
-                                          "min_clearance": np.asarray(0.01),
-                                          "max_deformation": np.asarray(0.0),
-                                          "iterations": np.asarray(5)})
-    monkeypatch.setattr(task_mod, "_solve", lambda prob, params: ok)
+    pl, q0, sc, cands = _stub_planner(monkeypatch, 3, caught=False, max_steps=1)
     probes = tuple(SimpleNamespace(k=k, tries=0, fork=None) for k in range(3))
     monkeypatch.setattr(rp, "release_probes", lambda sc: probes)
     forks = []

@@ -38,7 +38,7 @@ def analytic_rows() -> tuple[list, list]:
     ring = re.RINGS["pr2-paper"]
     N, _ = physics.element_count(ring)
     for name, kw in (("default", {}), ("half dt", {"dt": 5e-5}),
-                     ("twice the vertices", {"n_elements": 2 * N})):
+                     ("twice the vertices", {"n_elements": 2 * N, "dt": 5e-5})):
         t = rc.taut_loop_check(ring, 0.05, **kw)
         ok = abs(t["error_m"]) < 0.002
         ok_all["taut"] &= ok
@@ -50,8 +50,8 @@ def analytic_rows() -> tuple[list, list]:
                      f"winding {r['winding_number']}, strain {100 * r['final_strain']:.2f} %",
                      "stays on", "-", r["stays_on"]])
         for mu in (0.3, 0.6):
-            ck = {"dt": kw["dt"]} if "dt" in kw else (
-                {"n_vert": 80} if "n_elements" in kw else {})
+            ck = ({"n_vert": 80, "dt": kw["dt"]} if "n_elements" in kw else
+                  {"dt": kw["dt"]} if "dt" in kw else {})
             c = rc.capstan_check(mu, math.pi, **ck)
             ok = c["ratio"] is not None and abs(c["rel_error"]) < 0.10
             ok_all["capstan"] &= ok

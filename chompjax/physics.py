@@ -925,18 +925,37 @@ def _numerics(inp: ReplayInputs, rm: RingModel, sim: dict, release_s: float) -> 
     }
 
 
+def refined_numerics(dt: float, n_elements: int) -> tuple:
+    """The refined numerics of a replay at time step ``dt`` [s] with ``n_elements``:
+    (("half_dt", half the time step), ("twice_vertices", twice the vertices at half the
+    time step)), each as keyword arguments of :func:`validate` / :func:`build_model`
+    (``timestep``, ``n_elements``).
+
+    Twice the vertices keep the default's Courant number (the vertex spacing and the time
+    step halved together), as :func:`default_timestep` scales dt with the spacing below
+    its 1e-4 s cap: at the cap (the soft rings at 48 vertices) the 96-vertex ring ran at
+    the 48's step, twice as close to its stability bound. Measured (ad hoc, the catch
+    step 4 of bench_scenarios draw 27, rubber band, R 53 mm: share of s_out over the top
+    face at the step's end): 48 / 64 / 128 / 144 / 192 vertices at their default steps
+    0.65 / 0.63 / 0.58 / 0.58 / 0.54, 96 at 5e-5 s 0.61; 96 at 1e-4 s (its default) and
+    8e-5 s 0.00. The 30-draw run with each is in docs/validation.md."""
+    return (("half_dt", {"timestep": 0.5 * dt}),
+            ("twice_vertices", {"n_elements": 2 * int(n_elements), "timestep": 0.5 * dt}))
+
+
 def refinement_check(folder, ring=None, *, strain_tol: float = 0.02, **kw) -> dict:
     """Replay a plan at its default numerics, at half the time step and with twice the
-    ring's vertices (the standard a simulated verdict must meet) and compare.
+    ring's vertices at half the time step (:func:`refined_numerics`: the standard a
+    simulated verdict must meet) and compare.
 
     Returns ``{"runs": {name: {inserted, max_strain_while_held, max_strain, dt, N, wall_s}},
     "verdict_holds": bool, "strain_holds": bool}``: the verdict is the same in all three and
     the max strain while held within ``strain_tol`` (2 points) of the default's."""
     base = validate(folder, ring, write=False, **kw)
-    dt, N = base["simulation"]["timestep_s"], base["simulation"]["n_elements"]
-    runs = {"default": base,
-            "half_dt": validate(folder, ring, write=False, timestep=dt / 2, **kw),
-            "twice_vertices": validate(folder, ring, write=False, n_elements=2 * N, **kw)}
+    runs = {"default": base}
+    for name, num in refined_numerics(base["simulation"]["timestep_s"],
+                                      base["simulation"]["n_elements"]):
+        runs[name] = validate(folder, ring, write=False, **num, **kw)
     s0 = base["max_strain_while_held"]
     return {
         "runs": {k: {"inserted": v["inserted_physics"],

@@ -66,10 +66,11 @@ def release_probe(sc, *, n_elements: int | None = None,
 def release_probes(sc) -> tuple:
     """Three probes of scenario ``sc``, as a simulated verdict must hold (the replay's
     refinement check, :func:`chompjax.physics.refinement_check`): the replay's numerics,
-    half its time step, twice its ring's vertices."""
+    half its time step, twice its ring's vertices at half its time step
+    (:func:`chompjax.physics.refined_numerics`)."""
     base = release_probe(sc)
-    return (base, release_probe(sc, timestep=0.5 * base.rm.dt),
-            release_probe(sc, n_elements=2 * base.rm.n_vert))
+    (_, half), (_, fine) = physics.refined_numerics(base.rm.dt, base.rm.n_vert)
+    return (base, release_probe(sc, **half), release_probe(sc, **fine))
 
 
 def drive(probe: ReleaseProbe, t: np.ndarray, pts: dict) -> None:

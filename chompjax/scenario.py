@@ -100,6 +100,11 @@ class TaskParams:
       catch_mu: with catch_drape, a drape that is not the shortest path also holds where
         Coulomb friction of this coefficient at the top rim holds it
         (:func:`chompjax.task.drape_holds`); 0 (the default): only the shortest path holds.
+      catch_back: in the catch phase, when no candidate of Algorithm 1's grid (alpha 0
+        to pi/2: ahead of the other gripper) keeps the catch rules, search the same grid
+        mirrored behind it (alpha 0 to -pi/2) before the fall-back (not in the paper;
+        chompjax.task.Planner.key_pose_search has the measurement); false: Algorithm 1's
+        grid only.
       key_pose: ``"paper"`` (Algorithm 1: the first feasible candidate in its search
         order) or ``"least_stretch"`` (of the feasible candidates, the one with the least
         deformation under ``ring_model``; ties keep Algorithm 1's order).
@@ -132,6 +137,7 @@ class TaskParams:
     ring_model: str = "held"
     catch_drape: bool = True
     catch_mu: float = 0.0
+    catch_back: bool = True
     key_pose: str = "least_stretch"
     ending: str = "paper"
 
@@ -292,7 +298,7 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
                     raise ValueError(f"scenario field task.max_steps must be an integer >= 1, "
                                      f"got {v!r}")
                 task_kw[f.name] = v
-            elif f.name in ("arm_arm", "catch_drape"):
+            elif f.name in ("arm_arm", "catch_drape", "catch_back"):
                 if not isinstance(task_tbl[f.name], bool):
                     raise ValueError(f"scenario field task.{f.name} must be true or false, "
                                      f"got {task_tbl[f.name]!r}")

@@ -218,9 +218,11 @@ def initial_D(pL, pR, d_ring: float, task: TaskParams) -> float:
 
 
 def key_pose_candidates(p_move, p_other, d_ring: float, task: TaskParams, D0: float,
-                        Ds=None):
+                        Ds=None, back: bool = False):
     """Algorithm 1's candidates in search order: (K, 3) points [m] and their (D [m],
-    alpha [rad]); ``Ds`` [m]: the D values (default D0 to D_max d_ring by dD d_ring)."""
+    alpha [rad]); ``Ds`` [m]: the D values (default D0 to D_max d_ring by dD d_ring).
+    ``back``: the same grid mirrored behind the other gripper (x_{i+1} = x_i - ...,
+    alpha negative; the catch phase's second search, :meth:`Planner.key_pose_search`)."""
     z_o = p_other[2]
     # a gripper parked at z_min ends within the IK tolerance of it, not exactly on it
     z = z_o - task.dz if z_o > task.z_min + Z_TOL else z_o
@@ -232,9 +234,9 @@ def key_pose_candidates(p_move, p_other, d_ring: float, task: TaskParams, D0: fl
     D, al = D.ravel(), al.ravel()
     y = p_other[1] - D * np.cos(al) * sgn
     dx = np.sqrt(np.maximum(D**2 - (y - p_other[1]) ** 2 - (z - z_o) ** 2, 0.0))
-    x = p_other[0] + dx
+    x = p_other[0] - dx if back else p_other[0] + dx
     pts = np.column_stack([x, y, np.full_like(x, z)])
-    return pts, D, al
+    return pts, D, -al if back else al
 
 
 def _D_grids(d_ring: float, task: TaskParams) -> list:
@@ -252,6 +254,24 @@ def _D_grids(d_ring: float, task: TaskParams) -> list:
         top = grids[-1][-1]
         if top >= task.D_extend * d_ring - 1e-9:
             break
+    return grids
+
+
+def _search_grids(d_ring: float, task: TaskParams, caught: bool) -> list:
+    """The grids of a key-pose search in order, as (D values [m], behind): Algorithm 1's
+    (:func:`_D_grids`' first), then, before the ring is caught and with
+    ``task.catch_back``, the same mirrored behind the other gripper, then the D_extend
+    grids.
+
+    Behind (not in the paper): the catch phase needs no advance, but Algorithm 1's
+    alpha in [0, pi/2] puts each key pose at or ahead of the other gripper, so catch
+    steps creep forward until no inside chord can stay behind the cylinder.
+    Measured (bench_scenarios, seed 0, n = 100): draw 19 (Baxter, R 42 mm) stopped at
+    step 3 with the left gripper's every candidate failing the catch rules (the right
+    gripper 33 mm behind the axis, its inside grasp point 43 mm, inside R + t)."""
+    grids = [(g, False) for g in _D_grids(d_ring, task)]
+    if task.catch_back and not caught and task.catch_depth > 0.0:
+        grids.insert(1, (grids[0][0], True))
     return grids
 
 
@@ -641,17 +661,18 @@ class Planner:
         # once caught, the ring stays caught (the ring state), even if a gripper ends a
         # fraction of a millimetre above the catch depth
         caught = ring_caught(pL, pR, task) or (state is not None and bool(state.in_caught))
-        for Dg in _D_grids(self.d_ring, task):
-            pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task, D0, Dg)
-            pts = np.vstack([pts, key_pose_fallback(p_move, task)])
-            ok, qs = self._filter(arm, q, pts, Ds >= D0 - 1e-12, p_move, caught)
-            if ok[:-1].any():
-                break
+        grids, fb_ok, fb_q = self._searched_grids(arm, q, p_move, p_other, D0, caught)
+        pts = np.vstack([g[0] for g in grids] + [key_pose_fallback(p_move, task)[None]])
+        Ds, als, ok = (np.concatenate([g[j] for g in grids] + [tail])
+                       for j, tail in ((1, [np.nan]), (2, [np.nan]), (3, [fb_ok])))
+        qs = np.vstack([g[4] for g in grids] + [fb_q[None]])
+        group = np.concatenate([np.full(len(g[0]), j) for j, g in enumerate(grids)])
         order = np.flatnonzero(ok[:-1])               # the fall-back stays last
         x_d = np.zeros(0)
         if task.key_pose == "least_stretch" and len(order) > 1:
+            # by deformation within each grid, the grids in search order (behind last)
             x_d = self.candidate_deformation(arm, pts[order], q, state)
-            rank = np.argsort(x_d, kind="stable")
+            rank = np.lexsort((x_d, group[order]))
             order, x_d = order[rank], x_d[rank]
         if ok[-1]:
             order = np.append(order, len(pts) - 1)
@@ -667,6 +688,27 @@ class Planner:
             out.append((pts[k], qs[k], float(Ds[k]) if not fb else float("nan"),
                         float(als[k]) if not fb else float("nan"), bool(fb)))
         return out
+
+    def _searched_grids(self, arm: str, q: dict, p_move, p_other, D0: float, caught: bool):
+        """The grids of :func:`_search_grids` filtered in order (:meth:`_filter`) until one
+        has a feasible candidate; the grid behind the other gripper (the catch phase's) is
+        searched as well while fewer than ``task.retries`` are feasible ahead. Returns
+        ([(pts (K, 3), D (K,), alpha (K,), ok (K,), IK (K, 7)) per grid searched], the
+        fall-back's ok, its IK solution)."""
+        task = self.sc.task
+        grids, found = _search_grids(self.d_ring, task, caught), []
+        fb = key_pose_fallback(p_move, task)
+        for k, (Dg, back) in enumerate(grids):
+            pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task, D0, Dg,
+                                               back)
+            ok, qs = self._filter(arm, q, np.vstack([pts, fb]), Ds >= D0 - 1e-12, p_move,
+                                  caught)
+            found.append((pts, Ds, als, ok[:-1], qs[:-1]))
+            n = sum(int(f[3].sum()) for f in found)
+            behind_next = k + 1 < len(grids) and grids[k + 1][1]
+            if n >= (task.retries if behind_next else 1):
+                break
+        return found, bool(ok[-1]), qs[-1]
 
     def strain_limit(self) -> float:
         """The most x_d may be [m]: ``task.max_strain`` x L0 (eq. 1; inf: no limit)."""

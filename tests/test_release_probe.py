@@ -182,3 +182,4 @@ def test_release_probes_are_the_refinement_checks_numerics():
     base, half, fine = rp.release_probes(sc)
     assert half.rm.dt == pytest.approx(0.5 * base.rm.dt) and half.rm.n_vert == base.rm.n_vert
     assert fine.rm.n_vert == 2 * base.rm.n_vert
+    assert fine.rm.dt == pytest.approx(0.5 * base.rm.dt)       # the same Courant number

@@ -141,6 +141,60 @@ def test_key_pose_candidates_follow_algorithm_1():
     assert al[0] == 0 and al[1] == pytest.approx(task.d_alpha) and D[0] == D[1]
 
 
+def test_the_catch_phase_searches_behind_the_other_gripper_when_ahead_has_nothing(
+        monkeypatch):
+    """``task.catch_back``: the mirrored grid (alpha 0 to -pi/2, x behind the other
+    gripper, the same D and y) is searched in the catch phase only, after Algorithm 1's,
+    where that has fewer than ``task.retries`` candidates keeping the catch rules."""
+    import dataclasses
+
+    from chompjax.task import Planner, _search_grids
+
+    task = TaskParams()
+    p_move, p_other = np.array([-0.08, 0.04, 0.02]), np.array([-0.05, -0.04, 0.02])
+    fwd, Df, af = key_pose_candidates(p_move, p_other, 0.1, task, 0.02)
+    back, Db, ab = key_pose_candidates(p_move, p_other, 0.1, task, 0.02, back=True)
+    np.testing.assert_allclose(back[:, 1:], fwd[:, 1:])
+    np.testing.assert_allclose(back[:, 0] - p_other[0], -(fwd[:, 0] - p_other[0]))
+    np.testing.assert_array_equal(Db, Df)
+    np.testing.assert_allclose(ab, -af)
+    grids = _search_grids(0.1, task, caught=False)
+    assert [b for _, b in grids] == [False, True]
+    np.testing.assert_array_equal(grids[0][0], grids[1][0])        # one IK shape
+    assert [b for _, b in _search_grids(0.1, task, caught=True)] == [False]
+    off = dataclasses.replace(task, catch_back=False)
+    assert [b for _, b in _search_grids(0.1, off, caught=False)] == [False]
+
+    sc = load_scenario("pr2-paper")
+    for on in (True, False):
+        pl = Planner(dataclasses.replace(sc, task=dataclasses.replace(sc.task, catch_back=on)))
+        q = {a: np.asarray(pl.robot.home(a), float) for a in ("left", "right")}
+        at = {"left": p_move, "right": p_other}       # above the top, behind the axis
+        monkeypatch.setattr(pl, "grasp_cyl", lambda arm, qa: at[arm])
+        x_other = p_other[0]
+        monkeypatch.setattr(pl, "solve_ik", lambda arm, pts, seed, local=False: (
+            np.zeros((len(pts), 7)), np.ones(len(pts), bool)))
+        monkeypatch.setattr(pl, "arm_clearance", lambda arm, qs: np.ones(len(qs)))
+        monkeypatch.setattr(pl, "arm_arm_clearance", lambda arm, qs, qo: np.ones(len(qs)))
+        # the catch rules hold only behind the other gripper
+        monkeypatch.setattr(pl, "catch_ok", lambda pts, other, qo: pts[:, 0] < x_other - 1e-9)
+        found = pl.key_pose_search("left", q)
+        if not on:
+            assert found == [] or all(fb for *_, fb in found)
+            continue
+        keys = [c for c in found if not c[-1]]
+        assert keys and all(c[0][0] < x_other and c[3] < 0.0 for c in keys)
+        # fewer than task.retries ahead: those first, then the grid behind
+        grid, _, al = key_pose_candidates(p_move, p_other, pl.d_ring, pl.sc.task, 0.0,
+                                          _search_grids(pl.d_ring, pl.sc.task, False)[0][0])
+        one = grid[np.flatnonzero((grid[:, 1] > 0.01) & (al > 0.0))[0]]
+        monkeypatch.setattr(pl, "catch_ok", lambda pts, other, qo: (
+            pts[:, 0] < x_other - 1e-9) | np.all(np.isclose(pts, one), axis=1))
+        keys = [c for c in pl.key_pose_search("left", q) if not c[-1]]
+        assert np.allclose(keys[0][0], one) and keys[0][3] > 0.0
+        assert len(keys) > 1 and all(c[0][0] < x_other for c in keys[1:])
+
+
 def test_ending_condition_and_initial_D():
     R, H = 0.05, 0.2
     assert segment_hits_cylinder([-0.1, 0.06, -0.01], [-0.1, -0.06, -0.01], 0.2, H)

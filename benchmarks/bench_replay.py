@@ -95,7 +95,7 @@ def main(argv=None) -> int:
     rows, ok = analytic_rows()
     sections = ["Analytic checks of the replay (`chompjax.replay_checks`; pr2-paper ring, "
                 "R = 50 mm; half dt = 5e-5 s; twice the vertices = 96, capstan strand 80 "
-                "vertices)",
+                "vertices, at 5e-5 s)",
                 markdown_table(["check", "numerics", "simulated", "reference", "error", "ok"],
                                rows)]
     targets = [["taut loop within 2 mm (all numerics)", "", ok["taut"]],

@@ -100,11 +100,11 @@ class TaskParams:
       catch_mu: with catch_drape, a drape that is not the shortest path also holds where
         Coulomb friction of this coefficient at the top rim holds it
         (:func:`chompjax.task.drape_holds`); 0 (the default): only the shortest path holds.
-      catch_back: in the catch phase, when no candidate of Algorithm 1's grid (alpha 0
-        to pi/2: ahead of the other gripper) keeps the catch rules, search the same grid
-        mirrored behind it (alpha 0 to -pi/2) before the fall-back (not in the paper;
-        chompjax.task.Planner.key_pose_search has the measurement); false: Algorithm 1's
-        grid only.
+      catch_back: in the catch phase, where fewer than ``retries`` candidates of
+        Algorithm 1's grid (alpha 0 to pi/2: ahead of the other gripper) keep the catch
+        rules, search the same grid mirrored behind it (alpha 0 to -pi/2) as well, its
+        candidates after those ahead (not in the paper; chompjax.task._search_grids has
+        the measurement); false: Algorithm 1's grid only.
       key_pose: ``"paper"`` (Algorithm 1: the first feasible candidate in its search
         order) or ``"least_stretch"`` (of the feasible candidates, the one with the least
         deformation under ``ring_model``; ties keep Algorithm 1's order).

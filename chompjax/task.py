@@ -36,6 +36,10 @@ Choices where the paper is ambiguous (all in cylinder coordinates):
   catch phase descends by dz per step; line 12's dX applies once caught, and at most
   ``task.dX_max`` of advance, so that the grippers walk along the cylinder's sides).
   ``catch_depth = 0`` turns this off (Algorithm 1 as printed).
+* Catch key poses may lie behind the other gripper (``task.catch_back``, not in the
+  paper): where Algorithm 1's grid, all at or ahead of it, has fewer than
+  ``task.retries`` candidates keeping the catch rules, the same grid mirrored behind it
+  is searched too (:func:`_search_grids`).
 * The catch rules hold along every sample of a step's trajectory, not only at its key
   pose, and a taut s_out below the top must have the drape over the top face as its
   shortest model path (:meth:`Planner.catch_holds`, ``task.catch_drape``); a trajectory
@@ -260,15 +264,18 @@ def _D_grids(d_ring: float, task: TaskParams) -> list:
 def _search_grids(d_ring: float, task: TaskParams, caught: bool) -> list:
     """The grids of a key-pose search in order, as (D values [m], behind): Algorithm 1's
     (:func:`_D_grids`' first), then, before the ring is caught and with
-    ``task.catch_back``, the same mirrored behind the other gripper, then the D_extend
-    grids.
+    ``task.catch_back``, the same mirrored behind the other gripper (searched while
+    fewer than ``task.retries`` candidates ahead are feasible,
+    :meth:`Planner._searched_grids`), then the D_extend grids.
 
     Behind (not in the paper): the catch phase needs no advance, but Algorithm 1's
     alpha in [0, pi/2] puts each key pose at or ahead of the other gripper, so catch
     steps creep forward until no inside chord can stay behind the cylinder.
     Measured (bench_scenarios, seed 0, n = 100): draw 19 (Baxter, R 42 mm) stopped at
     step 3 with the left gripper's every candidate failing the catch rules (the right
-    gripper 33 mm behind the axis, its inside grasp point 43 mm, inside R + t)."""
+    gripper 33 mm behind the axis, its inside grasp point 43 mm, inside R + t); with
+    the grid behind it is inserted in 8 steps, in physics at 27.7 %. pr2-paper and
+    baxter-nitrile plan the same key poses either way (docs/validation.md)."""
     grids = [(g, False) for g in _D_grids(d_ring, task)]
     if task.catch_back and not caught and task.catch_depth > 0.0:
         grids.insert(1, (grids[0][0], True))

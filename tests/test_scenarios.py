@@ -1,19 +1,15 @@
-"""Whole assemblies of the other built-in scenarios (their own pytest-xdist group, but for
-the horizontal cylinder, planned beside the pr2-paper tests)."""
+"""Whole assemblies of the other built-in scenarios (their own pytest-xdist group: they
+share no plan with the pr2-paper tests)."""
 
 import os
 
-import pytest
 from conftest import plan_scenario
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-# same robot and shapes as pr2-paper: on the worker that planned it (the "pr2_plan" group,
-# tests/conftest.py) the step solver, IK and checks are loaded from this run's cache
-# instead of compiled a second time at once on the other worker
-@pytest.mark.xdist_group("pr2_plan")
 def test_horizontal_cylinder_is_planned_as_well():
+    # same robot and shapes as pr2-paper: the compiled step planner is reused
     plan = plan_scenario(os.path.join(REPO, "examples", "pr2-horizontal.toml"))
     assert plan.inserted and len(plan.steps) <= 10
     assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)

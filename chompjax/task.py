@@ -277,7 +277,7 @@ def _search_grids(d_ring: float, task: TaskParams, caught: bool) -> list:
     the grid behind it is inserted in 8 steps, in physics at 27.7 %. pr2-paper and
     baxter-nitrile plan the same key poses either way (docs/validation.md)."""
     grids = [(g, False) for g in _D_grids(d_ring, task)]
-    if task.catch_back and not caught and task.catch_depth > 0.0:
+    if task.catch_back and not caught:       # (catch_depth = 0: always caught)
         grids.insert(1, (grids[0][0], True))
     return grids
 
@@ -668,8 +668,9 @@ class Planner:
         # once caught, the ring stays caught (the ring state), even if a gripper ends a
         # fraction of a millimetre above the catch depth
         caught = ring_caught(pL, pR, task) or (state is not None and bool(state.in_caught))
-        grids, fb_ok, fb_q = self._searched_grids(arm, q, p_move, p_other, D0, caught)
-        pts = np.vstack([g[0] for g in grids] + [key_pose_fallback(p_move, task)[None]])
+        fb = key_pose_fallback(p_move, task)
+        grids, fb_ok, fb_q = self._searched_grids(arm, q, p_move, p_other, D0, caught, fb)
+        pts = np.vstack([g[0] for g in grids] + [fb[None]])
         Ds, als, ok = (np.concatenate([g[j] for g in grids] + [tail])
                        for j, tail in ((1, [np.nan]), (2, [np.nan]), (3, [fb_ok])))
         qs = np.vstack([g[4] for g in grids] + [fb_q[None]])
@@ -696,15 +697,16 @@ class Planner:
                         float(als[k]) if not fb else float("nan"), bool(fb)))
         return out
 
-    def _searched_grids(self, arm: str, q: dict, p_move, p_other, D0: float, caught: bool):
-        """The grids of :func:`_search_grids` filtered in order (:meth:`_filter`) until one
-        has a feasible candidate; the grid behind the other gripper (the catch phase's) is
-        searched as well while fewer than ``task.retries`` are feasible ahead. Returns
+    def _searched_grids(self, arm: str, q: dict, p_move, p_other, D0: float, caught: bool,
+                        fb):
+        """The grids of :func:`_search_grids` filtered in order (:meth:`_filter`, each with
+        the fall-back ``fb`` (3,) last) until one has a feasible candidate; the grid behind
+        the other gripper (the catch phase's) is searched as well while fewer than
+        ``task.retries`` are feasible ahead. Returns
         ([(pts (K, 3), D (K,), alpha (K,), ok (K,), IK (K, 7)) per grid searched], the
         fall-back's ok, its IK solution)."""
         task = self.sc.task
         grids, found = _search_grids(self.d_ring, task, caught), []
-        fb = key_pose_fallback(p_move, task)
         for k, (Dg, back) in enumerate(grids):
             pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task, D0, Dg,
                                                back)

@@ -9,17 +9,15 @@ behind the back edge has no key pose that keeps the catch. The derived start put
 cylinder frame (z out of the top face, x the assembly direction):
 
 * both grasp points ``height`` above the top face, the strand along +x;
-* the grasp points in the middle of the catch rules' window: the inside chord (the
-  grasp pieces' back ends, ``x - g_w / 2``) behind the back edge by the ring thickness t
-  (the catch rule's margin) plus the IK's tolerance, and the outside chord
-  (``x + g_w / 2``) inside it by as much, so that it crosses the top face once the
-  grippers go below it: ``x`` in ``[-R + t + tol - g_w / 2, -R - t - tol + g_w / 2]``,
-  whose middle is ``x = -R`` (pr2-paper's hand-set start). Algorithm 1's key poses only
-  go ahead of the other gripper, so a start at the window's front edge leaves the catch
-  phase no room: measured on bench_scenarios' draw 13 (seed 0, Baxter, R = 38 mm), the
-  second step's key pose 1.3 mm ahead put the inside chord inside the margin and no
-  third key pose kept it behind. A window narrower than that (g_w < 2 (t + tol)) gives
-  its front edge, the inside chord's rule first;
+* the grasp points in the catch rules' window: the inside chord (the grasp pieces'
+  back ends, ``x - g_w / 2``) behind the back edge by the ring thickness t (the catch
+  rule's margin) plus the IK's tolerance, and the outside chord (``x + g_w / 2``)
+  inside it by as much, so that it crosses the top face once the grippers go below it:
+  ``x`` in ``[-R + t + tol - g_w / 2, -R - t - tol + g_w / 2]``, whose middle is ``x =
+  -R`` (pr2-paper's hand-set start). The start lies :data:`WINDOW_AT` of the way from
+  the middle to the front edge, where s_out crosses more of the top face (see there).
+  A window narrower than that (g_w < 2 (t + tol)) gives its front edge, the inside
+  chord's rule first;
 * the grippers ``D`` apart across the axis (``y = +-D / 2``) with the ring slack:
   ``2 (D + g_w) <= L0`` (eq. 10's straight loop, L0 = pi d_ring of eq. 1), at most
   ``task.D_max d_ring``.
@@ -42,6 +40,20 @@ D_FRACTIONS = (1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 1.05, 1.1, 1.15, 1.2, 1.3)
 #: the top face [m] (in this order)
 BACK_STEPS = (0.0, 0.003, -0.003)
 UP_STEPS = (0.0, 0.01)
+#: where in the catch rules' window the start lies, from its middle (0, ``x = -R``) to
+#: its front edge (1: the inside chord behind the back edge by the margin alone). Ahead
+#: of the middle s_out crosses more of the top face at the catch, and the catch key
+#: poses behind the other gripper (``task.catch_back``) leave the catch phase room to
+#: step back. Measured (bench_scenarios, seed 0, n = 100, the replay ending; each draw
+#: alone): at 0 draws 3 and 22 stop at their third catch step, every key pose losing
+#: s_out in the probe with twice the vertices (share 0.00 against 0.74 at the replay's
+#: numerics for draw 3, whose s_out the 128- and 192-vertex rings lose too); at 0.5
+#: (3 mm ahead for their 20 mm grasp pieces) draw 3 inserted in 8 steps (30.2 % peak
+#: strain in physics) and draw 22 in 10 (25.8 %); at 1 draw 22 in 9 (25.1 %), draw 3
+#: caught but stopped at step 10 with no key pose in reach. Draw 13 (which a start at
+#: the front edge stopped before the catch grid behind) inserted at 0.5 in 7 steps
+#: (25.6 %). The 30 draws with it: docs/validation.md.
+WINDOW_AT = 0.5
 
 
 def preferred_D(ring: re.Ring, D_max: float) -> float:
@@ -69,9 +81,13 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
     if off.shape != (3,) or not np.all(np.isfinite(off)):
         raise ValueError(f"start_candidates: offset must be 3 finite numbers [m], got {offset!r}")
     t, g = float(ring.thickness), float(ring.g_w)
-    x0 = min(-radius, -radius - t - IK_MARGIN + 0.5 * g)
+    lo, hi = -radius + t + IK_MARGIN - 0.5 * g, -radius - t - IK_MARGIN + 0.5 * g
+    x0 = hi if lo > hi else -radius + WINDOW_AT * (hi + radius)
     D0 = preferred_D(ring, D_max)
-    pts = [(x0 - back, 0.5 * f * D0, height + up)
+    # the steps ahead kept within the window (ahead of it the inside chord breaks the
+    # catch rule); an empty window's as they were
+    top = hi if lo <= hi else np.inf
+    pts = [(min(x0 - back, top), 0.5 * f * D0, height + up)
            for up in UP_STEPS for f in D_FRACTIONS for back in BACK_STEPS]
     return np.asarray(pts) + off
 

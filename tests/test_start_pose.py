@@ -31,11 +31,15 @@ def test_the_first_candidate_keeps_the_catch_rules_with_the_ring_slack(preset, R
     D = 2 * p[1]
     assert 2 * (D + g) == pytest.approx(min(L0, 2 * (1.6 * d + g)))
     assert p[2] == pytest.approx(0.01)
-    # in the middle of the catch rules' window (the inside chord behind the back edge and
-    # the outside chord inside it, each by the margin and the IK tolerance), or at its
-    # front edge if the window is empty
+    # in the catch rules' window (the inside chord behind the back edge and the outside
+    # chord inside it, each by the margin and the IK tolerance), WINDOW_AT of the way from
+    # its middle to its front edge, or at its front edge if the window is empty; every
+    # candidate at or behind that edge
     lo, hi = -R + t + sp.IK_MARGIN - 0.5 * g, -R - t - sp.IK_MARGIN + 0.5 * g
-    assert p[0] == pytest.approx(0.5 * (lo + hi) if lo <= hi else hi)
+    mid = 0.5 * (lo + hi)
+    assert p[0] == pytest.approx(mid + sp.WINDOW_AT * (hi - mid) if lo <= hi else hi)
+    if lo <= hi:
+        assert np.all(pts[:, 0] <= hi + 1e-12) and np.all(pts[:, 0] >= lo - 0.01)
     # D_max caps the separation
     assert 2 * sp.start_candidates(R, ring, 0.5 * d)[0, 1] == pytest.approx(0.5 * d)
 

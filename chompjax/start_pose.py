@@ -37,8 +37,11 @@ IK_MARGIN = 1e-3
 #: D of the candidates, as fractions of the preferred D (in this order)
 D_FRACTIONS = (1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 1.05, 1.1, 1.15, 1.2, 1.3)
 #: further behind the back edge (> 0) or ahead within the window [m], and higher above
-#: the top face [m] (in this order)
-BACK_STEPS = (0.0, 0.003, -0.003)
+#: the top face [m] (in this order). Behind by 6 mm as well: with the start ahead of the
+#: window's middle (:data:`WINDOW_AT`) the steps must still reach behind the middle,
+#: where bench_scenarios' draws 9, 16 and 19 (seed 0, their starts moved 7.5-9.4 mm
+#: ahead by the draw) find theirs, 2-3 mm behind it; without the step none was found
+BACK_STEPS = (0.0, 0.003, 0.006, -0.003)
 UP_STEPS = (0.0, 0.01)
 #: where in the catch rules' window the start lies, from its middle (0, ``x = -R``) to
 #: its front edge (1: the inside chord behind the back edge by the margin alone). Ahead

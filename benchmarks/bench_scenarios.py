@@ -14,7 +14,9 @@ step tries ten key poses before it stops (``task.retries``), none of which may s
 ring by more than half its length (``task.max_strain``).
 Every draw is
 planned in-process (``chompjax.task.Planner`` with the MuJoCo verifier) and replayed
-(``chompjax.physics.validate``). Columns: planner-inserted, physics-inserted, the peak
+(``chompjax.physics.validate``). Columns: the start of the plan (its place in the catch
+window: 0 the first derived start, 0.5 the second, ahead, that the planner tries where
+the first's plan is not inserted), planner-inserted, physics-inserted, the peak
 strain while held (perimeter, and the more stretched strand), the taut-loop minimum (the
 strain of the convex hull of the disk of radius R + t/2 and two grasp pieces of width g_w
 touching it side by side at the sides: the least any held insertion can stretch the
@@ -55,7 +57,7 @@ from chompjax import replay_checks as rc  # noqa: E402
 from chompjax import ring_energy as re  # noqa: E402
 from chompjax.ending_floor import ending_strain_floor  # noqa: E402
 from chompjax.scenario import builtin_scenarios, load_scenario, with_planner  # noqa: E402
-from chompjax.task import Planner  # noqa: E402
+from chompjax.task import RETRY_SAID, Planner  # noqa: E402
 
 PRESETS = ("pr2-paper", "nitrile", "silicone", "rubber-band")
 
@@ -186,6 +188,16 @@ def placed(text: str, folder: str):
     return (None, err) if best[1] is None else best[1:]
 
 
+def _said_of(plan, said: list) -> list:
+    """What the planner said while it made ``plan``: of a plan from the second derived
+    start (:meth:`chompjax.task.Planner.plan`), what followed its announcement; of the
+    first, what came before it."""
+    k = next((i for i, m in enumerate(said) if m.startswith(RETRY_SAID)), None)
+    if k is None:
+        return said
+    return said[k + 1:] if plan.start_window_at else said[:k]
+
+
 def _why(said: list) -> str:
     """The planner's reason for stopping, short: the key-pose filter that left none (and
     the count before it), or that the trajectories were in collision; '' if it ran out of
@@ -251,10 +263,12 @@ def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None,
             pl = Planner(with_planner(sc, **kw))
         said = []
         plan = pl.plan(progress=said.append, verify=verify.verifier)
+        said = _said_of(plan, said)
     except ValueError as err:
         return {"planner": False, "physics": None, "reason": f"rejected: {err}"[:90]}
     out = os.path.join(folder, "plan")
     row = {"planner": bool(plan.inserted), "steps": len(plan.steps), "moved": up,
+           "window": f"{plan.start_window_at:g}",
            "plan_s": time.perf_counter() - t0, "minimum": taut_loop_minimum(sc.ring, d["R"]),
            "floor": ending_floor(sc)}
     if not plan.steps:
@@ -313,7 +327,7 @@ def _row(k: int, d: dict, r: dict) -> list:
             (f"{1e2 * r['moved'][0]:+.0f}, {1e2 * r['moved'][2]:+.0f}"
              if "moved" in r else "-"),
             f"{d['ratio']:.3f}", d["preset"], f"{d['tilt_deg']:.0f}",
-            r["planner"], r["physics"], pct(r.get("strain")),
+            r.get("window", "-"), r["planner"], r["physics"], pct(r.get("strain")),
             pct(r.get("strand")), pct(r.get("minimum")),
             f"{r['strain'] / r['minimum']:.1f}" if r.get("strain") and
             r.get("minimum", 0) > 1e-3 else "-", pct(r.get("floor")),
@@ -379,8 +393,8 @@ def main(argv=None) -> int:
     med = float(np.median(ratios)) if ratios else float("nan")
     section = markdown_table(
         ["draw", "robot", "R [mm]", "moved x, z [cm]", "d_ring / 2R", "ring", "tilt [deg]",
-         "planner inserted", "physics inserted", "peak strain [%]", "strand [%]",
-         "taut-loop min [%]", "peak / min", "ending floor [%]", "x_d within tol.",
+         "start in window", "planner inserted", "physics inserted", "peak strain [%]",
+         "strand [%]", "taut-loop min [%]", "peak / min", "ending floor [%]", "x_d within tol.",
          "holds at dt/2, 2x vertices", "reason"], rows)
     targets = [[">= 80 % planner-inserted", f"{100 * f_plan:.0f} %", f_plan >= 0.8],
                [">= 90 % of those inserted in physics", f"{100 * f_phys:.0f} %",

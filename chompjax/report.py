@@ -231,6 +231,8 @@ def report_dict(plan, versions: dict | None = None, arr: dict | None = None) -> 
         "n_steps": len(plan.steps),
         "steps": steps,
         "start_pose": _arm_check(getattr(plan, "start_check", {})),
+        # a derived start's place in the catch window (chompjax.start_pose; None: stated)
+        "start_window_at": getattr(plan, "start_window_at", None),
         "total_time_s": float(plan.total_time_s),
         "execution_time_s": float(len(plan.steps) * (sc.planner.n + 1) * float(sc.planner.dt)),
         "weights": {"w_c": float(sc.planner.w_c), "w_s": float(sc.planner.w_s),

@@ -14,10 +14,10 @@ cylinder frame (z out of the top face, x the assembly direction):
   rule's margin) plus the IK's tolerance, and the outside chord (``x + g_w / 2``)
   inside it by as much, so that it crosses the top face once the grippers go below it:
   ``x`` in ``[-R + t + tol - g_w / 2, -R - t - tol + g_w / 2]``, whose middle is ``x =
-  -R`` (pr2-paper's hand-set start). The start lies :data:`WINDOW_AT` of the way from
-  the middle to the front edge, where s_out crosses more of the top face (see there).
-  A window narrower than that (g_w < 2 (t + tol)) gives its front edge, the inside
-  chord's rule first;
+  -R`` (pr2-paper's hand-set start), or ``window_at`` of the way from there to the front
+  edge, where s_out crosses more of the top face: the planner's second start where the
+  first's plan is not inserted (:data:`RETRY_WINDOW_AT`). A window narrower than that
+  (g_w < 2 (t + tol)) gives its front edge, the inside chord's rule first;
 * the grippers ``D`` apart across the axis (``y = +-D / 2``) with the ring slack:
   ``2 (D + g_w) <= L0`` (eq. 10's straight loop, L0 = pi d_ring of eq. 1), at most
   ``task.D_max d_ring``.
@@ -37,26 +37,25 @@ IK_MARGIN = 1e-3
 #: D of the candidates, as fractions of the preferred D (in this order)
 D_FRACTIONS = (1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 1.05, 1.1, 1.15, 1.2, 1.3)
 #: further behind the back edge (> 0) or ahead within the window [m], and higher above
-#: the top face [m] (in this order). Behind by 6 mm as well: with the start ahead of the
-#: window's middle (:data:`WINDOW_AT`) the steps must still reach behind the middle,
-#: where bench_scenarios' draws 9, 16 and 19 (seed 0, their starts moved 7.5-9.4 mm
-#: ahead by the draw) find theirs, 2-3 mm behind it; without the step none was found
-BACK_STEPS = (0.0, 0.003, 0.006, -0.003)
+#: the top face [m] (in this order)
+BACK_STEPS = (0.0, 0.003, -0.003)
 UP_STEPS = (0.0, 0.01)
-#: where in the catch rules' window the start lies, from its middle (0, ``x = -R``) to
-#: its front edge (1: the inside chord behind the back edge by the margin alone). Ahead
-#: of the middle s_out crosses more of the top face at the catch, and the catch key
-#: poses behind the other gripper (``task.catch_back``) leave the catch phase room to
-#: step back. Measured (bench_scenarios, seed 0, n = 100, the replay ending; each draw
-#: alone): at 0 draws 3 and 22 stop at their third catch step, every key pose losing
-#: s_out in the probe with twice the vertices (share 0.00 against 0.74 at the replay's
-#: numerics for draw 3, whose s_out the 128- and 192-vertex rings lose too); at 0.5
-#: (3 mm ahead for their 20 mm grasp pieces) draw 3 inserted in 8 steps (30.2 % peak
-#: strain in physics) and draw 22 in 10 (25.8 %); at 1 draw 22 in 9 (25.1 %), draw 3
-#: caught but stopped at step 10 with no key pose in reach. Draw 13 (which a start at
-#: the front edge stopped before the catch grid behind) inserted at 0.5 in 7 steps
-#: (25.6 %). The 30 draws with it: docs/validation.md.
-WINDOW_AT = 0.5
+#: the second derived start's place in the catch rules' window, from its middle (0, ``x =
+#: -R``, the first start) to its front edge (1: the inside chord behind the back edge by
+#: the margin alone), tried by :meth:`chompjax.task.Planner.plan` where the plan from the
+#: first is not inserted. Ahead of the middle s_out crosses more of the top face at the
+#: catch, and the catch key poses behind the other gripper (``task.catch_back``) leave the
+#: catch phase room to step back. Measured (bench_scenarios, seed 0, n = 100, the replay
+#: ending; each draw alone): from the middle draws 3 and 22 stop at their third catch
+#: step, every key pose losing s_out in the probe with twice the vertices (draw 3: share
+#: 0.00 against 0.74 at the replay's numerics; the 128- and 192-vertex rings lose it
+#: too); at 0.5 (3 mm ahead for their 20 mm grasp pieces) draw 3 inserted in 8 steps
+#: (30.2 % peak strain in physics) and draw 22 in 10 (25.8 %); at 1 draw 22 in 9 (25.1 %),
+#: draw 3 caught but stopped at step 10 with no key pose in reach. Not the first start:
+#: of the 12 draws inserted from both the middle and 0.5 (all 30 from 0.5, ad hoc), 8
+#: peaked higher from 0.5 (draw 8 26.3 -> 37.8 %, draw 7 33.5 -> 42.6 %), 4 lower, and draw
+#: 12 stopped in collision at step 6.
+RETRY_WINDOW_AT = 0.5
 
 
 def preferred_D(ring: re.Ring, D_max: float) -> float:
@@ -67,7 +66,7 @@ def preferred_D(ring: re.Ring, D_max: float) -> float:
 
 
 def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float = 0.01,
-                     offset=(0.0, 0.0, 0.0)) -> np.ndarray:
+                     offset=(0.0, 0.0, 0.0), window_at: float = 0.0) -> np.ndarray:
     """The left gripper's start grasp points (K, 3) [m], cylinder frame, in preference
     order (the right one's is its mirror image, y -> -y): the preferred D first
     (:func:`preferred_D`), then D by :data:`D_FRACTIONS`, each at the base point and
@@ -85,7 +84,7 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
         raise ValueError(f"start_candidates: offset must be 3 finite numbers [m], got {offset!r}")
     t, g = float(ring.thickness), float(ring.g_w)
     lo, hi = -radius + t + IK_MARGIN - 0.5 * g, -radius - t - IK_MARGIN + 0.5 * g
-    x0 = hi if lo > hi else -radius + WINDOW_AT * (hi + radius)
+    x0 = hi if lo > hi else -radius + window_at * (hi + radius)
     D0 = preferred_D(ring, D_max)
     # the steps ahead kept within the window (ahead of it the inside chord breaks the
     # catch rule); an empty window's as they were

@@ -92,6 +92,8 @@ from chompjax.ring_step import StepProblem, solve_step
 from chompjax.scenario import Scenario, TaskParams
 
 ARMS = ("left", "right")
+#: what :meth:`Planner.plan` says before it plans again from the second derived start
+RETRY_SAID = "not inserted from the derived start; planning again from the start ahead"
 #: heights within this of ``task.z_min`` count as there [m]: the IK's position tolerance
 #: (a trajectory ends within it of its key pose). Measured (Baxter with a holder, z_min =
 #: -3 mm): a gripper that ended at -2.9 mm was sent 7 mm further down, and the ring no
@@ -391,6 +393,8 @@ class AssemblyPlan:
     inserted: bool = False
     total_time_s: float = 0.0
     start_check: dict = field(default_factory=dict)   # the verifier's check of the start pose
+    # a derived start's place in the catch window (chompjax.start_pose; None: stated)
+    start_window_at: float | None = None
 
     def joint_trajectory(self) -> tuple[np.ndarray, np.ndarray, list, np.ndarray]:
         """Time stamps (T,) [s], positions (T, 14) [rad], joint names, step index (T,)."""
@@ -452,6 +456,7 @@ class Planner:
         self.strand_world = self.rot_world["left"] @ self.robot.strand_axis
         self.search_counts = SearchCounts(0)     # the last key-pose search's filters
         self._derived = None                     # a derived start: (points, IK), once found
+        self._window_at = 0.0                    # ... its place in the catch window
         self._check_inputs()
 
     # -- checks ------------------------------------------------------------------------
@@ -553,7 +558,8 @@ class Planner:
         task = self.sc.task
         pts = {"left": sp.start_candidates(float(self.cyl.radius), self.ring,
                                            task.D_max * self.d_ring,
-                                           offset=self.sc.start_offset)}
+                                           offset=self.sc.start_offset,
+                                           window_at=self._window_at)}
         pts["right"] = sp.mirrored(pts["left"])
         # the catch rule of the key poses: an offset that brings the inside chord onto the
         # back edge drops those candidates (the key poses only go ahead of the other
@@ -931,16 +937,51 @@ class Planner:
     def plan(self, progress: Callable[[str], None] | None = None,
              verify: Callable | None = None, q_start: dict | None = None,
              params=None) -> AssemblyPlan:
-        """Run the assembly loop: left arm first, alternating, until inserted.
+        """Run the assembly loop (:meth:`plan_from`) from the start; with a derived start
+        (``[start] auto = true``) whose plan is not inserted, once more from the second
+        derived start, ahead in the catch window (:data:`chompjax.start_pose.
+        RETRY_WINDOW_AT`). Returns the second plan if it is inserted (the planner then
+        keeps its start), else the first; ``total_time_s`` counts both.
 
-        ``q_start`` (arm -> (7,) [rad]; default :meth:`start_configuration`) and ``params``
-        (:class:`~chompjax.functional.ChompParams`; default the scenario's) are for sweeps
-        (:mod:`chompjax.sweep_members`)."""
+        ``q_start`` (arm -> (7,) [rad]; default :meth:`start_configuration`, no second
+        start) and ``params`` (:class:`~chompjax.functional.ChompParams`; default the
+        scenario's) are for sweeps (:mod:`chompjax.sweep_members`)."""
+        first = self.plan_from(progress, verify, q_start, params)
+        if first.inserted or q_start is not None or self.sc.start_left is not None:
+            return first
+        say = progress or (lambda s: None)
+        kept = (self._window_at, self._derived)
+        self._window_at, self._derived = sp.RETRY_WINDOW_AT, None
+        try:
+            left = self.start_points()["left"]
+        except ValueError as err:
+            self._window_at, self._derived = kept
+            say(f"not inserted; no second start ahead in the catch window ({err}); "
+                "keeping the first plan")
+            return first
+        say(f"{RETRY_SAID} ({sp.RETRY_WINDOW_AT:g} of the way to the catch window's front "
+            f"edge: left {np.round(left, 4).tolist()} m, cylinder frame)")
+        second = self.plan_from(progress, verify, None, params)
+        both = first.total_time_s + second.total_time_s
+        if not second.inserted:
+            self._window_at, self._derived = kept
+            say("not inserted from the second start either; keeping the first plan")
+        out = second if second.inserted else first
+        out.total_time_s = both
+        return out
+
+    def plan_from(self, progress: Callable[[str], None] | None = None,
+                  verify: Callable | None = None, q_start: dict | None = None,
+                  params=None) -> AssemblyPlan:
+        """The assembly loop from one start (``q_start``, default
+        :meth:`start_configuration`): left arm first, alternating, until inserted."""
         say = progress or (lambda s: None)
         t_all = time.perf_counter()
         q = {k: np.array(v, np.float64) for k, v in
              (self.start_configuration() if q_start is None else q_start).items()}
         plan = AssemblyPlan(self.sc, self.robot, {k: v.copy() for k, v in q.items()})
+        if q_start is None and self.sc.start_left is None:
+            plan.start_window_at = float(self._window_at)
         params = self.sc.planner if params is None else params
         ring_state = re.RingState.initial()
         probe = (list(rp.release_probes(self.sc)) if self.sc.task.ending == "replay"

@@ -31,15 +31,21 @@ def test_the_first_candidate_keeps_the_catch_rules_with_the_ring_slack(preset, R
     D = 2 * p[1]
     assert 2 * (D + g) == pytest.approx(min(L0, 2 * (1.6 * d + g)))
     assert p[2] == pytest.approx(0.01)
-    # in the catch rules' window (the inside chord behind the back edge and the outside
-    # chord inside it, each by the margin and the IK tolerance), WINDOW_AT of the way from
-    # its middle to its front edge, or at its front edge if the window is empty; every
-    # candidate at or behind that edge
+    # in the middle of the catch rules' window (the inside chord behind the back edge and
+    # the outside chord inside it, each by the margin and the IK tolerance), or at its
+    # front edge if the window is empty; the second start RETRY_WINDOW_AT of the way from
+    # the middle to the front edge, every candidate of either at or behind that edge
     lo, hi = -R + t + sp.IK_MARGIN - 0.5 * g, -R - t - sp.IK_MARGIN + 0.5 * g
     mid = 0.5 * (lo + hi)
-    assert p[0] == pytest.approx(mid + sp.WINDOW_AT * (hi - mid) if lo <= hi else hi)
-    if lo <= hi:
-        assert np.all(pts[:, 0] <= hi + 1e-12) and np.all(pts[:, 0] >= lo - 0.01)
+    assert p[0] == pytest.approx(mid if lo <= hi else hi)
+    ahead = sp.start_candidates(R, ring, 1.6 * d, window_at=sp.RETRY_WINDOW_AT)
+    assert ahead[0, 0] == pytest.approx(mid + sp.RETRY_WINDOW_AT * (hi - mid)
+                                        if lo <= hi else hi)
+    assert ahead[0, 0] > p[0] or lo > hi
+    np.testing.assert_allclose(ahead[:, 1:], pts[:, 1:])
+    for c in (pts, ahead):
+        assert np.all(c[:, 0] <= hi + 1e-12) or lo > hi
+        assert np.all(strand_behind(c - half, sp.mirrored(c) - half, R, t))
     # D_max caps the separation
     assert 2 * sp.start_candidates(R, ring, 0.5 * d)[0, 1] == pytest.approx(0.5 * d)
 
@@ -106,3 +112,69 @@ def test_a_derived_start_is_clear_in_mujoco_on_a_small_cylinder():
         np.testing.assert_allclose(pl.grasp_cyl(arm, q[arm]), start[arm], atol=1.5e-3)
     ok_sdf, ok_mj, detail = verify.verifier(pl, "left", q["left"][None], q["right"])
     assert ok_sdf and ok_mj, detail
+
+
+def _small_cylinder_planner(**start):
+    from chompjax.task import Planner
+
+    d = _pr2_dict()
+    d["cylinder"]["radius"] = 0.02
+    d["ring"]["d_ring"] = 0.0396
+    d["start"] = start or {"auto": True}
+    return Planner(scenario_from_dict(d))
+
+
+def _stub_plans(pl, inserted: list, monkeypatch) -> list:
+    """Replace ``pl.plan_from`` by plans (inserted in turn as ``inserted`` says) that
+    record the derived start each was asked from; returns those starts."""
+    from chompjax.task import AssemblyPlan
+
+    starts = []
+
+    def plan_from(progress=None, verify=None, q_start=None, params=None):
+        starts.append(pl.start_points()["left"] if q_start is None else None)
+        out = AssemblyPlan(pl.sc, pl.robot, {}, inserted=inserted[len(starts) - 1],
+                           total_time_s=1.5)
+        out.start_window_at = pl._window_at
+        return out
+
+    monkeypatch.setattr(pl, "plan_from", plan_from)
+    return starts
+
+
+def test_a_derived_start_not_inserted_is_planned_again_from_the_start_ahead(monkeypatch):
+    """Planner.plan: a plan from the derived start that is not inserted is planned once
+    more from the second start (start_pose.RETRY_WINDOW_AT ahead in the catch window);
+    the inserted second plan is returned, with both plans' time, and the planner keeps
+    its start; where neither is inserted the first plan and its start are kept."""
+    from chompjax.task import RETRY_SAID
+
+    pl = _small_cylinder_planner()
+    first = pl.start_points()["left"]
+    said = []
+    starts = _stub_plans(pl, [False, True], monkeypatch)
+    plan = pl.plan(progress=said.append)
+    assert plan.inserted and plan.total_time_s == pytest.approx(3.0)
+    assert plan.start_window_at == sp.RETRY_WINDOW_AT and len(starts) == 2
+    np.testing.assert_allclose(starts[0], first)
+    assert starts[1][0] > first[0]                         # ahead in the window
+    np.testing.assert_allclose(pl.start_points()["left"], starts[1])
+    assert any(m.startswith(RETRY_SAID) for m in said)
+
+    pl = _small_cylinder_planner()
+    starts = _stub_plans(pl, [False, False], monkeypatch)
+    plan = pl.plan()
+    assert not plan.inserted and plan.start_window_at == 0.0 and len(starts) == 2
+    assert plan.total_time_s == pytest.approx(3.0)
+    np.testing.assert_allclose(pl.start_points()["left"], first)
+
+
+def test_an_inserted_plan_or_a_stated_start_is_planned_once(monkeypatch):
+    pl = _small_cylinder_planner()
+    starts = _stub_plans(pl, [True], monkeypatch)
+    assert pl.plan().inserted and len(starts) == 1
+    left = [-0.02, 0.03, 0.01]
+    pl = _small_cylinder_planner(left=left, right=[-0.02, -0.03, 0.01])
+    starts = _stub_plans(pl, [False], monkeypatch)
+    plan = pl.plan()
+    assert not plan.inserted and len(starts) == 1

@@ -43,11 +43,16 @@ def phases(command: str) -> list[str]:
     return parts
 
 
-def run_phase(cmd: str, cwd: str, env: dict | None = None) -> tuple[float, str]:
-    """Wall time [s] of ``cmd`` (a shell command) in ``cwd``, and its output's last line."""
+def run_phase(cmd: str, cwd: str, env: dict | None = None,
+              log: str | None = None) -> tuple[float, str]:
+    """Wall time [s] of ``cmd`` (a shell command) in ``cwd``, and its output's last line;
+    with ``log``, its whole output appended to that file."""
     t0 = time.perf_counter()
     p = subprocess.run(cmd, shell=True, cwd=cwd, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
+    if log:
+        with open(log, "a", encoding="utf-8") as f:
+            f.write(f"$ {cmd}\n{p.stdout}{p.stderr}\n")
     tail = (p.stdout.strip().splitlines() or [""])[-1]
     if p.returncode != 0:
         raise RuntimeError(f"{cmd!r} failed ({p.returncode}): {p.stdout[-2000:]}"
@@ -59,6 +64,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-append", action="store_true", help="print only, do not append "
                     "to benchmarks/RESULTS.md (default: append)")
+    ap.add_argument("--log", default=None, help="append each phase's whole output to this "
+                    "file (pytest's list of its longest tests among it)")
     args = ap.parse_args(argv)
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
     t_all = time.perf_counter()
@@ -73,7 +80,7 @@ def main(argv=None) -> int:
         env = {**os.environ, "CHOMPJAX_SPHERE_CACHE": os.path.join(tmp, "sphere-cache")}
         for cmd in phases(command):
             print(f"$ {cmd}", flush=True)
-            wall, tail = run_phase(cmd, clone, env)
+            wall, tail = run_phase(cmd, clone, env, args.log)
             total += wall
             print(f"  {wall:.1f} s  {tail}", flush=True)
             rows.append([f"`{cmd}`", f"{wall:.1f}", tail])

@@ -52,9 +52,9 @@ UP_STEPS = (0.0, 0.01)
 #: too); at 0.5 (3 mm ahead for their 20 mm grasp pieces) draw 3 inserted in 8 steps
 #: (30.2 % peak strain in physics) and draw 22 in 10 (25.8 %); at 1 draw 22 in 9 (25.1 %),
 #: draw 3 caught but stopped at step 10 with no key pose in reach. Not the first start:
-#: of the 12 draws inserted from both the middle and 0.5 (all 30 from 0.5, ad hoc), 8
-#: peaked higher from 0.5 (draw 8 26.3 -> 37.8 %, draw 7 33.5 -> 42.6 %), 4 lower, and draw
-#: 12 stopped in collision at step 6.
+#: of 19 draws planned from 0.5 alone (ad hoc), 12 were inserted from both starts, 8 of
+#: them peaking higher from 0.5 (draw 8 26.3 -> 37.8 %, draw 7 33.5 -> 42.6 %), 4 lower;
+#: draw 12 stopped in collision at step 6 (docs/validation.md).
 RETRY_WINDOW_AT = 0.5
 
 

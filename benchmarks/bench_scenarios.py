@@ -191,7 +191,7 @@ def placed(text: str, folder: str):
 def _said_of(plan, said: list) -> list:
     """What the planner said while it made ``plan``: of a plan from the second derived
     start (:meth:`chompjax.task.Planner.plan`), what followed its announcement; of the
-    first, what came before it."""
+    first, what came before the planner said it was not inserted."""
     k = next((i for i, m in enumerate(said) if m.startswith(RETRY_SAID)), None)
     if k is None:
         return said

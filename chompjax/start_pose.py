@@ -73,7 +73,11 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
     :data:`BACK_STEPS` further behind, then :data:`UP_STEPS` higher. ``offset`` [m] moves
     every candidate (the right gripper's mirrored in y: dy > 0 moves both outward).
 
-    Raises ValueError for a radius, height or D_max that is not positive and finite."""
+    ``window_at`` places the base point in the catch rules' window (0: its middle, 1: its
+    front edge; :data:`RETRY_WINDOW_AT`).
+
+    Raises ValueError for a radius, height or D_max that is not positive and finite, or a
+    ``window_at`` outside [0, 1]."""
     for name, v in (("radius", radius), ("D_max", D_max)):
         if not (np.isfinite(v) and v > 0):
             raise ValueError(f"start_candidates: {name} must be > 0 [m], got {v!r}")
@@ -82,13 +86,15 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
     off = np.asarray(offset, float)
     if off.shape != (3,) or not np.all(np.isfinite(off)):
         raise ValueError(f"start_candidates: offset must be 3 finite numbers [m], got {offset!r}")
+    if not 0.0 <= window_at <= 1.0:
+        raise ValueError(f"start_candidates: window_at must be in [0, 1] (the catch window's "
+                         f"middle to its front edge), got {window_at!r}")
     t, g = float(ring.thickness), float(ring.g_w)
     lo, hi = -radius + t + IK_MARGIN - 0.5 * g, -radius - t - IK_MARGIN + 0.5 * g
-    x0 = hi if lo > hi else -radius + window_at * (hi + radius)
-    D0 = preferred_D(ring, D_max)
     # the steps ahead kept within the window (ahead of it the inside chord breaks the
-    # catch rule); an empty window's as they were
-    top = hi if lo <= hi else np.inf
+    # catch rule); an empty window's front edge and steps as they were
+    x0, top = (hi, np.inf) if lo > hi else (-radius + window_at * (hi + radius), hi)
+    D0 = preferred_D(ring, D_max)
     pts = [(min(x0 - back, top), 0.5 * f * D0, height + up)
            for up in UP_STEPS for f in D_FRACTIONS for back in BACK_STEPS]
     return np.asarray(pts) + off

@@ -92,8 +92,9 @@ from chompjax.ring_step import StepProblem, solve_step
 from chompjax.scenario import Scenario, TaskParams
 
 ARMS = ("left", "right")
-#: what :meth:`Planner.plan` says before it plans again from the second derived start
-RETRY_SAID = "not inserted from the derived start; planning again from the start ahead"
+#: how :meth:`Planner.plan` begins what it says after a plan from the derived start that
+#: is not inserted (before it plans again from the second start, or finds none)
+RETRY_SAID = "not inserted from the derived start"
 #: heights within this of ``task.z_min`` count as there [m]: the IK's position tolerance
 #: (a trajectory ends within it of its key pose). Measured (Baxter with a holder, z_min =
 #: -3 mm): a gripper that ended at -2.9 mm was sent 7 mm further down, and the ring no
@@ -562,8 +563,7 @@ class Planner:
                                            window_at=self._window_at)}
         pts["right"] = sp.mirrored(pts["left"])
         # the catch rule of the key poses: an offset that brings the inside chord onto the
-        # back edge drops those candidates (the key poses only go ahead of the other
-        # gripper, so no step could take it back behind)
+        # back edge drops those candidates
         half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
         ok = strand_behind(pts["left"] - half, pts["right"] - half, float(self.cyl.radius),
                            float(self.ring.thickness))
@@ -950,25 +950,24 @@ class Planner:
         if first.inserted or q_start is not None or self.sc.start_left is not None:
             return first
         say = progress or (lambda s: None)
-        kept = (self._window_at, self._derived)
+        kept, second = (self._window_at, self._derived), None
         self._window_at, self._derived = sp.RETRY_WINDOW_AT, None
         try:
             left = self.start_points()["left"]
         except ValueError as err:
-            self._window_at, self._derived = kept
-            say(f"not inserted; no second start ahead in the catch window ({err}); "
-                "keeping the first plan")
-            return first
-        say(f"{RETRY_SAID} ({sp.RETRY_WINDOW_AT:g} of the way to the catch window's front "
-            f"edge: left {np.round(left, 4).tolist()} m, cylinder frame)")
-        second = self.plan_from(progress, verify, None, params)
-        both = first.total_time_s + second.total_time_s
-        if not second.inserted:
-            self._window_at, self._derived = kept
-            say("not inserted from the second start either; keeping the first plan")
-        out = second if second.inserted else first
-        out.total_time_s = both
-        return out
+            say(f"{RETRY_SAID}; no second start ahead in the catch window ({err})")
+        else:
+            say(f"{RETRY_SAID}; planning again from the start ahead ({sp.RETRY_WINDOW_AT:g} "
+                f"of the way to the catch window's front edge: left "
+                f"{np.round(left, 4).tolist()} m, cylinder frame)")
+            second = self.plan_from(progress, verify, None, params)
+            if second.inserted:
+                second.total_time_s += first.total_time_s
+                return second
+            first.total_time_s += second.total_time_s
+        self._window_at, self._derived = kept
+        say("keeping the plan from the first start")
+        return first
 
     def plan_from(self, progress: Callable[[str], None] | None = None,
                   verify: Callable | None = None, q_start: dict | None = None,

@@ -59,7 +59,9 @@ def test_the_offset_moves_every_candidate_and_bad_values_are_refused():
     assert np.all(sp.mirrored(b)[:, 1] < sp.mirrored(a)[:, 1])
     for kw, what in (({"radius": 0.0}, "radius"), ({"radius": float("nan")}, "radius"),
                      ({"D_max": -1.0}, "D_max"), ({"offset": (0.0, 1.0)}, "offset"),
-                     ({"height": float("inf")}, "height")):
+                     ({"height": float("inf")}, "height"),
+                     ({"window_at": 1.5}, "window_at"), ({"window_at": float("nan")},
+                                                         "window_at")):
         args = {"radius": 0.025, "ring": ring, "D_max": 0.08, **kw}
         with pytest.raises(ValueError, match=what):
             sp.start_candidates(**args)

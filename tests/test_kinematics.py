@@ -14,6 +14,8 @@ from chompjax import robots as rb
 from chompjax.kinematics import link_frames, load_robot
 
 N_CONFIGS = 50
+# targets per batched IK test (one shape: each IK batch shape is a compile, 3.5-5.7 s)
+IK_BATCH = 100
 PANDA = ("panda", "panda_description/urdf/panda.urdf", {"arm": ("panda_link0", "panda_hand_tcp")})
 
 
@@ -96,14 +98,16 @@ def test_fk_jacobian_matches_finite_differences(robots):
     robot = robots["pr2"]
     chain = robot.chain("left")
     q = jnp.asarray(_random_q(robot, "left", 1, seed=3)[0])
-    f = lambda q: chompjax.kinematics.grasp_frame(chain, q)[0]
+    # jitted: check_grads then evaluates compiled derivative programs (7.8 s against
+    # 11.9 s for the order-2 check, 2.3 s against 5.5 s for the spheres', measured)
+    f = jax.jit(lambda q: chompjax.kinematics.grasp_frame(chain, q)[0])
     jac = jax.jacfwd(f)(q)
     h = 1e-6
     num = np.stack([(f(q + h * e) - f(q - h * e)) / (2 * h) for e in jnp.eye(7)], axis=1)
     np.testing.assert_allclose(np.asarray(jac), num, atol=1e-7)
     np.testing.assert_allclose(np.asarray(jax.jacrev(f)(q)), np.asarray(jac), atol=1e-12)
     check_grads(f, (q,), order=2, modes=("fwd", "rev"))
-    check_grads(lambda q: chompjax.kinematics.sphere_centres(chain, q), (q,), order=1)
+    check_grads(jax.jit(lambda q: chompjax.kinematics.sphere_centres(chain, q)), (q,), order=1)
 
 
 @pytest.mark.parametrize("shape", [(), (1,), (4, 3)])
@@ -170,7 +174,8 @@ def test_spheres_cover_collision_geometry(robots, name, arm):
                                       ("baxter", "right")])
 def test_ik_solves_random_reachable_targets(robots, name, arm):
     robot = robots[name]
-    q_true = _random_q(robot, arm, 200, seed=7)
+    # IK_BATCH targets, as test_ik_targets_near_joint_limits: one compiled IK for both
+    q_true = _random_q(robot, arm, IK_BATCH, seed=7)
     p, r = robot.fk(arm, q_true)
     # seed from a perturbed configuration (as the planner does from the current one)
     seed = q_true + np.random.default_rng(8).normal(0, 0.3, q_true.shape)
@@ -294,7 +299,7 @@ def test_ik_targets_near_joint_limits(robots, name, arm):
     robot = robots[name]
     chain = robot.chain(arm)
     lo, hi = robot.joint_limits(arm)
-    q = _random_q(robot, arm, 100, seed=5)
+    q = _random_q(robot, arm, IK_BATCH, seed=5)
     rng = np.random.default_rng(5)
     pick = rng.integers(0, 2, q.shape).astype(bool) & (rng.uniform(size=q.shape) < 0.3)
     at = np.where(rng.uniform(size=q.shape) < 0.5, lo, hi)
@@ -302,7 +307,8 @@ def test_ik_targets_near_joint_limits(robots, name, arm):
     from chompjax.kinematics import grasp_frame
 
     p, r = grasp_frame(chain, jnp.asarray(q))
-    sol = robot.ik(arm, np.asarray(p), np.asarray(r), q_seed=robot.home(arm))
+    # the home seed per target: the batch shapes of the random-target test, one program
+    sol = robot.ik(arm, np.asarray(p), np.asarray(r), q_seed=np.tile(robot.home(arm), (len(q), 1)))
     qs = np.asarray(sol.q)
     assert np.mean(np.asarray(sol.success)) >= 0.95  # measured: PR2 100 %, Baxter 96 %
     assert np.all((qs >= lo - 1e-12) & (qs <= hi + 1e-12))

@@ -2,17 +2,11 @@
 share no plan with the pr2-paper tests)."""
 
 import os
+import re
 
 from conftest import plan_scenario
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def test_horizontal_cylinder_is_planned_as_well():
-    # same robot and shapes as pr2-paper: the compiled step planner is reused
-    plan = plan_scenario(os.path.join(REPO, "examples", "pr2-horizontal.toml"))
-    assert plan.inserted and len(plan.steps) <= 10
-    assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)
 
 
 def test_baxter_with_holders_inserts_in_physics(tmp_path):
@@ -34,3 +28,35 @@ def test_baxter_with_holders_inserts_in_physics(tmp_path):
     # on a later plan of the same scenario 28.08 % at both 3x and 5x, 19.5 s and 12.1 s)
     v = physics.validate(str(tmp_path), write=False, realtime_factor=5.0)
     assert v["inserted_physics"] and v["max_strain_while_held"] <= 0.40
+
+
+def _with_pr2_paper_holder(text: str) -> str:
+    """A scenario text with pr2-paper's holder and the task settings that go with it (its
+    D_max, D_extend and grasp tilt; the drape rule on)."""
+    text = text.replace("[task]\n", "[holder]\nlength = 0.05\nradius = 0.004\n\n[task]\n", 1)
+    text = text.replace("catch_drape = false\n", "")
+    return re.sub(r"^D_max = .*$", "D_max = 1.3\nD_extend = 2.0\ngrasp_tilt_deg = 90.0", text,
+                  count=1, flags=re.M)
+
+
+def test_horizontal_cylinder_is_planned_as_well(tmp_path):
+    """The cylinder turned horizontal (examples/pr2-horizontal.toml: the assembly direction
+    world up, the top face towards the robot), planned with pr2-paper's holder so that the
+    robot, the shapes and so the compiled programs are pr2-paper's (after the plan of
+    tests/conftest.py's pr2_plan they are loaded, not compiled: 6.8 s against 42.5 s for
+    the holderless example, measured one after the other in one process). The example
+    ships without the holder: with it the physics verdict does not hold at twice the
+    ring's vertices (the example says so); the planner's part, tested here, is the
+    cylinder's frame."""
+    from chompjax.scenario import load_scenario
+
+    src = os.path.join(REPO, "examples", "pr2-horizontal.toml")
+    assert load_scenario(src).holder is None
+    path = tmp_path / "pr2-horizontal-holder.toml"
+    with open(src, encoding="utf-8") as f:
+        path.write_text(_with_pr2_paper_holder(f.read()))
+    sc = load_scenario(str(path))
+    assert sc.holder is not None and sc.cylinder.axis[0] == -1.0
+    plan = plan_scenario(str(path))
+    assert plan.inserted and len(plan.steps) <= 10
+    assert all(s.verified_mujoco and bool(s.result["collision_free"]) for s in plan.steps)

@@ -56,6 +56,18 @@ UP_STEPS = (0.0, 0.01)
 #: them peaking higher from 0.5 (draw 8 26.3 -> 37.8 %, draw 7 33.5 -> 42.6 %), 4 lower;
 #: draw 12 stopped in collision at step 6 (docs/validation.md).
 RETRY_WINDOW_AT = 0.5
+#: a derived start's IK solution with a joint nearer its limit than this [rad] is replaced
+#: by one with more margin from up to :data:`LIMIT_TRIES` more multi-start IK batches
+#: (other random starts), until it has the margin (:meth:`chompjax.task.Planner
+#: .start_ik`). An arm whose wrist starts at its limits reaches ahead only by turning the
+#: wrist over, and CHOMP's straight joint line through that swings the gripper far off:
+#: draw 25 of bench_scenarios (seed 0, n = 100; Baxter, the cylinder tilted 25 deg) had
+#: the right arm's w1 0.02 rad from its limit at the start and w0 at its own from step 6,
+#: every key pose ahead of it in the other wrist branch, x_d 770-949 mm along those
+#: paths, and stopped at step 10; with the start of the most margin (ad hoc) it was
+#: inserted in 9 steps and in physics at 25.7 % peak strain (docs/validation.md).
+LIMIT_MARGIN = 0.2
+LIMIT_TRIES = 4
 
 
 def preferred_D(ring: re.Ring, D_max: float) -> float:

@@ -516,10 +516,10 @@ class Planner:
         return np.asarray(_arm_arm_clearance(self.robot.chain(arm), self.robot.chain(other),
                                              jnp.asarray(q), jnp.asarray(q_other)))
 
-    def solve_ik(self, arm: str, p_cyl, seed, local: bool = False
+    def solve_ik(self, arm: str, p_cyl, seed, local: bool = False, key: int = 0
                  ) -> tuple[np.ndarray, np.ndarray]:
         """IK of the held orientation (``rot_world[arm]``) at grasp points ``p_cyl`` (K, 3),
-        cylinder frame.
+        cylinder frame; ``key`` seeds the random starts (:meth:`Robot.ik`).
 
         ``local``: first iterate from ``seed`` alone (the arm's current branch), and take
         the multi-start solution only where that fails; continuous joints are unwrapped to
@@ -527,7 +527,8 @@ class Planner:
         forearm turned by up to 2 pi) makes the straight joint-space initial trajectory of
         CHOMP swing the gripper far over the cylinder, lifting the ring off it."""
         p_world = self.cyl.to_world(np.atleast_2d(p_cyl))
-        sol = self.robot.ik(arm, p_world, self.rot_world[arm], q_seed=seed, n_seeds=8)
+        sol = self.robot.ik(arm, p_world, self.rot_world[arm], q_seed=seed, n_seeds=8,
+                            key=jax.random.PRNGKey(key))
         q, ok = np.array(sol.q), np.array(sol.success)
         if not local:
             return q, ok
@@ -539,6 +540,31 @@ class Planner:
         cont = ~(np.isfinite(lo) & np.isfinite(hi))
         s = np.broadcast_to(np.asarray(seed, float), q.shape)
         q[:, cont] -= 2 * np.pi * np.round((q[:, cont] - s[:, cont]) / (2 * np.pi))
+        return q, ok
+
+    def limit_margin(self, arm: str, q) -> np.ndarray:
+        """The least distance [rad] of configurations ``q`` (..., 7) from the arm's joint
+        limits (continuous joints not counted; inf where all are)."""
+        lo, hi = self.robot.joint_limits(arm)
+        fin = np.isfinite(lo) & np.isfinite(hi)
+        q = np.asarray(q, float)
+        return np.min(np.where(fin, np.minimum(q - lo, hi - q), np.inf), axis=-1)
+
+    def start_ik(self, arm: str, pts) -> tuple[np.ndarray, np.ndarray]:
+        """IK of start candidates ``pts`` (K, 3) from the arm's home (:meth:`solve_ik`):
+        a solution with a joint within ``start_pose.LIMIT_MARGIN`` [rad] of its limit is
+        replaced by one with more margin from up to ``start_pose.LIMIT_TRIES`` more
+        batches (other random starts), until it has the margin; a candidate the first
+        batch does not reach stays unreached. Returns (q (K, 7), ok (K,))."""
+        q, ok = self.solve_ik(arm, pts, self.robot.home(arm))
+        m = self.limit_margin(arm, q)
+        for key in range(1, sp.LIMIT_TRIES + 1):
+            low = ok & (m < sp.LIMIT_MARGIN)       # a candidate out of reach stays so
+            if not low.any():
+                break
+            qk, okk = self.solve_ik(arm, pts, self.robot.home(arm), key=key)
+            better = low & okk & (self.limit_margin(arm, qk) > m)
+            q[better], m[better] = qk[better], self.limit_margin(arm, qk[better])
         return q, ok
 
     def start_points(self) -> dict:
@@ -569,7 +595,7 @@ class Planner:
                            float(self.ring.thickness))
         qs = {}
         for arm in ARMS:
-            qs[arm], ik = self.solve_ik(arm, pts[arm], self.robot.home(arm))
+            qs[arm], ik = self.start_ik(arm, pts[arm])
             ok &= ik & (self.arm_clearance(arm, qs[arm]) >= task.clearance)
         for k in np.flatnonzero(ok):
             if self.arm_arm_clearance("left", qs["left"][k], qs["right"][k]) >= task.clearance:

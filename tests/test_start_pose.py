@@ -180,3 +180,43 @@ def test_an_inserted_plan_or_a_stated_start_is_planned_once(monkeypatch):
     starts = _stub_plans(pl, [False], monkeypatch)
     plan = pl.plan()
     assert not plan.inserted and len(starts) == 1
+
+
+def test_a_derived_start_near_a_joint_limit_takes_the_solution_with_more_margin(monkeypatch):
+    """start_ik keeps the IK from the arm's home where every joint is at least
+    start_pose.LIMIT_MARGIN from its limit; elsewhere further multi-start batches (other
+    keys) replace a solution by one with more margin (a successful one) until it has the
+    margin or the batches run out; a candidate the first batch does not reach is not
+    tried again."""
+    pl = _small_cylinder_planner()
+    lo, hi = pl.robot.joint_limits("right")
+    mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+    j = int(np.flatnonzero(np.isfinite(lo))[0])
+    at = lambda margin: np.where(np.arange(len(mid)) == j, lo[j] + margin, mid)
+    # per key: the solution of each of three candidates (its margin at joint j), ok
+    batches = {0: ([0.01, 0.5, 0.02, 0.0], [True, True, True, False]),
+               1: ([0.30, 0.9, 0.01, 0.9], [True, True, False, True]),
+               2: ([0.60, 0.9, 0.005, 0.9], [True, True, True, True])}
+    keys = []
+
+    def solve_ik(arm, p_cyl, seed, local=False, key=0):
+        keys.append(key)
+        margins, ok = batches.get(key, ([0.0] * 4, [False] * 4))
+        return np.stack([at(m) for m in margins]), np.array(ok)
+
+    monkeypatch.setattr(pl, "solve_ik", solve_ik)
+    q, ok = pl.start_ik("right", np.zeros((4, 3)))
+    # the fourth, out of reach in the first batch, is not tried again
+    np.testing.assert_allclose(pl.limit_margin("right", q)[:3], [0.30, 0.5, 0.02], atol=1e-12)
+    assert ok.tolist() == [True, True, True, False]
+    assert keys == [0] + list(range(1, sp.LIMIT_TRIES + 1))
+    # none near a limit: the home's solutions, one batch
+    batches[0] = ([0.3, 0.5, 0.4, 0.0], [True, True, True, False])
+    keys.clear()
+    q, ok = pl.start_ik("right", np.zeros((4, 3)))
+    np.testing.assert_allclose(pl.limit_margin("right", q)[:3], [0.3, 0.5, 0.4], atol=1e-12)
+    assert keys == [0]
+    # continuous joints do not count
+    cont = ~(np.isfinite(lo) & np.isfinite(hi))
+    assert cont.any() and pl.limit_margin("right", np.where(cont, 1e3, mid)) == pytest.approx(
+        np.min((0.5 * (hi - lo))[~cont]))

@@ -64,8 +64,8 @@ RETRY_WINDOW_AT = 0.5
 #: draw 25 of bench_scenarios (seed 0, n = 100; Baxter, the cylinder tilted 25 deg) had
 #: the right arm's w1 0.02 rad from its limit at the start and w0 at its own from step 6,
 #: every key pose ahead of it in the other wrist branch, x_d 770-949 mm along those
-#: paths, and stopped at step 10; with the start of the most margin (ad hoc) it was
-#: inserted in 9 steps and in physics at 25.7 % peak strain (docs/validation.md).
+#: paths, and stopped at step 10; with this start it is inserted (from the second start,
+#: 22.7 % peak strain in physics), 27 of the 30 draws against 26 (docs/validation.md).
 LIMIT_MARGIN = 0.2
 LIMIT_TRIES = 4
 

@@ -563,8 +563,9 @@ class Planner:
             if not low.any():
                 break
             qk, okk = self.solve_ik(arm, pts, self.robot.home(arm), key=key)
-            better = low & okk & (self.limit_margin(arm, qk) > m)
-            q[better], m[better] = qk[better], self.limit_margin(arm, qk[better])
+            mk = self.limit_margin(arm, qk)
+            better = low & okk & (mk > m)
+            q[better], m[better] = qk[better], mk[better]
         return q, ok
 
     def start_points(self) -> dict:

@@ -5,7 +5,10 @@ numerics, and every plan's verdict at half the time step and twice the ring's ve
    vertices: the taut loop (simulated perimeter vs the convex hull of the grasp points and
    the disk, target within 2 mm), the capstan (slip ratio vs e^(mu theta) at mu 0.3 and
    0.6 over theta = pi, target within 10 %), a ring released 3 % stretched round the
-   cylinder (target: stays on).
+   cylinder (target: stays on), a ring held at the end pose of least stretch that sec.
+   4.2's ending allows (``chompjax.ending_strain_floor``, pr2-paper's holder clearance;
+   target: s_in within 1.5 points of the floor's strand strain, the perimeter within 1
+   point of its firm-grasp perimeter).
 2. ``chompjax.physics.refinement_check`` on each plan folder given (the example plans;
    with each of the rings named): the verdict (inserted in physics) the same in all three
    runs and the largest strain while held within 2 points.
@@ -34,7 +37,7 @@ from chompjax import ring_energy as re  # noqa: E402
 
 def analytic_rows() -> tuple[list, list]:
     """Rows (check, numerics, measured, reference, error, ok) and the targets."""
-    rows, ok_all = [], {"taut": True, "capstan": True, "release": True}
+    rows, ok_all = [], {"taut": True, "capstan": True, "release": True, "floor": True}
     ring = re.RINGS["pr2-paper"]
     N, _ = physics.element_count(ring)
     for name, kw in (("default", {}), ("half dt", {"dt": 5e-5}),
@@ -49,6 +52,15 @@ def analytic_rows() -> tuple[list, list]:
         rows.append(["release at 3 % strain", name,
                      f"winding {r['winding_number']}, strain {100 * r['final_strain']:.2f} %",
                      "stays on", "-", r["stays_on"]])
+        f = rc.ending_floor_check(ring, 0.05, y_min=0.057, settle_s=2.0, **kw)
+        ok = (abs(f["s_in_strain"] - f["floor_strand"]) < 0.015
+              and abs(f["strain"] - f["floor_perimeter_held"]) < 0.01)
+        ok_all["floor"] &= ok
+        rows.append(["held at the ending floor (s_in / perimeter)", name,
+                     f"{100 * f['s_in_strain']:.1f} / {100 * f['strain']:.1f} %",
+                     f"{100 * f['floor_strand']:.1f} / {100 * f['floor_perimeter_held']:.1f} %",
+                     f"{100 * (f['s_in_strain'] - f['floor_strand']):+.1f} / "
+                     f"{100 * (f['strain'] - f['floor_perimeter_held']):+.1f} pt", ok])
         for mu in (0.3, 0.6):
             ck = ({"n_vert": 80, "dt": kw["dt"]} if "n_elements" in kw else
                   {"dt": kw["dt"]} if "dt" in kw else {})
@@ -100,7 +112,9 @@ def main(argv=None) -> int:
                                rows)]
     targets = [["taut loop within 2 mm (all numerics)", "", ok["taut"]],
                ["capstan within 10 % at mu 0.3, 0.6 (all numerics)", "", ok["capstan"]],
-               ["ring released at 3 % strain stays on (all numerics)", "", ok["release"]]]
+               ["ring released at 3 % strain stays on (all numerics)", "", ok["release"]],
+               ["held at the ending floor: s_in within 1.5, perimeter within 1 point "
+                "(all numerics)", "", ok["floor"]]]
     if a.plans:
         prow, v_ok, s_ok = plan_rows(a.plans, a.rings)
         sections += ["Refinement of the plan replays (inserted?, max strain while held: "

@@ -138,13 +138,17 @@ def taut_loop_minimum(ring: re.Ring, R: float) -> float:
     return rc.convex_hull_perimeter(pts, R + t / 2) / (math.pi * (float(ring.d_ring) + t)) - 1
 
 
-def ending_floor(sc) -> float:
+def ending_floor(sc, key: str = "perimeter_held", anywhere: bool = False) -> float:
     """Perimeter strain the sec. 4.2 ending forces with the scenario's grasp (the grasp
-    points at least R + holder radius + clearance from the axis; chompjax.ending_floor)."""
+    points at least R + holder radius + clearance from the axis; chompjax.ending_floor):
+    ``perimeter_held`` with the firm grasp (s_out slack, the replay's perimeter),
+    ``perimeter`` the taut loop through the grasp points (pieces free to slide);
+    ``anywhere``: the grasp points at any |y| from R / 2 (no holder beside the cylinder)."""
     r = float(sc.holder.radius) if sc.holder is not None else 0.0
     R = float(sc.cylinder.radius)
+    y_min, span = (0.5 * R, R + 0.06) if anywhere else (R + r + float(sc.task.clearance), 0.06)
     return ending_strain_floor(R, float(sc.ring.d_ring), float(sc.ring.thickness),
-                               float(sc.ring.g_w), R + r + float(sc.task.clearance))["perimeter"]
+                               float(sc.ring.g_w), y_min, y_span=span)[key]
 
 
 #: where the draws may move the cylinder's top centre [m] (x towards the robot first,
@@ -223,6 +227,7 @@ def floors(a) -> int:
     """``--floors``: the draws' taut-loop minima and ending floors, no planning."""
     t0, load0 = time.perf_counter(), "%.2f %.2f %.2f" % os.getloadavg()
     rng, rows, ratios = np.random.default_rng(a.seed), [], []
+    taut_ratios, any_ratios = [], []
     with tempfile.TemporaryDirectory(prefix="chompjax-floors-") as tmp:
         for k in range(a.draws):
             d = draw(rng, k)
@@ -231,16 +236,28 @@ def floors(a) -> int:
                 f.write(scenario_text(d, a.ending))
             sc = load_scenario(path)
             lo, fl = taut_loop_minimum(sc.ring, d["R"]), ending_floor(sc)
+            taut, anyy = ending_floor(sc, "perimeter"), ending_floor(sc, anywhere=True)
             ratios.append(fl / lo)
+            taut_ratios.append(taut / lo)
+            any_ratios.append(anyy / lo)
             rows.append([k, d["base"].split("-")[0], f"{1e3 * d['R']:.0f}",
                          f"{d['ratio']:.3f}", d["preset"], f"{100 * lo:.1f}",
-                         f"{100 * fl:.1f}", f"{fl / lo:.1f}"])
+                         f"{100 * taut:.1f}", f"{100 * fl:.1f}", f"{100 * anyy:.1f}",
+                         f"{fl / lo:.1f}"])
     med, below = float(np.median(ratios)), sum(r <= 2.0 for r in ratios)
     section = markdown_table(["draw", "robot", "R [mm]", "d_ring / 2R", "ring",
-                              "taut-loop min [%]", "ending floor [%]", "floor / min"], rows)
+                              "taut-loop min [%]", "ending floor, taut loop [%]",
+                              "ending floor, firm grasp [%]",
+                              "firm grasp, any y [%]", "firm floor / min"], rows)
     targets = [["median peak strain <= 2x taut-loop minimum, for a plan ending by sec. 4.2 "
                 "with the firm grasp", f"floor / min: median {med:.1f}x, least "
-                f"{min(ratios):.1f}x; {below} of {len(rows)} draws <= 2x", med <= 2.0]]
+                f"{min(ratios):.1f}x; {below} of {len(rows)} draws <= 2x", med <= 2.0],
+               ["the same, firm grasp, the grasp points at any y (no holder beside the "
+                "cylinder)", f"median {float(np.median(any_ratios)):.1f}x, least "
+                f"{min(any_ratios):.1f}x", float(np.median(any_ratios)) <= 2.0],
+               ["the same with the pieces free to slide (the taut loop at the ending)",
+                f"median {float(np.median(taut_ratios)):.1f}x, least "
+                f"{min(taut_ratios):.1f}x", float(np.median(taut_ratios)) <= 2.0]]
     publish(f"Ending floors of the scenario draws (bench_scenarios --floors, seed {a.seed})",
             [f"{len(rows)} draws, nothing planned: the least strain any plan ending by sec. "
              "4.2 with the scenario's firm grasp and holder reaches "

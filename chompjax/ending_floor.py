@@ -10,9 +10,13 @@ y_min (the holders clear of it), s_in is the belt over the back of the circle of
 ring's centre line, radius r = R + t/2: two tangents and the arc between their contact
 points (:func:`belt_length`) from the inside points (x - g_w, +-y), and s_out is the
 straight chord. Its strain over the strand's rest length
-(pi (d_ring + t) - 2 g_w) / 2, and the perimeter's over pi (d_ring + t), are the least any
-held plan that ends by sec. 4.2 can reach (:func:`ending_strain_floor`), whatever the
-task planner does before. Units: metres.
+(pi (d_ring + t) - 2 g_w) / 2 is the least any held plan that ends by sec. 4.2 can reach
+(:func:`ending_strain_floor`), whatever the task planner does before. Two perimeters go
+with it: with s_out the straight chord (the taut loop through the grasp points, what a
+ring whose pieces could slide through the grippers would reach), and with s_out no
+shorter than its own rest length (the firm grasp: the chord is shorter, so s_out hangs
+slack with all its material, and the perimeter the replay measures is s_in's stretch
+over the whole ring). Units: metres.
 """
 
 from __future__ import annotations
@@ -53,7 +57,10 @@ def ending_strain_floor(R: float, d_ring: float, thickness: float, g_w: float,
         ``strand``: s_in's strain at the best end pose (the outside chord on a tangent to
         the cylinder, turned by ``theta_deg`` about its axis, the grasp points at
         ``x_out`` (left, right) [m] and |y| = ``y``); ``perimeter``: the whole ring's
-        strain there (s_out the straight chord).
+        strain there with s_out the straight chord (the taut loop);
+        ``perimeter_held``: the least whole-ring strain with s_out no shorter than its
+        rest length (a firm grasp: s_out slack, :func:`chompjax.physics.validate`'s
+        perimeter).
     """
     for name, v in (("R", R), ("d_ring", d_ring), ("thickness", thickness), ("y_min", y_min)):
         if not (math.isfinite(v) and v > 0):
@@ -71,9 +78,12 @@ def ending_strain_floor(R: float, d_ring: float, thickness: float, g_w: float,
     x2 = (R + y * np.sin(th)) / np.cos(th)                  # the right's
     l_in = belt_length(np.stack([x1 - g_w, y + 0 * th], -1),
                        np.stack([x2 - g_w, -y + 0 * th], -1), r)
-    per = l_in + 2 * g_w + np.hypot(x1 - x2, 2 * y)
+    chord = np.hypot(x1 - x2, 2 * y)
+    per = l_in + 2 * g_w + chord
+    held = l_in + 2 * g_w + np.maximum(chord, rest_strand)
     i, j = np.unravel_index(int(np.nanargmin(l_in)), l_in.shape)
     return {"strand": float(l_in[i, j] / rest_strand - 1),
-            "perimeter": float(per[i, j] / L - 1), "y": float(y[i, 0]),
+            "perimeter": float(per[i, j] / L - 1),
+            "perimeter_held": float(np.nanmin(held) / L - 1), "y": float(y[i, 0]),
             "theta_deg": float(np.degrees(th[0, j])),
             "x_out": (float(x1[i, j]), float(x2[i, j]))}

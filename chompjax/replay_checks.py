@@ -12,7 +12,9 @@ is known without it:
   constant tension T_A and the other pulled with a slowly growing T_B, slips when
   T_B / T_A = exp(mu theta) (the capstan equation, Euler-Eytelwein);
 * :func:`release_check`: a ring slightly stretched round the cylinder and let go stays on
-  it (winds once, between top and bottom, comes to rest).
+  it (winds once, between top and bottom, comes to rest);
+* :func:`ending_floor_check`: a ring held at the end pose of least stretch that sec. 4.2's
+  ending allows (:func:`chompjax.ending_strain_floor`) settles to that floor's strains.
 
 Units: metres, newtons, seconds. Frame: the cylinder's (origin at the centre of its top
 face, z out of the top).
@@ -28,7 +30,8 @@ import numpy as np
 from chompjax import physics
 from chompjax import ring_energy as re
 
-__all__ = ["capstan_check", "convex_hull_perimeter", "release_check", "taut_loop_check"]
+__all__ = ["capstan_check", "convex_hull_perimeter", "ending_floor_check", "release_check",
+           "taut_loop_check"]
 
 
 def _cross2(u, v) -> float:
@@ -248,3 +251,42 @@ def release_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: float =
             "final_speed_m_s": float(np.linalg.norm(v, axis=1).max()),
             "stays_on": bool(not flew and abs(physics.winding_number(p)) == 1
                              and p[:, 2].max() < 0 and p[:, 2].min() > -h)}
+
+
+def ending_floor_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: float = 0.2, *,
+                       y_min: float = 0.057, z: float = -0.025, settle_s: float = 1.0,
+                       **model_kw) -> dict:
+    """Hold a ring at the end pose of :func:`chompjax.ending_strain_floor` (the outside
+    chord on the cylinder's front tangent, the grasp points at |y| = ``y_min`` [m] or
+    where the floor puts them, the held pieces along x, at height ``z`` [m]) and let it
+    settle: s_in starts on a circle 15 mm wider than the cylinder round the back and
+    contracts onto it, s_out starts round the front and hangs slack (its rest length is
+    longer than the chord). Returns the simulated s_in strain and perimeter strain beside
+    the floor's ``strand`` and ``perimeter_held`` [-], the final speed and the model's
+    numerics."""
+    from chompjax.ending_floor import ending_strain_floor
+
+    ring = physics.resolve_ring(ring)
+    t, g_w = float(ring.thickness), float(ring.g_w)
+    floor = ending_strain_floor(R, float(ring.d_ring), t, g_w, y_min)
+    rm = physics.build_model(ring, R, h, (0.0, 0.0, -9.81), **model_kw)
+    y, (xl, xr) = floor["y"], floor["x_out"]
+    g = (np.array([xl - g_w, y, z]), np.array([xl, y, z]),
+         np.array([xr - g_w, -y, z]), np.array([xr, -y, z]))
+    held = physics._hold_targets(rm, *g)
+    n = len(rm.hold_left)
+    k = (rm.n_vert - 2 * n) // 2
+    rw = R + t / 2 + 0.015
+    s_out = _arc(g[1], g[3], rw, k, z, 0.0)             # gl_out -> front -> gr_out
+    s_in = _arc(g[2], g[0], rw, k, z, np.pi)            # gr_in -> back -> gl_in
+    physics.set_ring_shape(rm, np.concatenate([held[:n], s_out, held[n:], s_in]))
+    rm.data.mocap_pos[:] = held
+    speed = _run(rm, settle_s)
+    p = rm.data.flexvert_xpos.copy()
+    s_out_strain, s_in_strain = physics.strand_strains(rm, p[None])[0]
+    return {"s_in_strain": float(s_in_strain), "s_out_strain": float(s_out_strain),
+            "strain": physics._perimeter(p) / rm.rest_perimeter - 1,
+            "floor_strand": floor["strand"], "floor_perimeter_held": floor["perimeter_held"],
+            "floor_perimeter_taut": floor["perimeter"], "final_speed_m_s": speed,
+            "winding_number": physics.winding_number(p), "dt_s": rm.dt,
+            "n_elements": rm.n_vert}

@@ -45,6 +45,18 @@ def test_floor_grows_with_the_holder_clearance_and_is_symmetric():
     assert a["x_out"][0] == pytest.approx(0.05, abs=1e-6)
 
 
+def test_held_perimeter_is_s_in_over_the_whole_ring():
+    # with s_out slack (its chord shorter than its rest length), the firm grasp's
+    # perimeter strain is s_in's stretch over the whole ring's rest length
+    R, d, t, g_w = 0.05, 0.0998, 0.003, 0.02
+    f = ending_strain_floor(R, d, t, g_w, y_min=0.057)
+    L = np.pi * (d + t)
+    rest = 0.5 * (L - 2 * g_w)
+    assert 2 * f["y"] < rest
+    assert f["perimeter_held"] == pytest.approx(f["strand"] * rest / L, rel=1e-9)
+    assert f["perimeter_held"] > f["perimeter"]
+
+
 @pytest.mark.parametrize("kw,match", [(dict(R=0.0), "R must"), (dict(g_w=-1.0), "g_w must"),
                                       (dict(y_min=float("nan")), "y_min must")])
 def test_floor_rejects_bad_input(kw, match):

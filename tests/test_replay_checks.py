@@ -31,6 +31,20 @@ def test_taut_loop(ring, R):
     assert abs(r["error_m"]) < 0.002
 
 
+def test_ending_floor_is_what_the_replay_settles_to():
+    """Held at the end pose of least stretch that sec. 4.2's ending allows
+    (chompjax.ending_strain_floor: pr2-paper's ring and holder clearance), the simulated
+    ring settles to the floor's strains: s_in round the back at the floor's strand strain,
+    s_out slack, the perimeter at the firm grasp's floor, above the taut loop's."""
+    r = rc.ending_floor_check("pr2-paper", 0.05, y_min=0.057, settle_s=2.0)
+    print(r)
+    assert abs(r["winding_number"]) == 1
+    assert abs(r["s_in_strain"] - r["floor_strand"]) < 0.015
+    assert abs(r["s_out_strain"]) < 0.01                           # slack, not stretched
+    assert abs(r["strain"] - r["floor_perimeter_held"]) < 0.01
+    assert r["floor_perimeter_held"] > r["floor_perimeter_taut"] + 0.05
+
+
 def test_taut_loop_twice_the_vertices():
     ring = re.RINGS["pr2-paper"]
     N, _ = physics.element_count(ring)

@@ -189,6 +189,25 @@ def link_frames(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     return f[..., :3], f[..., 3]
 
 
+_KINEMATIC: dict = {}          # id(chain) -> (chain, the chain without its spheres)
+
+
+def kinematic_chain(chain: ArmChain) -> ArmChain:
+    """``chain`` without its collision spheres (no sphere arrays, no ``sphere_link``):
+    all that forward and inverse kinematics read. Arms of one kinematic structure whose
+    sphere fits differ (Baxter's left and right) then share one compiled program."""
+    if not chain.sphere_link and chain.sphere_centres.shape[0] == 0:
+        return chain
+    hit = _KINEMATIC.get(id(chain))
+    if hit is None or hit[0] is not chain:
+        if len(_KINEMATIC) > 64:                 # keeps the chains it holds few
+            _KINEMATIC.clear()
+        hit = _KINEMATIC[id(chain)] = (chain, dataclasses.replace(
+            chain, sphere_centres=chain.sphere_centres[:0], sphere_radii=chain.sphere_radii[:0],
+            sphere_link=()))
+    return hit[1]
+
+
 @exported_jit(name="grasp_frame")
 def grasp_frame(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Position (..., 3) [m] and rotation (..., 3, 3) of the grasp frame (jitted: task-level
@@ -651,7 +670,7 @@ class Robot:
 
     def fk(self, arm: str, q) -> tuple[jax.Array, jax.Array]:
         """Grasp-frame position (..., 3) [m] and rotation (..., 3, 3) for q (..., n)."""
-        return grasp_frame(self.chain(arm), self._check_q(arm, q))
+        return grasp_frame(kinematic_chain(self.chain(arm)), self._check_q(arm, q))
 
     def link_frames(self, arm: str, q) -> tuple[jax.Array, jax.Array]:
         """Rotations (..., E, 3, 3) and positions (..., E, 3) of every link of the arm."""
@@ -673,7 +692,7 @@ class Robot:
            rot_tol: float = np.deg2rad(1.0)) -> IKResult:
         """Inverse kinematics of the grasp frame, batched over targets (see
         :func:`solve_ik`). Position-only when ``target_rot`` is None."""
-        c = self.chain(arm)
+        c = kinematic_chain(self.chain(arm))
         tp = np.asarray(target_pos, dtype=np.float64)
         if tp.shape[-1:] != (3,) or not np.all(np.isfinite(tp)):
             raise ValueError(f"target_pos must be finite with shape (..., 3), got {tp.shape}")

@@ -237,6 +237,32 @@ def test_mirrored_arms_share_one_compiled_function(robots):
     assert left == jax.tree_util.tree_structure(pr2.chain("right"))
 
 
+def test_kinematic_chain_drops_the_spheres_and_nothing_else(robots):
+    # Baxter's arms have different sphere fits (and so chains of different shapes); their
+    # kinematic chains have one signature, so IK and FK compile once for both arms
+    from chompjax.kinematics import grasp_frame, kinematic_chain, solve_ik
+
+    bx = robots["baxter"]
+    kl, kr = (kinematic_chain(bx.chain(a)) for a in ("left", "right"))
+    assert bx.chain("left").sphere_centres.shape != bx.chain("right").sphere_centres.shape
+    assert jax.tree_util.tree_structure(kl) == jax.tree_util.tree_structure(kr)
+    assert [a.shape for a in jax.tree_util.tree_leaves(kl)] == \
+        [a.shape for a in jax.tree_util.tree_leaves(kr)]
+    assert kl.sphere_centres.shape == (0, 3) and kinematic_chain(kl) is kl
+    assert kinematic_chain(bx.chain("left")) is kl                  # kept, not rebuilt
+    # the same IK answer from the chain with and without its spheres
+    c = bx.chain("right")
+    p, r = bx.fk("right", bx.home("right") + 0.1)
+    key = jax.random.PRNGKey(3)
+    full = solve_ik(c, p[None], r[None], jnp.asarray(bx.home("right")), key, full_pose=True)
+    kin = solve_ik(kinematic_chain(c), p[None], r[None], jnp.asarray(bx.home("right")), key,
+                   full_pose=True)
+    np.testing.assert_array_equal(np.asarray(full.q), np.asarray(kin.q))
+    assert bool(kin.success[0])
+    np.testing.assert_array_equal(np.asarray(bx.fk("right", full.q[0])[0]),
+                                  np.asarray(grasp_frame(c, full.q[0])[0]))
+
+
 @pytest.mark.parametrize("name,arm", [("pr2", "left"), ("baxter", "right"), ("panda", "arm")])
 def test_grasp_jacobian_matches_autodiff(robots, name, arm):
     """The analytic geometric Jacobian used by IK equals jacfwd of FK: linear rows are

@@ -103,7 +103,7 @@ class TaskParams:
       catch_back: in the catch phase, where fewer than ``retries`` candidates of
         Algorithm 1's grid (alpha 0 to pi/2: ahead of the other gripper) keep the catch
         rules, search the same grid mirrored behind it (alpha 0 to -pi/2) as well, its
-        candidates after those ahead (not in the paper; chompjax.task._search_grids has
+        candidates after those ahead (not in the paper; chompjax.key_poses._search_grids has
         the measurement); false: Algorithm 1's grid only.
       key_pose: ``"paper"`` (Algorithm 1: the first feasible candidate in its search
         order) or ``"least_stretch"`` (of the feasible candidates, the one with the least

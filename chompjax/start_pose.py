@@ -31,7 +31,9 @@ from __future__ import annotations
 import numpy as np
 
 from chompjax import ring_energy as re
+from chompjax.catch import strand_behind
 
+ARMS = ("left", "right")
 #: the start's IK tolerance margin behind the back edge [m] (as chompjax.task.Z_TOL)
 IK_MARGIN = 1e-3
 #: D of the candidates, as fractions of the preferred D (in this order)
@@ -115,3 +117,110 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
 def mirrored(p) -> np.ndarray:
     """The right gripper's start point(s) for left point(s) ``p`` (..., 3): y -> -y."""
     return np.asarray(p, float) * np.array([1.0, -1.0, 1.0])
+
+
+class StartPoses:
+    """The start of :class:`chompjax.task.Planner`: the scenario's stated grasp points or
+    the derived ones (``[start] auto``, :func:`start_candidates`) and their IK off the
+    joint limits (a mixin: it reads the planner's scenario ``sc``, cylinder, ring and
+    robot, and calls its IK and clearance methods)."""
+
+    def limit_margin(self, arm: str, q) -> np.ndarray:
+        """The least distance [rad] of configurations ``q`` (..., 7) from the arm's joint
+        limits (continuous joints not counted; inf where all are)."""
+        lo, hi = self.robot.joint_limits(arm)
+        fin = np.isfinite(lo) & np.isfinite(hi)
+        q = np.asarray(q, float)
+        return np.min(np.where(fin, np.minimum(q - lo, hi - q), np.inf), axis=-1)
+
+    def start_ik(self, arm: str, pts) -> tuple[np.ndarray, np.ndarray]:
+        """IK of start candidates ``pts`` (K, 3) from the arm's home (:meth:`solve_ik`):
+        a solution with a joint within ``start_pose.LIMIT_MARGIN`` [rad] of its limit is
+        replaced by one with more margin from up to ``start_pose.LIMIT_TRIES`` more
+        batches (other random starts), until it has the margin; a candidate the first
+        batch does not reach stays unreached. Returns (q (K, 7), ok (K,))."""
+        q, ok = self.solve_ik(arm, pts, self.robot.home(arm))
+        m = self.limit_margin(arm, q)
+        for key in range(1, LIMIT_TRIES + 1):
+            low = ok & (m < LIMIT_MARGIN)       # a candidate out of reach stays so
+            if not low.any():
+                break
+            qk, okk = self.solve_ik(arm, pts, self.robot.home(arm), key=key)
+            mk = self.limit_margin(arm, qk)
+            better = low & okk & (mk > m)
+            q[better], m[better] = qk[better], mk[better]
+        return q, ok
+
+    def start_points(self) -> dict:
+        """The start grasp points, arm -> (3,) [m], cylinder frame: the scenario's
+        ``[start]``, or, with ``auto``, the first of :func:`chompjax.start_pose.start_candidates`
+        that both arms reach clear of the planning obstacle and of each other by
+        ``task.clearance`` (computed once)."""
+        if self.sc.start_left is not None:
+            return {"left": np.asarray(self.sc.start_left, float),
+                    "right": np.asarray(self.sc.start_right, float)}
+        if self._derived is None:
+            self._derived = self._derived_start()
+        return {k: v.copy() for k, v in self._derived[0].items()}
+
+    def _derived_start(self) -> tuple:
+        """:meth:`start_points` for a scenario with ``[start] auto = true``, and the IK
+        solutions there (arm -> (7,) [rad])."""
+        task = self.sc.task
+        pts = {"left": start_candidates(float(self.cyl.radius), self.ring,
+                                           task.D_max * self.d_ring,
+                                           offset=self.sc.start_offset,
+                                           window_at=self._window_at)}
+        pts["right"] = mirrored(pts["left"])
+        # the catch rule of the key poses: an offset that brings the inside chord onto the
+        # back edge drops those candidates
+        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
+        ok = strand_behind(pts["left"] - half, pts["right"] - half, float(self.cyl.radius),
+                           float(self.ring.thickness))
+        qs = {}
+        for arm in ARMS:
+            qs[arm], ik = self.start_ik(arm, pts[arm])
+            ok &= ik & (self.arm_clearance(arm, qs[arm]) >= task.clearance)
+        for k in np.flatnonzero(ok):
+            if self.arm_arm_clearance("left", qs["left"][k], qs["right"][k]) >= task.clearance:
+                return ({arm: pts[arm][k] for arm in ARMS},
+                        {arm: qs[arm][k] for arm in ARMS})
+        raise ValueError(
+            f"no start found for [start] auto = true: of {len(ok)} candidates "
+            f"(chompjax.start_pose.start_candidates, first left = "
+            f"{np.round(pts['left'][0], 4).tolist()} m, cylinder frame), {int(ok.sum())} keep "
+            f"the inside chord behind the cylinder and are reachable by both arms clear of "
+            f"it, and none keeps the arms "
+            f"{task.clearance * 1e3:.0f} mm apart; give [start] left and right")
+
+    def start_configuration(self) -> dict:
+        """The start configuration, arm -> (7,) [rad]: the IK of :meth:`start_points` from
+        the robot's home (a derived start's from its search), checked against the
+        cylinder and the other arm."""
+        q = {}
+        start = self.start_points()
+        for arm, p in start.items():
+            if self._derived is not None:
+                qa, ok = self._derived[1][arm][None], np.ones(1, bool)
+            else:
+                qa, ok = self.solve_ik(arm, np.asarray(p), self.robot.home(arm))
+            if not ok[0]:
+                raise ValueError(
+                    f"start.{arm} = {np.round(p, 4).tolist()} (cylinder frame) is out of "
+                    f"reach of the {arm} arm with the gripper pointing down the cylinder axis "
+                    f"tilted by {self.sc.task.grasp_tilt_deg} deg (task.grasp_tilt_deg): the "
+                    f"cylinder at {list(self.cyl.top_centre)} may be out of reach")
+            if self.arm_clearance(arm, qa[0]) < 0:
+                raise ValueError(f"start.{arm} = {np.round(p, 4).tolist()} puts the {arm} "
+                                 "arm in collision with the cylinder")
+            q[arm] = qa[0]
+        d = self.arm_arm_distances("left", q["left"], q["right"])
+        if d.min() < 0.0:
+            i, j = np.unravel_index(np.argmin(d), d.shape)
+            bl, br = self.robot.sphere_bodies["left"][i], self.robot.sphere_bodies["right"][j]
+            raise ValueError(
+                f"start.left = {np.round(start['left'], 4).tolist()} and start.right = "
+                f"{np.round(start['right'], 4).tolist()} (cylinder frame) put the arms in "
+                f"contact: {bl} (left) and {br} (right) overlap by {-d.min() * 1e3:.1f} mm "
+                "(collision spheres); move the start grasp points apart")
+        return q

@@ -84,22 +84,35 @@ from chompjax import distance_grid as dg
 from chompjax import release_probe as rp
 from chompjax import ring_energy as re
 from chompjax import start_pose as sp
+from chompjax.catch import (  # noqa: F401  (the catch's geometry, re-exported)
+    Z_TOL,
+    CatchRules,
+    chord_axis_distance,
+    drape_holds,
+    ring_caught,
+    ring_inserted,
+    segment_hits_cylinder,
+    strand_behind,
+    strand_over_top,
+)
 from chompjax.exported import exported_jit
 from chompjax.functional import cast_floats
+from chompjax.key_poses import (  # noqa: F401  (Algorithm 1's grid, re-exported)
+    KeyPoseSearch,
+    SearchCounts,
+    initial_D,
+    key_pose_candidates,
+    key_pose_fallback,
+)
 from chompjax.kinematics import Robot, load_robot, sphere_centres
 from chompjax.report import grasp_points
 from chompjax.ring_step import StepProblem, solve_step
-from chompjax.scenario import Scenario, TaskParams
+from chompjax.scenario import Scenario
 
 ARMS = ("left", "right")
 #: how :meth:`Planner.plan` begins what it says after a plan from the derived start that
 #: is not inserted (before it plans again from the second start, or finds none)
 RETRY_SAID = "not inserted from the derived start"
-#: heights within this of ``task.z_min`` count as there [m]: the IK's position tolerance
-#: (a trajectory ends within it of its key pose). Measured (Baxter with a holder, z_min =
-#: -3 mm): a gripper that ended at -2.9 mm was sent 7 mm further down, and the ring no
-#: longer counted as caught.
-Z_TOL = 1e-3
 
 
 # --------------------------------------------------------------------------------------
@@ -122,178 +135,6 @@ def grasp_rotation_cyl(robot: Robot, arm: str = "left", tilt: float = 0.0) -> np
     s_cyl = np.array([1.0, 0.0, 0.0])
     cyl = np.column_stack([a_cyl, s_cyl, np.cross(a_cyl, s_cyl)])
     return cyl @ tool.T                            # R such that R a = a_cyl, R s = +x
-
-
-def segment_hits_cylinder(a, b, radius: float, height: float, samples: int = 200) -> bool:
-    """Whether segment a-b (cylinder frame) passes through the solid cylinder
-    (r < radius, -height < z < 0)."""
-    t = np.linspace(0.0, 1.0, samples)[:, None]
-    p = np.asarray(a) + t * (np.asarray(b) - np.asarray(a))
-    r = np.hypot(p[:, 0], p[:, 1])
-    return bool(np.any((r < radius) & (p[:, 2] < 0.0) & (p[:, 2] > -height)))
-
-
-def ring_inserted(gL_out, gR_out, pL, pR, radius: float, height: float) -> bool:
-    """Ending condition (sec. 4.2) from the grippers' positions (cylinder frame)."""
-    if segment_hits_cylinder(gL_out, gR_out, radius, height):
-        return False
-    return bool(pL[2] < 0.0 and pR[2] < 0.0 and pL[0] > 0.0 and pR[0] > 0.0)
-
-
-def chord_axis_distance(a, b) -> tuple[float, float]:
-    """Distance in the xy plane from the cylinder axis to the segment a-b (cylinder
-    frame), and the x of the segment's point closest to the axis."""
-    a = np.asarray(a, float)[..., :2]
-    b = np.asarray(b, float)[..., :2]
-    e = b - a
-    ee = np.sum(e * e, axis=-1)
-    u = np.clip(np.where(ee > 1e-18, -np.sum(a * e, axis=-1) / np.where(ee > 1e-18, ee, 1.0),
-                         0.0), 0.0, 1.0)
-    c = a + u[..., None] * e
-    return np.linalg.norm(c, axis=-1), c[..., 0]
-
-
-def strand_behind(a_in, b_in, radius: float, margin: float):
-    """Whether the inside chord a_in-b_in lies behind the cylinder: clear of its footprint
-    disk by ``margin`` and on the x < 0 side (broadcasts over leading axes)."""
-    d, x = chord_axis_distance(a_in, b_in)
-    return (d >= radius + margin) & (x < 0.0)
-
-
-def strand_over_top(a_out, b_out, radius: float, margin: float):
-    """Whether the outside chord a_out-b_out crosses the cylinder's footprint disk by at
-    least ``margin`` (the strand s_out then lies over the top face, broadcasts)."""
-    d, _ = chord_axis_distance(a_out, b_out)
-    return d <= radius - margin
-
-
-def drape_holds(a_out, b_out, radius: float, mu: float):
-    """Whether s_out, draped over the top face from ``a_out`` to ``b_out`` (cylinder frame,
-    (..., 3) [m], in the vertical plane through them: eq. 14's path), is held there by
-    Coulomb friction of coefficient ``mu`` at the two rim points: at each, the pull of the
-    strand along the rim's tangent (which slides the drape towards its shorter wrap round
-    the side) is at most ``mu`` times its pull across the rim edge. Both pulls are the
-    tension times a function of the geometry, so the test does not depend on the tension.
-
-    The sideways pull grows with the chord's angle to the rim's radius (zero through the
-    centre, the whole pull at the edge of the disk) and with how steeply the ends hang: a
-    chord 1 mm inside the edge of a 50 mm disk with its ends straight below the rim
-    slides unless mu >= 0.96 (``tests/test_task.py``, the closed form); one through the
-    centre holds without friction. Broadcasts over leading axes; True where the chord
-    misses the disk in xy (nothing to slide off). Only the two rim points are weighed
-    (the straight chord on the face presses nothing); the replay (bench_scenarios) is the
-    check of the rule."""
-    a, b = np.asarray(a_out, float), np.asarray(b_out, float)
-    e = b[..., :2] - a[..., :2]
-    ee = np.maximum(np.sum(e * e, axis=-1), 1e-18)
-    s0 = -np.sum(a[..., :2] * e, axis=-1) / ee
-    foot = a[..., :2] + s0[..., None] * e
-    h2 = radius * radius - np.sum(foot * foot, axis=-1)
-    half = np.sqrt(np.maximum(h2, 0.0) / ee)
-    ok = np.ones(np.broadcast(a[..., 0], b[..., 0]).shape, bool)
-    rim = [a[..., :2] + (s0 + sgn * half)[..., None] * e for sgn in (-1.0, 1.0)]
-    rim = [np.concatenate([c, np.zeros(c.shape[:-1] + (1,))], axis=-1) for c in rim]
-    for c, prev, nxt in ((rim[0], a, rim[1]), (rim[1], rim[0], b)):
-        u = [(p - c) / np.maximum(np.linalg.norm(p - c, axis=-1, keepdims=True), 1e-12)
-             for p in (prev, nxt)]
-        f = u[0] + u[1]                                        # the strand's pull / T
-        t = np.stack([-c[..., 1], c[..., 0], np.zeros_like(c[..., 0])], -1) / radius
-        ft = np.sum(f * t, axis=-1)
-        fn = np.linalg.norm(f - ft[..., None] * t, axis=-1)
-        ok &= np.abs(ft) <= mu * fn + 1e-12
-    return ok | (h2 <= 0.0)
-
-
-def ring_caught(pL, pR, task: TaskParams) -> bool:
-    """Catch state (see the module docstring): both grasp points at least
-    ``task.catch_depth`` below the top face, within ``Z_TOL`` (always True with the catch
-    phase off).
-
-    The key-pose rules of the catch phase only let a gripper below the top face while
-    s_in is behind the cylinder and s_out over its top, so this state, read off the
-    current grasp points, means the strand s_in has been lowered behind the cylinder."""
-    if task.catch_depth <= 0.0:
-        return True
-    return bool(pL[2] <= -task.catch_depth + Z_TOL and pR[2] <= -task.catch_depth + Z_TOL)
-
-
-def initial_D(pL, pR, d_ring: float, task: TaskParams) -> float:
-    """First D of a step's search [m] (sec. 4.1; see the module docstring)."""
-    above = pL[2] > 0.0 and pR[2] > 0.0
-    ahead = pL[0] > 0.0 and pR[0] > 0.0
-    return (task.D_init if (above or ahead) else 1.0) * d_ring
-
-
-def key_pose_candidates(p_move, p_other, d_ring: float, task: TaskParams, D0: float,
-                        Ds=None, back: bool = False):
-    """Algorithm 1's candidates in search order: (K, 3) points [m] and their (D [m],
-    alpha [rad]); ``Ds`` [m]: the D values (default D0 to D_max d_ring by dD d_ring).
-    ``back``: the same grid mirrored behind the other gripper (x_{i+1} = x_i - ...,
-    alpha negative; the catch phase's second search, :meth:`Planner.key_pose_search`)."""
-    z_o = p_other[2]
-    # a gripper parked at z_min ends within the IK tolerance of it, not exactly on it
-    z = z_o - task.dz if z_o > task.z_min + Z_TOL else z_o
-    sgn = np.sign(p_other[1]) or 1.0
-    alphas = np.arange(0.0, np.pi / 2 + 1e-9, task.d_alpha)
-    if Ds is None:
-        Ds = np.arange(D0, task.D_max * d_ring + 1e-9, task.dD * d_ring)
-    D, al = np.meshgrid(Ds, alphas, indexing="ij")
-    D, al = D.ravel(), al.ravel()
-    y = p_other[1] - D * np.cos(al) * sgn
-    dx = np.sqrt(np.maximum(D**2 - (y - p_other[1]) ** 2 - (z - z_o) ** 2, 0.0))
-    x = p_other[0] - dx if back else p_other[0] + dx
-    pts = np.column_stack([x, y, np.full_like(x, z)])
-    return pts, D, -al if back else al
-
-
-def _D_grids(d_ring: float, task: TaskParams) -> list:
-    """The D values [m] of a key-pose search, grid by grid: Algorithm 1's, D_init to D_max
-    (times d_ring, by dD), then, with ``task.D_extend``, grids of the same size beyond
-    D_max up to D_extend (each is searched only if the ones before it had nothing
-    feasible; the same size keeps one compiled IK)."""
-    step = task.dD * d_ring
-    base = np.arange(task.D_init * d_ring, task.D_max * d_ring + 1e-9, step)
-    grids = [base]
-    top = base[-1]
-    while task.D_extend > 0.0 and top + step <= task.D_extend * d_ring + 1e-9:
-        grids.append(np.minimum(top + step * np.arange(1, len(base) + 1),
-                                task.D_extend * d_ring))
-        top = grids[-1][-1]
-        if top >= task.D_extend * d_ring - 1e-9:
-            break
-    return grids
-
-
-def _search_grids(d_ring: float, task: TaskParams, caught: bool) -> list:
-    """The grids of a key-pose search in order, as (D values [m], behind): Algorithm 1's
-    (:func:`_D_grids`' first), then, before the ring is caught and with
-    ``task.catch_back``, the same mirrored behind the other gripper (searched while
-    fewer than ``task.retries`` candidates ahead are feasible,
-    :meth:`Planner._searched_grids`), then the D_extend grids.
-
-    Behind (not in the paper): the catch phase needs no advance, but Algorithm 1's
-    alpha in [0, pi/2] puts each key pose at or ahead of the other gripper, so catch
-    steps creep forward until no inside chord can stay behind the cylinder.
-    Measured (bench_scenarios, seed 0, n = 100): draw 19 (Baxter, R 42 mm) stopped at
-    step 3 with the left gripper's every candidate failing the catch rules (the right
-    gripper 33 mm behind the axis, its inside grasp point 43 mm, inside R + t); with
-    the grid behind it is inserted in 8 steps, in physics at 27.7 %. pr2-paper and
-    baxter-nitrile plan the same key poses either way (docs/validation.md)."""
-    grids = [(g, False) for g in _D_grids(d_ring, task)]
-    if task.catch_back and not caught:       # (catch_depth = 0: always caught)
-        grids.insert(1, (grids[0][0], True))
-    return grids
-
-
-def _bucket(k: int, least: int = 8) -> int:
-    """The power of two >= ``k`` (and >= ``least``): batches padded to it share programs."""
-    return max(least, 1 << max(int(k) - 1, 0).bit_length())
-
-
-def key_pose_fallback(p_move, task: TaskParams) -> np.ndarray:
-    """Algorithm 1 lines 20-21: a small move ahead (dx) and outward (dy)."""
-    sgn = np.sign(p_move[1]) or 1.0
-    return np.array([p_move[0] + task.dx, p_move[1] + sgn * task.dy, p_move[2]])
 
 
 #: the arm-arm grid's box: the other arm's spheres grown by the cost's reach (max(eps,
@@ -412,27 +253,14 @@ class AssemblyPlan:
         return t, pos, names, np.array(step_idx)
 
 
-class SearchCounts:
-    """How many of a key-pose search's ``total`` candidates (the fall-back not counted)
-    are left after each of its filters, in order: what a search that finds none says."""
-
-    def __init__(self, total: int):
-        self.total, self.left = total, []
-
-    def keep(self, name: str, ok: np.ndarray) -> np.ndarray:
-        """Record the candidates ``ok`` (the fall-back last) left after filter ``name``."""
-        self.left.append((name, int(np.count_nonzero(ok[:-1]))))
-        return ok
-
-    def __str__(self) -> str:
-        return f"of {self.total} candidates: " + ", ".join(f"{k} {n}" for n, k in self.left)
-
-
 # --------------------------------------------------------------------------------------
 # The assembly loop
 # --------------------------------------------------------------------------------------
-class Planner:
-    """Holds the robot, the cylinder and the ring of a scenario, and plans with them."""
+class Planner(sp.StartPoses, KeyPoseSearch, CatchRules):
+    """Holds the robot, the cylinder and the ring of a scenario, and plans with them: its
+    start (:class:`chompjax.start_pose.StartPoses`), the key-pose search of Algorithm 1
+    (:class:`chompjax.key_poses.KeyPoseSearch`), the catch rules and the ending condition
+    (:class:`chompjax.catch.CatchRules`), and here the steps and the assembly loop."""
 
     def __init__(self, sc: Scenario):
         self.sc = sc
@@ -542,105 +370,6 @@ class Planner:
         q[:, cont] -= 2 * np.pi * np.round((q[:, cont] - s[:, cont]) / (2 * np.pi))
         return q, ok
 
-    def limit_margin(self, arm: str, q) -> np.ndarray:
-        """The least distance [rad] of configurations ``q`` (..., 7) from the arm's joint
-        limits (continuous joints not counted; inf where all are)."""
-        lo, hi = self.robot.joint_limits(arm)
-        fin = np.isfinite(lo) & np.isfinite(hi)
-        q = np.asarray(q, float)
-        return np.min(np.where(fin, np.minimum(q - lo, hi - q), np.inf), axis=-1)
-
-    def start_ik(self, arm: str, pts) -> tuple[np.ndarray, np.ndarray]:
-        """IK of start candidates ``pts`` (K, 3) from the arm's home (:meth:`solve_ik`):
-        a solution with a joint within ``start_pose.LIMIT_MARGIN`` [rad] of its limit is
-        replaced by one with more margin from up to ``start_pose.LIMIT_TRIES`` more
-        batches (other random starts), until it has the margin; a candidate the first
-        batch does not reach stays unreached. Returns (q (K, 7), ok (K,))."""
-        q, ok = self.solve_ik(arm, pts, self.robot.home(arm))
-        m = self.limit_margin(arm, q)
-        for key in range(1, sp.LIMIT_TRIES + 1):
-            low = ok & (m < sp.LIMIT_MARGIN)       # a candidate out of reach stays so
-            if not low.any():
-                break
-            qk, okk = self.solve_ik(arm, pts, self.robot.home(arm), key=key)
-            mk = self.limit_margin(arm, qk)
-            better = low & okk & (mk > m)
-            q[better], m[better] = qk[better], mk[better]
-        return q, ok
-
-    def start_points(self) -> dict:
-        """The start grasp points, arm -> (3,) [m], cylinder frame: the scenario's
-        ``[start]``, or, with ``auto``, the first of :func:`chompjax.start_pose.start_candidates`
-        that both arms reach clear of the planning obstacle and of each other by
-        ``task.clearance`` (computed once)."""
-        if self.sc.start_left is not None:
-            return {"left": np.asarray(self.sc.start_left, float),
-                    "right": np.asarray(self.sc.start_right, float)}
-        if self._derived is None:
-            self._derived = self._derived_start()
-        return {k: v.copy() for k, v in self._derived[0].items()}
-
-    def _derived_start(self) -> tuple:
-        """:meth:`start_points` for a scenario with ``[start] auto = true``, and the IK
-        solutions there (arm -> (7,) [rad])."""
-        task = self.sc.task
-        pts = {"left": sp.start_candidates(float(self.cyl.radius), self.ring,
-                                           task.D_max * self.d_ring,
-                                           offset=self.sc.start_offset,
-                                           window_at=self._window_at)}
-        pts["right"] = sp.mirrored(pts["left"])
-        # the catch rule of the key poses: an offset that brings the inside chord onto the
-        # back edge drops those candidates
-        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
-        ok = strand_behind(pts["left"] - half, pts["right"] - half, float(self.cyl.radius),
-                           float(self.ring.thickness))
-        qs = {}
-        for arm in ARMS:
-            qs[arm], ik = self.start_ik(arm, pts[arm])
-            ok &= ik & (self.arm_clearance(arm, qs[arm]) >= task.clearance)
-        for k in np.flatnonzero(ok):
-            if self.arm_arm_clearance("left", qs["left"][k], qs["right"][k]) >= task.clearance:
-                return ({arm: pts[arm][k] for arm in ARMS},
-                        {arm: qs[arm][k] for arm in ARMS})
-        raise ValueError(
-            f"no start found for [start] auto = true: of {len(ok)} candidates "
-            f"(chompjax.start_pose.start_candidates, first left = "
-            f"{np.round(pts['left'][0], 4).tolist()} m, cylinder frame), {int(ok.sum())} keep "
-            f"the inside chord behind the cylinder and are reachable by both arms clear of "
-            f"it, and none keeps the arms "
-            f"{task.clearance * 1e3:.0f} mm apart; give [start] left and right")
-
-    def start_configuration(self) -> dict:
-        """The start configuration, arm -> (7,) [rad]: the IK of :meth:`start_points` from
-        the robot's home (a derived start's from its search), checked against the
-        cylinder and the other arm."""
-        q = {}
-        start = self.start_points()
-        for arm, p in start.items():
-            if self._derived is not None:
-                qa, ok = self._derived[1][arm][None], np.ones(1, bool)
-            else:
-                qa, ok = self.solve_ik(arm, np.asarray(p), self.robot.home(arm))
-            if not ok[0]:
-                raise ValueError(
-                    f"start.{arm} = {np.round(p, 4).tolist()} (cylinder frame) is out of "
-                    f"reach of the {arm} arm with the gripper pointing down the cylinder axis "
-                    f"tilted by {self.sc.task.grasp_tilt_deg} deg (task.grasp_tilt_deg): the "
-                    f"cylinder at {list(self.cyl.top_centre)} may be out of reach")
-            if self.arm_clearance(arm, qa[0]) < 0:
-                raise ValueError(f"start.{arm} = {np.round(p, 4).tolist()} puts the {arm} "
-                                 "arm in collision with the cylinder")
-            q[arm] = qa[0]
-        d = self.arm_arm_distances("left", q["left"], q["right"])
-        if d.min() < 0.0:
-            i, j = np.unravel_index(np.argmin(d), d.shape)
-            bl, br = self.robot.sphere_bodies["left"][i], self.robot.sphere_bodies["right"][j]
-            raise ValueError(
-                f"start.left = {np.round(start['left'], 4).tolist()} and start.right = "
-                f"{np.round(start['right'], 4).tolist()} (cylinder frame) put the arms in "
-                f"contact: {bl} (left) and {br} (right) overlap by {-d.min() * 1e3:.1f} mm "
-                "(collision spheres); move the start grasp points apart")
-        return q
 
     def problem(self, arm: str, q_start, q_goal, q_other,
                 ring_state: re.RingState | None = None) -> StepProblem:
@@ -684,229 +413,6 @@ class Planner:
         blo, bhi = dg.covering_box(lo, hi, flo, fhi, pad, ARM_ARM_REACH)
         return dict(other_grid=dg.sphere_union_grid(co, chain_o.sphere_radii, blo, bhi))
 
-    # -- Algorithm 1 ---------------------------------------------------------------------
-    def key_pose_search(self, arm: str, q: dict, state: re.RingState | None = None) -> list:
-        """Feasible key poses of Algorithm 1 in search order (with ``task.key_pose =
-        "least_stretch"``: by the deformation at the key pose, :meth:`candidate_deformation`,
-        in ring state ``state``): list of (P (3,), q_goal (7,), D, alpha, fallback)."""
-        other = "right" if arm == "left" else "left"
-        task = self.sc.task
-        p_move = self.grasp_cyl(arm, q[arm])
-        p_other = self.grasp_cyl(other, q[other])
-        pL = p_move if arm == "left" else p_other
-        pR = p_other if arm == "left" else p_move
-        D0 = initial_D(pL, pR, self.d_ring, task)
-        # always the full grid from the smallest D (fixed shapes: one compiled IK), with
-        # the D below this step's initial D masked out
-        # once caught, the ring stays caught (the ring state), even if a gripper ends a
-        # fraction of a millimetre above the catch depth
-        caught = ring_caught(pL, pR, task) or (state is not None and bool(state.in_caught))
-        fb = key_pose_fallback(p_move, task)
-        grids, fb_ok, fb_q = self._searched_grids(arm, q, p_move, p_other, D0, caught, fb)
-        pts = np.vstack([g[0] for g in grids] + [fb[None]])
-        Ds, als, ok = (np.concatenate([g[j] for g in grids] + [tail])
-                       for j, tail in ((1, [np.nan]), (2, [np.nan]), (3, [fb_ok])))
-        qs = np.vstack([g[4] for g in grids] + [fb_q[None]])
-        group = np.concatenate([np.full(len(g[0]), j) for j, g in enumerate(grids)])
-        order = np.flatnonzero(ok[:-1])               # the fall-back stays last
-        x_d = np.zeros(0)
-        if task.key_pose == "least_stretch" and len(order) > 1:
-            # by deformation within each grid, the grids in search order (behind last)
-            x_d = self.candidate_deformation(arm, pts[order], q, state)
-            rank = np.lexsort((x_d, group[order]))
-            order, x_d = order[rank], x_d[rank]
-        if ok[-1]:
-            order = np.append(order, len(pts) - 1)
-        if np.isfinite(task.max_strain) and len(order):
-            # the deformations the ordering did not compute (each candidate's once)
-            if len(x_d) < len(order):
-                x_d = np.concatenate([x_d, self.candidate_deformation(
-                    arm, pts[order[len(x_d):]], q, state)])
-            order = self._within_strain(pts, order, x_d)
-        out = []
-        for k in order:
-            fb = k == len(pts) - 1
-            out.append((pts[k], qs[k], float(Ds[k]) if not fb else float("nan"),
-                        float(als[k]) if not fb else float("nan"), bool(fb)))
-        return out
-
-    def _searched_grids(self, arm: str, q: dict, p_move, p_other, D0: float, caught: bool,
-                        fb):
-        """The grids of :func:`_search_grids` filtered in order (:meth:`_filter`, each with
-        the fall-back ``fb`` (3,) last) until one has a feasible candidate; the grid behind
-        the other gripper (the catch phase's) is searched as well while fewer than
-        ``task.retries`` are feasible ahead. Returns
-        ([(pts (K, 3), D (K,), alpha (K,), ok (K,), IK (K, 7)) per grid searched], the
-        fall-back's ok, its IK solution)."""
-        task = self.sc.task
-        grids, found = _search_grids(self.d_ring, task, caught), []
-        for k, (Dg, back) in enumerate(grids):
-            pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task, D0, Dg,
-                                               back)
-            ok, qs = self._filter(arm, q, np.vstack([pts, fb]), Ds >= D0 - 1e-12, p_move,
-                                  caught)
-            found.append((pts, Ds, als, ok[:-1], qs[:-1]))
-            n = sum(int(f[3].sum()) for f in found)
-            behind_next = k + 1 < len(grids) and grids[k + 1][1]
-            if n >= (task.retries if behind_next else 1):
-                break
-        return found, bool(ok[-1]), qs[-1]
-
-    def strain_limit(self) -> float:
-        """The most x_d may be [m]: ``task.max_strain`` x L0 (eq. 1; inf: no limit)."""
-        return self.sc.task.max_strain * float(re.rest_length(self.ring))
-
-    def _within_strain(self, pts, order, x_d) -> np.ndarray:
-        """The candidates ``order`` (indices into ``pts``, the fall-back last of ``pts``)
-        whose ring-model deformation ``x_d`` [m] at the key pose is within
-        :meth:`strain_limit`, in the same order; the count joins ``self.search_counts``."""
-        within = order[x_d <= self.strain_limit()]
-        keep = np.zeros(len(pts), bool)
-        keep[within] = True
-        self.search_counts.keep(f"stretching the ring at most {self.sc.task.max_strain:g} "
-                                "of L0", keep)
-        return within
-
-    def _filter(self, arm: str, q: dict, pts, D_ok, p_move, caught: bool):
-        """The feasible candidates of a key-pose search (``pts`` (K, 3) with the fall-back
-        last; ``D_ok`` (K - 1,): D at least the step's initial D; ``p_move`` the moving
-        grasp point; ``caught``: the advance rule instead of the catch rules): (ok (K,)
-        bool, IK solutions (K, 7)); the counts per filter in ``self.search_counts``."""
-        other = "right" if arm == "left" else "left"
-        task = self.sc.task
-        qs, ik = self.solve_ik(arm, pts, q[arm], local=True)
-        count = SearchCounts(len(pts) - 1)
-        ok = count.keep("reachable at D >= the step's initial D",
-                        ik & np.append(D_ok, True))
-        ok = count.keep("clear of the cylinder",
-                        ok & (self.arm_clearance(arm, qs) >= task.clearance))
-        # the two arms apart: sphere clearance at the candidate IK solutions (batched)
-        ok = count.keep("clear of the other arm",
-                        ok & (self.arm_arm_clearance(arm, qs, q[other]) >= task.clearance))
-        # each gripper keeps to its own side of the cylinder (crossing over would pass
-        # the arm, or the ring, through the cylinder)
-        side = 1.0 if arm == "left" else -1.0
-        ok = count.keep("on its own side", ok & (side * pts[:, 1] > 0.0))
-        if caught:
-            adv = pts[:, 0] - p_move[0]
-            ahead = (adv >= task.dX) & (adv <= task.dX_max)
-            ahead[-1] = True                # the fall-back has no dX condition
-            ok = count.keep("advancing dX to dX_max", ok & ahead)
-        else:
-            ok = count.keep("keeping the catch rules", ok & self.catch_ok(pts, other, q[other]))
-        self.search_counts = count
-        return ok, qs
-
-    def candidate_deformation(self, arm: str, pts, q: dict, state) -> np.ndarray:
-        """x_d [m] (``task.ring_model``) with the moving gripper's grasp points at each
-        candidate ``pts`` (K, 3) (the strand along +x, as :meth:`catch_ok`) and the other
-        gripper where it is, in ring state ``state``."""
-        other = "right" if arm == "left" else "left"
-        o_in, o_out = self.grasp_points_cyl(other, q[other])
-        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
-        m_in, m_out = pts - half, pts + half
-        o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_in.shape)
-        g = (m_in, m_out, o_in, o_out) if arm == "left" else (o_in, o_out, m_in, m_out)
-        st = re.RingState.initial() if state is None else state
-        k = len(pts)
-        # padded to a power of two: a few compiled shapes however many candidates remain
-        g = [np.concatenate([a, np.repeat(a[-1:], _bucket(k) - k, 0)]) for a in g]
-        return np.asarray(re.ring_deformation(*(jnp.asarray(a) for a in g), self.ring,
-                                              self.cyl.radius, self.cyl.height, state=st,
-                                              model=self.sc.task.ring_model))[:k]
-
-    def catch_holds(self, arm: str, m_in, m_out, o_in, o_out, margin: float) -> np.ndarray:
-        """The catch-phase rules (module docstring) for the moving gripper's grasp points
-        ``m_in``, ``m_out`` (K, 3) with the other's ``o_in``, ``o_out`` (3,): the inside
-        chord behind the cylinder, clear of its footprint by ``margin`` [m], and, wherever
-        an outside grasp point is below the top face, s_out over it: its chord crosses
-        the footprint by ``margin`` and the shortest path the ring model finds for it
-        (eq. 14 and its candidates) is the drape over the top (or the straight strand
-        above its rim), not a wrap round the side, unless s_out is slack over the top. A
-        taut s_out whose drape is longer than its wrap round the back slides off the back
-        edge: measured in the baxter-nitrile replay with a holder, where the chord crossed
-        5.5 mm inside the edge of the 25 mm cylinder. The rule is conservative (the drape
-        is a local minimum of the strand's length): pr2-horizontal, planned without it,
-        inserted in physics; ``task.catch_drape = false`` turns it off."""
-        o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_out.shape)
-        R = float(self.cyl.radius)
-        behind = strand_behind(m_in, o_in, R, margin)
-        below = np.minimum(m_out[:, 2], o_out[:, 2]) < 0.0
-        over = strand_over_top(m_out, o_out, R, margin)
-        g = (m_in, m_out, o_in, o_out) if arm == "left" else (o_in, o_out, m_in, m_out)
-        mode = np.asarray(re.ring_shape(*(jnp.asarray(x) for x in g), self.ring, R,
-                                        self.cyl.height).out_mode)
-        # over the top: draped on it (mode 1), straight above its rim (mode 0), or slack
-        # over it (its drape shorter than its rest length L0/2: no tension pulls it off)
-        drape = np.asarray(re.spring_length_draped(jnp.asarray(m_out), jnp.asarray(o_out), R,
-                                                   self.ring.g_w))
-        slack = drape <= 0.5 * float(re.rest_length(self.ring))
-        task = self.sc.task
-        held = drape_holds(m_out, o_out, R, task.catch_mu) if task.catch_mu > 0 else False
-        draped = (mode <= 1) | slack | held | (not task.catch_drape)
-        return behind & (~below | (over & draped))
-
-    def catch_ok(self, pts, other: str, q_other) -> np.ndarray:
-        """:meth:`catch_holds` for candidate key poses ``pts`` (K, 3) of the moving gripper
-        (the strand along +x), with the ring thickness as margin."""
-        o_in, o_out = self.grasp_points_cyl(other, q_other)
-        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])   # strand along +x
-        arm = "right" if other == "left" else "left"
-        return self.catch_holds(arm, pts - half, pts + half, o_in, o_out,
-                                float(self.ring.thickness))
-
-    def catch_path_ok(self, arm: str, traj, q_other, state: re.RingState) -> bool:
-        """:meth:`catch_holds` at every sample of a step's trajectory (margin 0) until the
-        ring is caught (``state.in_caught``).
-
-        Measured (``chompjax validate`` of baxter-nitrile): CHOMP's paths of the right arm
-        in steps 2 and 4 swung gr_out behind the back edge (x = -28 mm, R = 25 mm); s_out
-        slid off the top face behind the cylinder, both strands ended behind it (winding
-        0) and the stretched ring shot off at the release."""
-        if state.in_caught or self.sc.task.catch_depth <= 0.0:
-            return True
-        other = "right" if arm == "left" else "left"
-        m_in, m_out = self.grasp_points_cyl(arm, traj)
-        o_in, o_out = self.grasp_points_cyl(other, q_other)
-        return bool(np.all(self.catch_holds(arm, m_in, m_out, o_in, o_out, 0.0)))
-
-    def caught(self, q: dict) -> bool:
-        """Whether the ring is caught behind the cylinder (:func:`ring_caught`)."""
-        return ring_caught(self.grasp_cyl("left", q["left"]),
-                           self.grasp_cyl("right", q["right"]), self.sc.task)
-
-    def advance_ring_state(self, state: re.RingState, q: dict) -> re.RingState:
-        """The ring state after a step ending at ``q`` (:func:`re.advance_ring_state`):
-        caught once :meth:`caught` holds with both grasp points below the top face (with
-        the catch phase off, ``catch_depth = 0``: below the top and ahead of the axis, the
-        paper's sec. 4.2 guess); s_out in front once it is no longer draped."""
-        pL, pR = self.grasp_cyl("left", q["left"]), self.grasp_cyl("right", q["right"])
-        gl_in, gl_out = self.grasp_points_cyl("left", q["left"])
-        gr_in, gr_out = self.grasp_points_cyl("right", q["right"])
-        below = pL[2] < 0.0 and pR[2] < 0.0
-        if self.sc.task.catch_depth > 0.0:
-            catch = below and self.caught(q)
-        else:
-            catch = below and pL[0] > 0.0 and pR[0] > 0.0
-        shape = re.ring_shape(gl_in, gl_out, gr_in, gr_out, self.ring, self.cyl.radius,
-                              self.cyl.height, state=state)
-        new = re.advance_ring_state(state, shape, gl_out, gr_out, catch)
-        return re.RingState(in_caught=jnp.asarray(bool(new.in_caught)),
-                            out_front=jnp.asarray(bool(new.out_front)))
-
-    def inserted(self, q: dict) -> bool:
-        """The ending condition (sec. 4.2, :func:`ring_inserted`), with the catch.
-
-        Not "the ring state encloses the cylinder" (s_out's front wrap shorter than its
-        drape over the top): measured (pr2-paper, held model), a plan ended that way at
-        grippers beside the cylinder (x = +9 mm) was not inserted in physics: a taut
-        strand over the top edge is at a local minimum of its length and stays there
-        until its chord clears the top face, which is sec. 4.2's test."""
-        _, gl_out = self.grasp_points_cyl("left", q["left"])
-        _, gr_out = self.grasp_points_cyl("right", q["right"])
-        return self.caught(q) and ring_inserted(
-            gl_out, gr_out, self.grasp_cyl("left", q["left"]),
-            self.grasp_cyl("right", q["right"]), self.cyl.radius, self.cyl.height)
 
     def _drive_probes(self, probes, plan: AssemblyPlan, arm: str, traj, q: dict) -> None:
         """Drive each of ``probes`` (:class:`chompjax.release_probe.ReleaseProbe`) along a

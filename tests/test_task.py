@@ -148,7 +148,8 @@ def test_the_catch_phase_searches_behind_the_other_gripper_when_ahead_has_nothin
     where that has fewer than ``task.retries`` candidates keeping the catch rules."""
     import dataclasses
 
-    from chompjax.task import Planner, _search_grids
+    from chompjax.key_poses import _search_grids
+    from chompjax.task import Planner
 
     task = TaskParams()
     p_move, p_other = np.array([-0.08, 0.04, 0.02]), np.array([-0.05, -0.04, 0.02])
@@ -376,7 +377,7 @@ def test_a_search_without_key_poses_says_which_filter_left_none(tmp_path):
 def test_the_search_beyond_D_max_keeps_the_grid_size_and_stops_at_D_extend(tmp_path):
     import dataclasses
 
-    from chompjax.task import _D_grids
+    from chompjax.key_poses import _D_grids
 
     task = load_scenario("pr2-paper").task
     d = 0.1

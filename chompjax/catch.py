@@ -1,0 +1,214 @@
+"""The catch (sec. 4.2 and the catch phase, :mod:`chompjax.task`): where the ring's
+strands lie relative to the cylinder, judged from the grasp points alone, and the rules a
+key pose and a step's path keep while the ring is being caught.
+
+Everything is in the cylinder frame (origin at the centre of the top face, z out of the
+top, x the assembly direction). Units: metres. :class:`CatchRules` holds the
+:class:`chompjax.task.Planner` methods that apply these to a plan's grasp points and
+ring state.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from chompjax import ring_energy as re
+from chompjax.scenario import TaskParams
+
+#: heights within this of ``task.z_min`` count as there [m]: the IK's position tolerance
+#: (a trajectory ends within it of its key pose). Measured (Baxter with a holder, z_min =
+#: -3 mm): a gripper that ended at -2.9 mm was sent 7 mm further down, and the ring no
+#: longer counted as caught.
+Z_TOL = 1e-3
+
+
+def segment_hits_cylinder(a, b, radius: float, height: float, samples: int = 200) -> bool:
+    """Whether segment a-b (cylinder frame) passes through the solid cylinder
+    (r < radius, -height < z < 0)."""
+    t = np.linspace(0.0, 1.0, samples)[:, None]
+    p = np.asarray(a) + t * (np.asarray(b) - np.asarray(a))
+    r = np.hypot(p[:, 0], p[:, 1])
+    return bool(np.any((r < radius) & (p[:, 2] < 0.0) & (p[:, 2] > -height)))
+
+
+def ring_inserted(gL_out, gR_out, pL, pR, radius: float, height: float) -> bool:
+    """Ending condition (sec. 4.2) from the grippers' positions (cylinder frame)."""
+    if segment_hits_cylinder(gL_out, gR_out, radius, height):
+        return False
+    return bool(pL[2] < 0.0 and pR[2] < 0.0 and pL[0] > 0.0 and pR[0] > 0.0)
+
+
+def chord_axis_distance(a, b) -> tuple[float, float]:
+    """Distance in the xy plane from the cylinder axis to the segment a-b (cylinder
+    frame), and the x of the segment's point closest to the axis."""
+    a = np.asarray(a, float)[..., :2]
+    b = np.asarray(b, float)[..., :2]
+    e = b - a
+    ee = np.sum(e * e, axis=-1)
+    u = np.clip(np.where(ee > 1e-18, -np.sum(a * e, axis=-1) / np.where(ee > 1e-18, ee, 1.0),
+                         0.0), 0.0, 1.0)
+    c = a + u[..., None] * e
+    return np.linalg.norm(c, axis=-1), c[..., 0]
+
+
+def strand_behind(a_in, b_in, radius: float, margin: float):
+    """Whether the inside chord a_in-b_in lies behind the cylinder: clear of its footprint
+    disk by ``margin`` and on the x < 0 side (broadcasts over leading axes)."""
+    d, x = chord_axis_distance(a_in, b_in)
+    return (d >= radius + margin) & (x < 0.0)
+
+
+def strand_over_top(a_out, b_out, radius: float, margin: float):
+    """Whether the outside chord a_out-b_out crosses the cylinder's footprint disk by at
+    least ``margin`` (the strand s_out then lies over the top face, broadcasts)."""
+    d, _ = chord_axis_distance(a_out, b_out)
+    return d <= radius - margin
+
+
+def drape_holds(a_out, b_out, radius: float, mu: float):
+    """Whether s_out, draped over the top face from ``a_out`` to ``b_out`` (cylinder frame,
+    (..., 3) [m], in the vertical plane through them: eq. 14's path), is held there by
+    Coulomb friction of coefficient ``mu`` at the two rim points: at each, the pull of the
+    strand along the rim's tangent (which slides the drape towards its shorter wrap round
+    the side) is at most ``mu`` times its pull across the rim edge. Both pulls are the
+    tension times a function of the geometry, so the test does not depend on the tension.
+
+    The sideways pull grows with the chord's angle to the rim's radius (zero through the
+    centre, the whole pull at the edge of the disk) and with how steeply the ends hang: a
+    chord 1 mm inside the edge of a 50 mm disk with its ends straight below the rim
+    slides unless mu >= 0.96 (``tests/test_task.py``, the closed form); one through the
+    centre holds without friction. Broadcasts over leading axes; True where the chord
+    misses the disk in xy (nothing to slide off). Only the two rim points are weighed
+    (the straight chord on the face presses nothing); the replay (bench_scenarios) is the
+    check of the rule."""
+    a, b = np.asarray(a_out, float), np.asarray(b_out, float)
+    e = b[..., :2] - a[..., :2]
+    ee = np.maximum(np.sum(e * e, axis=-1), 1e-18)
+    s0 = -np.sum(a[..., :2] * e, axis=-1) / ee
+    foot = a[..., :2] + s0[..., None] * e
+    h2 = radius * radius - np.sum(foot * foot, axis=-1)
+    half = np.sqrt(np.maximum(h2, 0.0) / ee)
+    ok = np.ones(np.broadcast(a[..., 0], b[..., 0]).shape, bool)
+    rim = [a[..., :2] + (s0 + sgn * half)[..., None] * e for sgn in (-1.0, 1.0)]
+    rim = [np.concatenate([c, np.zeros(c.shape[:-1] + (1,))], axis=-1) for c in rim]
+    for c, prev, nxt in ((rim[0], a, rim[1]), (rim[1], rim[0], b)):
+        u = [(p - c) / np.maximum(np.linalg.norm(p - c, axis=-1, keepdims=True), 1e-12)
+             for p in (prev, nxt)]
+        f = u[0] + u[1]                                        # the strand's pull / T
+        t = np.stack([-c[..., 1], c[..., 0], np.zeros_like(c[..., 0])], -1) / radius
+        ft = np.sum(f * t, axis=-1)
+        fn = np.linalg.norm(f - ft[..., None] * t, axis=-1)
+        ok &= np.abs(ft) <= mu * fn + 1e-12
+    return ok | (h2 <= 0.0)
+
+
+def ring_caught(pL, pR, task: TaskParams) -> bool:
+    """Catch state (see the module docstring): both grasp points at least
+    ``task.catch_depth`` below the top face, within ``Z_TOL`` (always True with the catch
+    phase off).
+
+    The key-pose rules of the catch phase only let a gripper below the top face while
+    s_in is behind the cylinder and s_out over its top, so this state, read off the
+    current grasp points, means the strand s_in has been lowered behind the cylinder."""
+    if task.catch_depth <= 0.0:
+        return True
+    return bool(pL[2] <= -task.catch_depth + Z_TOL and pR[2] <= -task.catch_depth + Z_TOL)
+
+
+class CatchRules:
+    """The catch rules and the ending condition of :class:`chompjax.task.Planner` (a
+    mixin: it reads the planner's scenario ``sc``, cylinder ``cyl``, ring and robot)."""
+
+    def catch_holds(self, arm: str, m_in, m_out, o_in, o_out, margin: float) -> np.ndarray:
+        """The catch-phase rules (module docstring) for the moving gripper's grasp points
+        ``m_in``, ``m_out`` (K, 3) with the other's ``o_in``, ``o_out`` (3,): the inside
+        chord behind the cylinder, clear of its footprint by ``margin`` [m], and, wherever
+        an outside grasp point is below the top face, s_out over it: its chord crosses
+        the footprint by ``margin`` and the shortest path the ring model finds for it
+        (eq. 14 and its candidates) is the drape over the top (or the straight strand
+        above its rim), not a wrap round the side, unless s_out is slack over the top. A
+        taut s_out whose drape is longer than its wrap round the back slides off the back
+        edge: measured in the baxter-nitrile replay with a holder, where the chord crossed
+        5.5 mm inside the edge of the 25 mm cylinder. The rule is conservative (the drape
+        is a local minimum of the strand's length): pr2-horizontal, planned without it,
+        inserted in physics; ``task.catch_drape = false`` turns it off."""
+        o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_out.shape)
+        R = float(self.cyl.radius)
+        behind = strand_behind(m_in, o_in, R, margin)
+        below = np.minimum(m_out[:, 2], o_out[:, 2]) < 0.0
+        over = strand_over_top(m_out, o_out, R, margin)
+        g = (m_in, m_out, o_in, o_out) if arm == "left" else (o_in, o_out, m_in, m_out)
+        mode = np.asarray(re.ring_shape(*(jnp.asarray(x) for x in g), self.ring, R,
+                                        self.cyl.height).out_mode)
+        # over the top: draped on it (mode 1), straight above its rim (mode 0), or slack
+        # over it (its drape shorter than its rest length L0/2: no tension pulls it off)
+        drape = np.asarray(re.spring_length_draped(jnp.asarray(m_out), jnp.asarray(o_out), R,
+                                                   self.ring.g_w))
+        slack = drape <= 0.5 * float(re.rest_length(self.ring))
+        task = self.sc.task
+        held = drape_holds(m_out, o_out, R, task.catch_mu) if task.catch_mu > 0 else False
+        draped = (mode <= 1) | slack | held | (not task.catch_drape)
+        return behind & (~below | (over & draped))
+
+    def catch_ok(self, pts, other: str, q_other) -> np.ndarray:
+        """:meth:`catch_holds` for candidate key poses ``pts`` (K, 3) of the moving gripper
+        (the strand along +x), with the ring thickness as margin."""
+        o_in, o_out = self.grasp_points_cyl(other, q_other)
+        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])   # strand along +x
+        arm = "right" if other == "left" else "left"
+        return self.catch_holds(arm, pts - half, pts + half, o_in, o_out,
+                                float(self.ring.thickness))
+
+    def catch_path_ok(self, arm: str, traj, q_other, state: re.RingState) -> bool:
+        """:meth:`catch_holds` at every sample of a step's trajectory (margin 0) until the
+        ring is caught (``state.in_caught``).
+
+        Measured (``chompjax validate`` of baxter-nitrile): CHOMP's paths of the right arm
+        in steps 2 and 4 swung gr_out behind the back edge (x = -28 mm, R = 25 mm); s_out
+        slid off the top face behind the cylinder, both strands ended behind it (winding
+        0) and the stretched ring shot off at the release."""
+        if state.in_caught or self.sc.task.catch_depth <= 0.0:
+            return True
+        other = "right" if arm == "left" else "left"
+        m_in, m_out = self.grasp_points_cyl(arm, traj)
+        o_in, o_out = self.grasp_points_cyl(other, q_other)
+        return bool(np.all(self.catch_holds(arm, m_in, m_out, o_in, o_out, 0.0)))
+
+    def caught(self, q: dict) -> bool:
+        """Whether the ring is caught behind the cylinder (:func:`ring_caught`)."""
+        return ring_caught(self.grasp_cyl("left", q["left"]),
+                           self.grasp_cyl("right", q["right"]), self.sc.task)
+
+    def advance_ring_state(self, state: re.RingState, q: dict) -> re.RingState:
+        """The ring state after a step ending at ``q`` (:func:`re.advance_ring_state`):
+        caught once :meth:`caught` holds with both grasp points below the top face (with
+        the catch phase off, ``catch_depth = 0``: below the top and ahead of the axis, the
+        paper's sec. 4.2 guess); s_out in front once it is no longer draped."""
+        pL, pR = self.grasp_cyl("left", q["left"]), self.grasp_cyl("right", q["right"])
+        gl_in, gl_out = self.grasp_points_cyl("left", q["left"])
+        gr_in, gr_out = self.grasp_points_cyl("right", q["right"])
+        below = pL[2] < 0.0 and pR[2] < 0.0
+        if self.sc.task.catch_depth > 0.0:
+            catch = below and self.caught(q)
+        else:
+            catch = below and pL[0] > 0.0 and pR[0] > 0.0
+        shape = re.ring_shape(gl_in, gl_out, gr_in, gr_out, self.ring, self.cyl.radius,
+                              self.cyl.height, state=state)
+        new = re.advance_ring_state(state, shape, gl_out, gr_out, catch)
+        return re.RingState(in_caught=jnp.asarray(bool(new.in_caught)),
+                            out_front=jnp.asarray(bool(new.out_front)))
+
+    def inserted(self, q: dict) -> bool:
+        """The ending condition (sec. 4.2, :func:`ring_inserted`), with the catch.
+
+        Not "the ring state encloses the cylinder" (s_out's front wrap shorter than its
+        drape over the top): measured (pr2-paper, held model), a plan ended that way at
+        grippers beside the cylinder (x = +9 mm) was not inserted in physics: a taut
+        strand over the top edge is at a local minimum of its length and stays there
+        until its chord clears the top face, which is sec. 4.2's test."""
+        _, gl_out = self.grasp_points_cyl("left", q["left"])
+        _, gr_out = self.grasp_points_cyl("right", q["right"])
+        return self.caught(q) and ring_inserted(
+            gl_out, gr_out, self.grasp_cyl("left", q["left"]),
+            self.grasp_cyl("right", q["right"]), self.cyl.radius, self.cyl.height)

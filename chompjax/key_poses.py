@@ -1,0 +1,250 @@
+"""Key poses of Algorithm 1 (sec. 4.1): the candidate grid of a step (alpha, D and the
+catch phase's descent), its order, the fall-back, and the search that filters the
+candidates (reach, clearance, sides, the catch rules, the strain limit) and orders the
+feasible ones (``task.key_pose``).
+
+Cylinder frame, metres. :class:`KeyPoseSearch` holds the :class:`chompjax.task.Planner`
+methods of the search; the choices where the paper is ambiguous are listed in
+:mod:`chompjax.task`'s docstring.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from chompjax import ring_energy as re
+from chompjax.catch import Z_TOL, ring_caught
+from chompjax.scenario import TaskParams
+
+
+def initial_D(pL, pR, d_ring: float, task: TaskParams) -> float:
+    """First D of a step's search [m] (sec. 4.1; see the module docstring)."""
+    above = pL[2] > 0.0 and pR[2] > 0.0
+    ahead = pL[0] > 0.0 and pR[0] > 0.0
+    return (task.D_init if (above or ahead) else 1.0) * d_ring
+
+
+def key_pose_candidates(p_move, p_other, d_ring: float, task: TaskParams, D0: float,
+                        Ds=None, back: bool = False):
+    """Algorithm 1's candidates in search order: (K, 3) points [m] and their (D [m],
+    alpha [rad]); ``Ds`` [m]: the D values (default D0 to D_max d_ring by dD d_ring).
+    ``back``: the same grid mirrored behind the other gripper (x_{i+1} = x_i - ...,
+    alpha negative; the catch phase's second search, :meth:`Planner.key_pose_search`)."""
+    z_o = p_other[2]
+    # a gripper parked at z_min ends within the IK tolerance of it, not exactly on it
+    z = z_o - task.dz if z_o > task.z_min + Z_TOL else z_o
+    sgn = np.sign(p_other[1]) or 1.0
+    alphas = np.arange(0.0, np.pi / 2 + 1e-9, task.d_alpha)
+    if Ds is None:
+        Ds = np.arange(D0, task.D_max * d_ring + 1e-9, task.dD * d_ring)
+    D, al = np.meshgrid(Ds, alphas, indexing="ij")
+    D, al = D.ravel(), al.ravel()
+    y = p_other[1] - D * np.cos(al) * sgn
+    dx = np.sqrt(np.maximum(D**2 - (y - p_other[1]) ** 2 - (z - z_o) ** 2, 0.0))
+    x = p_other[0] - dx if back else p_other[0] + dx
+    pts = np.column_stack([x, y, np.full_like(x, z)])
+    return pts, D, -al if back else al
+
+
+def _D_grids(d_ring: float, task: TaskParams) -> list:
+    """The D values [m] of a key-pose search, grid by grid: Algorithm 1's, D_init to D_max
+    (times d_ring, by dD), then, with ``task.D_extend``, grids of the same size beyond
+    D_max up to D_extend (each is searched only if the ones before it had nothing
+    feasible; the same size keeps one compiled IK)."""
+    step = task.dD * d_ring
+    base = np.arange(task.D_init * d_ring, task.D_max * d_ring + 1e-9, step)
+    grids = [base]
+    top = base[-1]
+    while task.D_extend > 0.0 and top + step <= task.D_extend * d_ring + 1e-9:
+        grids.append(np.minimum(top + step * np.arange(1, len(base) + 1),
+                                task.D_extend * d_ring))
+        top = grids[-1][-1]
+        if top >= task.D_extend * d_ring - 1e-9:
+            break
+    return grids
+
+
+def _search_grids(d_ring: float, task: TaskParams, caught: bool) -> list:
+    """The grids of a key-pose search in order, as (D values [m], behind): Algorithm 1's
+    (:func:`_D_grids`' first), then, before the ring is caught and with
+    ``task.catch_back``, the same mirrored behind the other gripper (searched while
+    fewer than ``task.retries`` candidates ahead are feasible,
+    :meth:`Planner._searched_grids`), then the D_extend grids.
+
+    Behind (not in the paper): the catch phase needs no advance, but Algorithm 1's
+    alpha in [0, pi/2] puts each key pose at or ahead of the other gripper, so catch
+    steps creep forward until no inside chord can stay behind the cylinder.
+    Measured (bench_scenarios, seed 0, n = 100): draw 19 (Baxter, R 42 mm) stopped at
+    step 3 with the left gripper's every candidate failing the catch rules (the right
+    gripper 33 mm behind the axis, its inside grasp point 43 mm, inside R + t); with
+    the grid behind it is inserted in 8 steps, in physics at 27.7 %. pr2-paper and
+    baxter-nitrile plan the same key poses either way (docs/validation.md)."""
+    grids = [(g, False) for g in _D_grids(d_ring, task)]
+    if task.catch_back and not caught:       # (catch_depth = 0: always caught)
+        grids.insert(1, (grids[0][0], True))
+    return grids
+
+
+def _bucket(k: int, least: int = 8) -> int:
+    """The power of two >= ``k`` (and >= ``least``): batches padded to it share programs."""
+    return max(least, 1 << max(int(k) - 1, 0).bit_length())
+
+
+def key_pose_fallback(p_move, task: TaskParams) -> np.ndarray:
+    """Algorithm 1 lines 20-21: a small move ahead (dx) and outward (dy)."""
+    sgn = np.sign(p_move[1]) or 1.0
+    return np.array([p_move[0] + task.dx, p_move[1] + sgn * task.dy, p_move[2]])
+
+
+class SearchCounts:
+    """How many of a key-pose search's ``total`` candidates (the fall-back not counted)
+    are left after each of its filters, in order: what a search that finds none says."""
+
+    def __init__(self, total: int):
+        self.total, self.left = total, []
+
+    def keep(self, name: str, ok: np.ndarray) -> np.ndarray:
+        """Record the candidates ``ok`` (the fall-back last) left after filter ``name``."""
+        self.left.append((name, int(np.count_nonzero(ok[:-1]))))
+        return ok
+
+    def __str__(self) -> str:
+        return f"of {self.total} candidates: " + ", ".join(f"{k} {n}" for n, k in self.left)
+
+
+class KeyPoseSearch:
+    """The key-pose search of :class:`chompjax.task.Planner` (a mixin: it reads the
+    planner's scenario ``sc``, cylinder ``cyl``, ring and robot, and calls its IK and
+    clearance methods)."""
+
+    # -- Algorithm 1 ---------------------------------------------------------------------
+    def key_pose_search(self, arm: str, q: dict, state: re.RingState | None = None) -> list:
+        """Feasible key poses of Algorithm 1 in search order (with ``task.key_pose =
+        "least_stretch"``: by the deformation at the key pose, :meth:`candidate_deformation`,
+        in ring state ``state``): list of (P (3,), q_goal (7,), D, alpha, fallback)."""
+        other = "right" if arm == "left" else "left"
+        task = self.sc.task
+        p_move = self.grasp_cyl(arm, q[arm])
+        p_other = self.grasp_cyl(other, q[other])
+        pL = p_move if arm == "left" else p_other
+        pR = p_other if arm == "left" else p_move
+        D0 = initial_D(pL, pR, self.d_ring, task)
+        # always the full grid from the smallest D (fixed shapes: one compiled IK), with
+        # the D below this step's initial D masked out
+        # once caught, the ring stays caught (the ring state), even if a gripper ends a
+        # fraction of a millimetre above the catch depth
+        caught = ring_caught(pL, pR, task) or (state is not None and bool(state.in_caught))
+        fb = key_pose_fallback(p_move, task)
+        grids, fb_ok, fb_q = self._searched_grids(arm, q, p_move, p_other, D0, caught, fb)
+        pts = np.vstack([g[0] for g in grids] + [fb[None]])
+        Ds, als, ok = (np.concatenate([g[j] for g in grids] + [tail])
+                       for j, tail in ((1, [np.nan]), (2, [np.nan]), (3, [fb_ok])))
+        qs = np.vstack([g[4] for g in grids] + [fb_q[None]])
+        group = np.concatenate([np.full(len(g[0]), j) for j, g in enumerate(grids)])
+        order = np.flatnonzero(ok[:-1])               # the fall-back stays last
+        x_d = np.zeros(0)
+        if task.key_pose == "least_stretch" and len(order) > 1:
+            # by deformation within each grid, the grids in search order (behind last)
+            x_d = self.candidate_deformation(arm, pts[order], q, state)
+            rank = np.lexsort((x_d, group[order]))
+            order, x_d = order[rank], x_d[rank]
+        if ok[-1]:
+            order = np.append(order, len(pts) - 1)
+        if np.isfinite(task.max_strain) and len(order):
+            # the deformations the ordering did not compute (each candidate's once)
+            if len(x_d) < len(order):
+                x_d = np.concatenate([x_d, self.candidate_deformation(
+                    arm, pts[order[len(x_d):]], q, state)])
+            order = self._within_strain(pts, order, x_d)
+        out = []
+        for k in order:
+            fb = k == len(pts) - 1
+            out.append((pts[k], qs[k], float(Ds[k]) if not fb else float("nan"),
+                        float(als[k]) if not fb else float("nan"), bool(fb)))
+        return out
+
+    def _searched_grids(self, arm: str, q: dict, p_move, p_other, D0: float, caught: bool,
+                        fb):
+        """The grids of :func:`_search_grids` filtered in order (:meth:`_filter`, each with
+        the fall-back ``fb`` (3,) last) until one has a feasible candidate; the grid behind
+        the other gripper (the catch phase's) is searched as well while fewer than
+        ``task.retries`` are feasible ahead. Returns
+        ([(pts (K, 3), D (K,), alpha (K,), ok (K,), IK (K, 7)) per grid searched], the
+        fall-back's ok, its IK solution)."""
+        task = self.sc.task
+        grids, found = _search_grids(self.d_ring, task, caught), []
+        for k, (Dg, back) in enumerate(grids):
+            pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task, D0, Dg,
+                                               back)
+            ok, qs = self._filter(arm, q, np.vstack([pts, fb]), Ds >= D0 - 1e-12, p_move,
+                                  caught)
+            found.append((pts, Ds, als, ok[:-1], qs[:-1]))
+            n = sum(int(f[3].sum()) for f in found)
+            behind_next = k + 1 < len(grids) and grids[k + 1][1]
+            if n >= (task.retries if behind_next else 1):
+                break
+        return found, bool(ok[-1]), qs[-1]
+
+    def strain_limit(self) -> float:
+        """The most x_d may be [m]: ``task.max_strain`` x L0 (eq. 1; inf: no limit)."""
+        return self.sc.task.max_strain * float(re.rest_length(self.ring))
+
+    def _within_strain(self, pts, order, x_d) -> np.ndarray:
+        """The candidates ``order`` (indices into ``pts``, the fall-back last of ``pts``)
+        whose ring-model deformation ``x_d`` [m] at the key pose is within
+        :meth:`strain_limit`, in the same order; the count joins ``self.search_counts``."""
+        within = order[x_d <= self.strain_limit()]
+        keep = np.zeros(len(pts), bool)
+        keep[within] = True
+        self.search_counts.keep(f"stretching the ring at most {self.sc.task.max_strain:g} "
+                                "of L0", keep)
+        return within
+
+    def _filter(self, arm: str, q: dict, pts, D_ok, p_move, caught: bool):
+        """The feasible candidates of a key-pose search (``pts`` (K, 3) with the fall-back
+        last; ``D_ok`` (K - 1,): D at least the step's initial D; ``p_move`` the moving
+        grasp point; ``caught``: the advance rule instead of the catch rules): (ok (K,)
+        bool, IK solutions (K, 7)); the counts per filter in ``self.search_counts``."""
+        other = "right" if arm == "left" else "left"
+        task = self.sc.task
+        qs, ik = self.solve_ik(arm, pts, q[arm], local=True)
+        count = SearchCounts(len(pts) - 1)
+        ok = count.keep("reachable at D >= the step's initial D",
+                        ik & np.append(D_ok, True))
+        ok = count.keep("clear of the cylinder",
+                        ok & (self.arm_clearance(arm, qs) >= task.clearance))
+        # the two arms apart: sphere clearance at the candidate IK solutions (batched)
+        ok = count.keep("clear of the other arm",
+                        ok & (self.arm_arm_clearance(arm, qs, q[other]) >= task.clearance))
+        # each gripper keeps to its own side of the cylinder (crossing over would pass
+        # the arm, or the ring, through the cylinder)
+        side = 1.0 if arm == "left" else -1.0
+        ok = count.keep("on its own side", ok & (side * pts[:, 1] > 0.0))
+        if caught:
+            adv = pts[:, 0] - p_move[0]
+            ahead = (adv >= task.dX) & (adv <= task.dX_max)
+            ahead[-1] = True                # the fall-back has no dX condition
+            ok = count.keep("advancing dX to dX_max", ok & ahead)
+        else:
+            ok = count.keep("keeping the catch rules", ok & self.catch_ok(pts, other, q[other]))
+        self.search_counts = count
+        return ok, qs
+
+    def candidate_deformation(self, arm: str, pts, q: dict, state) -> np.ndarray:
+        """x_d [m] (``task.ring_model``) with the moving gripper's grasp points at each
+        candidate ``pts`` (K, 3) (the strand along +x, as :meth:`catch_ok`) and the other
+        gripper where it is, in ring state ``state``."""
+        other = "right" if arm == "left" else "left"
+        o_in, o_out = self.grasp_points_cyl(other, q[other])
+        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
+        m_in, m_out = pts - half, pts + half
+        o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_in.shape)
+        g = (m_in, m_out, o_in, o_out) if arm == "left" else (o_in, o_out, m_in, m_out)
+        st = re.RingState.initial() if state is None else state
+        k = len(pts)
+        # padded to a power of two: a few compiled shapes however many candidates remain
+        g = [np.concatenate([a, np.repeat(a[-1:], _bucket(k) - k, 0)]) for a in g]
+        return np.asarray(re.ring_deformation(*(jnp.asarray(a) for a in g), self.ring,
+                                              self.cyl.radius, self.cyl.height, state=st,
+                                              model=self.sc.task.ring_model))[:k]

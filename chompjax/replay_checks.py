@@ -80,6 +80,23 @@ def _arc(a: np.ndarray, b: np.ndarray, r: float, k: int, z: float, through: floa
     return np.stack([r * np.cos(ang), r * np.sin(ang), np.full(k, z)], 1)
 
 
+def _hold_and_settle(rm: physics.RingModel, g: tuple, rw: float, z: float,
+                     settle_s: float) -> tuple[np.ndarray, float]:
+    """Hold the ring at the grasp points ``g`` (gl_in, gl_out, gr_in, gr_out) [m], its free
+    strands started on the circle of radius ``rw`` [m] at height ``z`` [m] (s_out round the
+    front, s_in round the back), and settle ``settle_s`` [s]. Returns the vertex
+    positions (N, 3) [m] and the final largest vertex speed [m/s]."""
+    held = physics._hold_targets(rm, *g)
+    n = len(rm.hold_left)
+    k = (rm.n_vert - 2 * n) // 2
+    s_out = _arc(g[1], g[3], rw, k, z, 0.0)             # gl_out -> front -> gr_out
+    s_in = _arc(g[2], g[0], rw, k, z, np.pi)            # gr_in -> back -> gl_in
+    physics.set_ring_shape(rm, np.concatenate([held[:n], s_out, held[n:], s_in]))
+    rm.data.mocap_pos[:] = held
+    speed = _run(rm, settle_s)
+    return rm.data.flexvert_xpos.copy(), speed
+
+
 def taut_loop_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: float = 0.2, *,
                     side_gap: float = 0.015, settle_s: float = 1.0, **model_kw) -> dict:
     """Hold a ring round the cylinder with two fixed grippers beside it (grasp pieces along
@@ -97,16 +114,7 @@ def taut_loop_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: float
     y, z = R + t / 2 + side_gap, -h / 3
     gl_in, gl_out = np.array([-g_w / 2, y, z]), np.array([g_w / 2, y, z])
     g = (gl_in, gl_out, gl_in * [1, -1, 1], gl_out * [1, -1, 1])
-    held = physics._hold_targets(rm, *g)
-    n = len(rm.hold_left)
-    k = (rm.n_vert - 2 * n) // 2
-    rw = R + t / 2 + 0.015
-    s_out = _arc(g[1], g[3], rw, k, z, 0.0)             # gl_out -> front -> gr_out
-    s_in = _arc(g[2], g[0], rw, k, z, np.pi)            # gr_in -> back -> gl_in
-    physics.set_ring_shape(rm, np.concatenate([held[:n], s_out, held[n:], s_in]))
-    rm.data.mocap_pos[:] = held
-    speed = _run(rm, settle_s)
-    p = rm.data.flexvert_xpos.copy()
+    p, speed = _hold_and_settle(rm, g, R + t / 2 + 0.015, z, settle_s)
     sim = physics._perimeter(p)
     ref = convex_hull_perimeter(np.stack(g), R + t / 2)
     return {"perimeter_m": sim, "taut_loop_m": ref, "error_m": sim - ref,
@@ -273,16 +281,7 @@ def ending_floor_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: fl
     y, (xl, xr) = floor["y"], floor["x_out"]
     g = (np.array([xl - g_w, y, z]), np.array([xl, y, z]),
          np.array([xr - g_w, -y, z]), np.array([xr, -y, z]))
-    held = physics._hold_targets(rm, *g)
-    n = len(rm.hold_left)
-    k = (rm.n_vert - 2 * n) // 2
-    rw = R + t / 2 + 0.015
-    s_out = _arc(g[1], g[3], rw, k, z, 0.0)             # gl_out -> front -> gr_out
-    s_in = _arc(g[2], g[0], rw, k, z, np.pi)            # gr_in -> back -> gl_in
-    physics.set_ring_shape(rm, np.concatenate([held[:n], s_out, held[n:], s_in]))
-    rm.data.mocap_pos[:] = held
-    speed = _run(rm, settle_s)
-    p = rm.data.flexvert_xpos.copy()
+    p, speed = _hold_and_settle(rm, g, R + t / 2 + 0.015, z, settle_s)
     s_out_strain, s_in_strain = physics.strand_strains(rm, p[None])[0]
     return {"s_in_strain": float(s_in_strain), "s_out_strain": float(s_out_strain),
             "strain": physics._perimeter(p) / rm.rest_perimeter - 1,

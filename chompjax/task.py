@@ -1,6 +1,12 @@
 """Assembly task planning (sec. 4): key poses (Algorithm 1), the ending condition
 (sec. 4.2) and the dual-arm assembly loop that calls the step planner (sec. 5).
 
+:class:`Planner` is built from one module per idea: the start
+(:class:`chompjax.start_pose.StartPoses`), Algorithm 1's grid and key-pose search
+(:mod:`chompjax.key_poses`), where the strands lie and the catch rules and ending
+condition (:mod:`chompjax.catch`); this module has the steps and the assembly loop, and
+re-exports the moved names. The choices below hold across them.
+
 Everything geometric is done in the CYLINDER FRAME (origin at the centre of the top
 face, z out of the top along the axis, x the assembly direction; see
 :class:`chompjax.scenario.CylinderSpec`), so any cylinder pose works by its transform.

@@ -273,8 +273,23 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
     for sec in ("ring", "cylinder"):
         if not isinstance(d.get(sec), dict):
             raise ValueError(f"scenario section [{sec}] is missing")
-    ring = _ring(d["ring"])
-    c = d["cylinder"]
+    ring, cyl = _ring(d["ring"]), _cylinder(d["cylinder"])
+    start_left, start_right, start_offset = _start(d.get("start", {"auto": True}))
+    task = _task(d.get("task", {}))
+    planner = _planner(d.get("planner", {}), d.get("weights", {}))
+    torso = d.get("torso_height")
+    if torso is not None:
+        torso = _num(d, "torso_height", "", positive=False, minimum=0.0)
+    return Scenario(
+        name=str(d.get("name", "scenario")), robot=d["robot"], ring=ring, cylinder=cyl,
+        start_left=start_left, start_right=start_right, task=task, planner=planner,
+        torso_height=torso, source=source,
+        holder=_holder(d["holder"], ring) if "holder" in d else None,
+        start_offset=start_offset)
+
+
+def _cylinder(c: dict) -> CylinderSpec:
+    """[cylinder]: top centre, axis and assembly direction (world) [m], radius, height [m]."""
     _check_keys(c, ("top_centre", "axis", "direction", "radius", "height"), "cylinder")
     cyl = CylinderSpec(
         top_centre=_vec3(c, "top_centre", "cylinder"),
@@ -286,49 +301,48 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
     if np.linalg.norm(cyl.axis) < 1e-9:
         raise ValueError(f"scenario field cylinder.axis must be non-zero, got {cyl.axis}")
     cyl.frame()
-    start_left, start_right, start_offset = _start(d.get("start", {"auto": True}))
-    task_tbl = d.get("task", {})
-    _check_keys(task_tbl, [f.name for f in dataclasses.fields(TaskParams)], "task")
-    task_kw = {}
-    for f in dataclasses.fields(TaskParams):
-        if f.name in task_tbl:
-            if f.name == "max_steps":
-                v = task_tbl[f.name]
-                if not isinstance(v, int) or v < 1:
-                    raise ValueError(f"scenario field task.max_steps must be an integer >= 1, "
-                                     f"got {v!r}")
-                task_kw[f.name] = v
-            elif f.name in ("arm_arm", "catch_drape", "catch_back"):
-                if not isinstance(task_tbl[f.name], bool):
-                    raise ValueError(f"scenario field task.{f.name} must be true or false, "
-                                     f"got {task_tbl[f.name]!r}")
-                task_kw[f.name] = task_tbl[f.name]
-            elif f.name in TASK_CHOICES:
-                v = task_tbl[f.name]
-                if v not in TASK_CHOICES[f.name]:
-                    raise ValueError(f"scenario field task.{f.name} = {v!r} is not one of "
-                                     f"{list(TASK_CHOICES[f.name])}")
-                task_kw[f.name] = v
-            elif f.name == "grasp_tilt_deg":
-                v = _num(task_tbl, f.name, "task")
-                if not -90.0 <= v <= 90.0:
-                    raise ValueError(f"scenario field task.grasp_tilt_deg must lie in [-90, 90] "
-                                     f"degrees (0: grippers pointing down the cylinder axis, "
-                                     f"90: reaching in from the sides), got {v!r}")
-                task_kw[f.name] = float(v)
-            else:
-                task_kw[f.name] = _num(task_tbl, f.name, "task",
-                                       positive=f.name not in ("z_min", "guard_height",
-                                                               "catch_depth", "catch_mu"),
-                                       minimum=0.0 if f.name in ("guard_height",
-                                                                 "catch_depth",
-                                                                 "catch_mu") else None)
-    if "retries" in task_kw and (task_kw["retries"] != int(task_kw["retries"])
-                                 or task_kw["retries"] < 1):
-        raise ValueError(f"scenario field task.retries must be a whole number >= 1 (key "
-                         f"poses tried per step), got {task_tbl['retries']!r}")
-    task_kw["retries"] = int(task_kw.get("retries", TaskParams.retries))
-    task = TaskParams(**task_kw)
+    return cyl
+
+
+def _task_value(tbl: dict, name: str):
+    """One [task] field, checked by its kind (integer, switch, choice, angle, number)."""
+    v = tbl[name]
+    if name == "max_steps":
+        if not isinstance(v, int) or v < 1:
+            raise ValueError(f"scenario field task.max_steps must be an integer >= 1, got {v!r}")
+        return v
+    if name in ("arm_arm", "catch_drape", "catch_back"):
+        if not isinstance(v, bool):
+            raise ValueError(f"scenario field task.{name} must be true or false, got {v!r}")
+        return v
+    if name in TASK_CHOICES:
+        if v not in TASK_CHOICES[name]:
+            raise ValueError(f"scenario field task.{name} = {v!r} is not one of "
+                             f"{list(TASK_CHOICES[name])}")
+        return v
+    if name == "grasp_tilt_deg":
+        v = _num(tbl, name, "task")
+        if not -90.0 <= v <= 90.0:
+            raise ValueError(f"scenario field task.grasp_tilt_deg must lie in [-90, 90] "
+                             f"degrees (0: grippers pointing down the cylinder axis, "
+                             f"90: reaching in from the sides), got {v!r}")
+        return float(v)
+    if name == "retries":
+        if _num(tbl, name, "task", positive=True) != int(v) or v < 1:
+            raise ValueError(f"scenario field task.retries must be a whole number >= 1 (key "
+                             f"poses tried per step), got {v!r}")
+        return int(v)
+    zero_ok = name in ("guard_height", "catch_depth", "catch_mu")
+    return _num(tbl, name, "task", positive=not zero_ok and name != "z_min",
+                minimum=0.0 if zero_ok else None)
+
+
+def _task(tbl: dict) -> TaskParams:
+    """[task]: Algorithm 1's and the planner's task settings, each checked, then checked
+    against each other."""
+    _check_keys(tbl, [f.name for f in dataclasses.fields(TaskParams)], "task")
+    task = TaskParams(**{f.name: _task_value(tbl, f.name)
+                         for f in dataclasses.fields(TaskParams) if f.name in tbl})
     if task.catch_depth > 0 and task.catch_depth > -task.z_min + 1e-12:
         raise ValueError(f"scenario field task.catch_depth ({task.catch_depth}) must not exceed "
                          f"-task.z_min ({-task.z_min}): the key poses stop descending at "
@@ -342,35 +356,21 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
     if task.D_extend != 0.0 and task.D_extend <= task.D_max:
         raise ValueError(f"scenario field task.D_extend ({task.D_extend}) must be 0 (off) or "
                          f"exceed task.D_max ({task.D_max})")
-    pl = dict(d.get("planner", {}))
-    w = d.get("weights", {})
+    return task
+
+
+def _planner(pl: dict, w: dict) -> ChompParams:
+    """[planner] and [weights]: the step planner's settings and eq. 4's weights."""
+    pl = dict(pl)
     _check_keys(w, ("w_c", "w_s", "w_e"), "weights")
     fields_ = {f.name for f in dataclasses.fields(ChompParams)}
     _check_keys(pl, fields_ - {"w_c", "w_s", "w_e"}, "planner")
-    for k, v in w.items():
+    for k in w:
         pl[k] = _num(w, k, "weights", minimum=0.0)
     try:
-        planner = ChompParams(**pl)
+        return ChompParams(**pl)
     except (TypeError, ValueError) as err:
         raise ValueError(f"scenario section [planner]/[weights]: {err}") from err
-    torso = d.get("torso_height")
-    if torso is not None:
-        torso = _num(d, "torso_height", "", positive=False, minimum=0.0)
-    holder = _holder(d["holder"], ring) if "holder" in d else None
-    return Scenario(
-        name=str(d.get("name", "scenario")),
-        robot=d["robot"],
-        ring=ring,
-        cylinder=cyl,
-        start_left=start_left,
-        start_right=start_right,
-        task=task,
-        planner=planner,
-        torso_height=torso,
-        source=source,
-        holder=holder,
-        start_offset=start_offset,
-    )
 
 
 def _start(s) -> tuple:

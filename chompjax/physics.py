@@ -837,43 +837,22 @@ def _write(inp: ReplayInputs, out: dict, plot: bool) -> None:
 
 def _report(inp: ReplayInputs, rm: RingModel, sim: dict, m: dict, release_s: float) -> dict:
     """The ``validation.json`` dictionary from the stages' results."""
-    n, rg, L0c = m["n"], inp.ring, rm.rest_perimeter
-    crit = insertion_criteria(sim, inp.h, L0c)
+    n = m["n"]
+    crit = insertion_criteria(sim, inp.h, rm.rest_perimeter)
     slip = np.asarray(sim["slip"][:n], float)
-    taut, err, bad = m["taut"], m["err"], m["bad"]
-    hold = sim["phase"] == "hold"
-    per = np.asarray(sim["perimeter"])
+    g_w = float(inp.ring.g_w)
     return {
         "plan": os.path.abspath(inp.folder),
         "scenario": inp.sc.name,
         "planner_inserted": bool(inp.rep.get("inserted", False)),
         "inserted_physics": crit.pop("inserted"),
         "criteria": crit,
-        "ring": {
-            "name": rg.name, "replay_of_plan_ring": inp.sc.ring.name if inp.other_ring else None,
-            "d_ring_m": float(rg.d_ring), "thickness_m": float(rg.thickness),
-            "youngs_modulus_pa": float(rg.youngs_modulus), "density_kg_m3": float(rg.density),
-            "g_w_m": float(rg.g_w), "stiffness_n_per_m": float(re.ring_stiffness(rg)),
-            "rest_length_planner_m": float(re.rest_length(rg)),
-            "rest_perimeter_centre_line_m": L0c,
-        },
+        "ring": _ring_block(inp, rm),
         "max_strain": float(m["strain"].max()),
         "max_strain_while_held": float(m["strain"][:n].max()),
         "max_strand_strain_while_held": float(m["strand"].max()),
         "per_step": m["per_step"],
-        "stretch_model": {
-            "simulated_stretch": "centre-line perimeter - pi (d_ring + t)",
-            "predicted": f"x_d ({inp.sc.task.ring_model!r} ring model, ring_deformation) "
-                         "for this ring with the plan's ring state per sample, rest pi d_ring",
-            "tolerance": f"|sim - max(x_d, 0)| <= {STRETCH_TOL_ABS} m + {STRETCH_TOL_REL} "
-                         f"|x_d| while taut (simulated or predicted strain > {TAUT_STRAIN})",
-            "taut_samples": int(taut.sum()),
-            "max_abs_error_taut_m": float(np.abs(err[taut]).max()) if taut.any() else None,
-            "mean_error_taut_m": float(err[taut].mean()) if taut.any() else None,
-            "within_tolerance": bool(not bad.any()),
-            "exceeded_at_plan_s": _runs(bad, m["t_plan"]),
-            "exceeded_max_m": float(np.abs(err[bad]).max()) if bad.any() else None,
-        },
+        "stretch_model": _stretch_block(inp, m),
         "contact": {
             "max_contacts_while_held": int(np.asarray(sim["contacts"][:n]).max()),
             "contacts_final": int(sim["final_contacts"]),
@@ -882,24 +861,65 @@ def _report(inp: ReplayInputs, rm: RingModel, sim: dict, m: dict, release_s: flo
         "grip": {
             "held_vertices_per_gripper": sim["n_hold"],
             "max_slip_m": float(slip.max()) if len(slip) else None,
-            "slip_limit_m": max(float(rg.g_w), 0.01),
-            "slipped": bool(len(slip) and slip.max() > max(float(rg.g_w), 0.01)),
+            "slip_limit_m": max(g_w, 0.01),
+            "slipped": bool(len(slip) and slip.max() > max(g_w, 0.01)),
         },
         "simulation": _numerics(inp, rm, sim, release_s),
-        "series": {
-            "t_plan_s": [float(v) for v in m["t_plan"]],
-            "step": [int(v) for v in m["steps"]],
-            "perimeter_m": [float(v) for v in per[:n]],
-            "strand_strain": [float(v) for v in m["strand"]],
-            "stretch_sim_m": [float(v) for v in m["stretch"][:n]],
-            "x_d_pred_m": [float(v) for v in m["xs"]],
-            "x_d_plan_m": [float(v) for v in np.asarray(inp.arr["x_d"], float)[:n]],
-            "taut": [bool(v) for v in taut],
-            "tolerance_m": [float(v) for v in m["tol"]],
-            "slip_m": [float(v) for v in slip],
-            "settle_t_sim_s": [float(v) for v in np.asarray(sim["t_sim"])[~hold]],
-            "settle_perimeter_m": [float(v) for v in per[~hold]],
-        },
+        "series": _series_block(inp, sim, m, slip),
+    }
+
+
+def _ring_block(inp: ReplayInputs, rm: RingModel) -> dict:
+    """``validation.json``'s ``ring``: the replayed ring's sizes [m], E [Pa], density
+    [kg/m^3], eq. 8's stiffness [N/m] and both rest lengths [m]."""
+    rg = inp.ring
+    return {
+        "name": rg.name, "replay_of_plan_ring": inp.sc.ring.name if inp.other_ring else None,
+        "d_ring_m": float(rg.d_ring), "thickness_m": float(rg.thickness),
+        "youngs_modulus_pa": float(rg.youngs_modulus), "density_kg_m3": float(rg.density),
+        "g_w_m": float(rg.g_w), "stiffness_n_per_m": float(re.ring_stiffness(rg)),
+        "rest_length_planner_m": float(re.rest_length(rg)),
+        "rest_perimeter_centre_line_m": rm.rest_perimeter,
+    }
+
+
+def _stretch_block(inp: ReplayInputs, m: dict) -> dict:
+    """``validation.json``'s ``stretch_model``: the simulated stretch against the plan's
+    x_d while taut, the tolerance and where it is exceeded [m, s]."""
+    taut, err, bad = m["taut"], m["err"], m["bad"]
+    return {
+        "simulated_stretch": "centre-line perimeter - pi (d_ring + t)",
+        "predicted": f"x_d ({inp.sc.task.ring_model!r} ring model, ring_deformation) "
+                     "for this ring with the plan's ring state per sample, rest pi d_ring",
+        "tolerance": f"|sim - max(x_d, 0)| <= {STRETCH_TOL_ABS} m + {STRETCH_TOL_REL} "
+                     f"|x_d| while taut (simulated or predicted strain > {TAUT_STRAIN})",
+        "taut_samples": int(taut.sum()),
+        "max_abs_error_taut_m": float(np.abs(err[taut]).max()) if taut.any() else None,
+        "mean_error_taut_m": float(err[taut].mean()) if taut.any() else None,
+        "within_tolerance": bool(not bad.any()),
+        "exceeded_at_plan_s": _runs(bad, m["t_plan"]),
+        "exceeded_max_m": float(np.abs(err[bad]).max()) if bad.any() else None,
+    }
+
+
+def _series_block(inp: ReplayInputs, sim: dict, m: dict, slip: np.ndarray) -> dict:
+    """``validation.json``'s ``series``: per held sample (plan time [s], step, perimeter
+    [m], strains, stretch and x_d [m], tautness, tolerance and slip [m]) and the settle."""
+    n, hold = m["n"], sim["phase"] == "hold"
+    per = np.asarray(sim["perimeter"])
+    return {
+        "t_plan_s": [float(v) for v in m["t_plan"]],
+        "step": [int(v) for v in m["steps"]],
+        "perimeter_m": [float(v) for v in per[:n]],
+        "strand_strain": [float(v) for v in m["strand"]],
+        "stretch_sim_m": [float(v) for v in m["stretch"][:n]],
+        "x_d_pred_m": [float(v) for v in m["xs"]],
+        "x_d_plan_m": [float(v) for v in np.asarray(inp.arr["x_d"], float)[:n]],
+        "taut": [bool(v) for v in m["taut"]],
+        "tolerance_m": [float(v) for v in m["tol"]],
+        "slip_m": [float(v) for v in slip],
+        "settle_t_sim_s": [float(v) for v in np.asarray(sim["t_sim"])[~hold]],
+        "settle_perimeter_m": [float(v) for v in per[~hold]],
     }
 
 

@@ -783,44 +783,43 @@ def _pose(data: mujoco.MjData, b: int) -> np.ndarray:
     return t
 
 
-def _build_chain(model, data, base_name, tip_name, body_geoms) -> tuple:
-    """The arm's chain (without spheres), its names, the bodies moving with it and its
-    rigid groups: root element -> (geoms in the root element's frame, {body name: (geom
-    indices, link class)})."""
-    base = _body_id(model, base_name, "base")
-    tip = _body_id(model, tip_name, "tip")
-    path = _body_path(model, base, tip)
-    rot0, pos0, axis, jpos, jtype, qidx, jnames, lower, upper = [], [], [], [], [], [], [], [], []
+def _path_joints(model, path: list) -> dict:
+    """Per element of the body ``path``: its fixed transform from the parent (rot0, pos0
+    [m]), its joint (type, axis, anchor [m], index in q, limits [rad or m], +-inf where
+    unlimited), and the movable joints' names."""
+    out = {k: [] for k in ("rot0", "pos0", "axis", "jpos", "jtype", "qidx", "jnames",
+                           "lower", "upper")}
     for b in path:
-        rot0.append(_quat_to_mat(model.body_quat[b]))
-        pos0.append(model.body_pos[b].copy())
+        out["rot0"].append(_quat_to_mat(model.body_quat[b]))
+        out["pos0"].append(model.body_pos[b].copy())
         nj = model.body_jntnum[b]
         if nj > 1:
             raise ValueError(f"link {model.body(b).name!r} has {nj} joints; one is supported")
-        if nj == 1:
-            j = model.body_jntadr[b]
-            jt = int(model.jnt_type[j])
-            if jt not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
-                raise ValueError(f"joint {model.joint(j).name!r} is not revolute/prismatic")
-            jtype.append(HINGE if jt == int(mujoco.mjtJoint.mjJNT_HINGE) else SLIDE)
-            qidx.append(len(jnames))
-            jnames.append(model.joint(j).name)
-            axis.append(model.jnt_axis[j].copy())
-            jpos.append(model.jnt_pos[j].copy())
-            if model.jnt_limited[j]:
-                lower.append(model.jnt_range[j, 0])
-                upper.append(model.jnt_range[j, 1])
-            else:
-                lower.append(-np.inf)
-                upper.append(np.inf)
-        else:
-            jtype.append(FIXED)
-            qidx.append(-1)
-            axis.append(np.zeros(3))
-            jpos.append(np.zeros(3))
-    if not jnames:
-        raise ValueError(f"no movable joint between {base_name!r} and {tip_name!r}")
-    # bodies that move with the arm: the subtree below the first movable joint
+        if nj == 0:
+            out["jtype"].append(FIXED)
+            out["qidx"].append(-1)
+            out["axis"].append(np.zeros(3))
+            out["jpos"].append(np.zeros(3))
+            continue
+        j = model.body_jntadr[b]
+        jt = int(model.jnt_type[j])
+        if jt not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+            raise ValueError(f"joint {model.joint(j).name!r} is not revolute/prismatic")
+        out["jtype"].append(HINGE if jt == int(mujoco.mjtJoint.mjJNT_HINGE) else SLIDE)
+        out["qidx"].append(len(out["jnames"]))
+        out["jnames"].append(model.joint(j).name)
+        out["axis"].append(model.jnt_axis[j].copy())
+        out["jpos"].append(model.jnt_pos[j].copy())
+        limited = bool(model.jnt_limited[j])
+        out["lower"].append(model.jnt_range[j, 0] if limited else -np.inf)
+        out["upper"].append(model.jnt_range[j, 1] if limited else np.inf)
+    return out
+
+
+def _moving_groups(model, data, path: list, jtype: list, body_geoms) -> tuple[set, dict]:
+    """The bodies that move with the arm (the subtree below its first movable joint) and
+    its rigid groups: root element -> (geoms in the root element's frame, {body name:
+    (geom indices, link class "arm" or "gripper")})."""
     first = next(b for b, t in zip(path, jtype) if t != FIXED)
     last_joint = max(e for e, t in enumerate(jtype) if t != FIXED)
     on_path = {b: e for e, b in enumerate(path)}
@@ -847,24 +846,27 @@ def _build_chain(model, data, base_name, tip_name, body_geoms) -> tuple:
         kind = "gripper" if root >= last_joint and b != path[root] else "arm"
         parts[model.body(b).name] = (list(range(len(gs), len(gs) + len(geoms))), kind)
         gs += [_spheres.transform_geom(g, rel[:3, :3], rel[:3, 3]) for g in geoms]
+    return moving, groups
+
+
+def _build_chain(model, data, base_name, tip_name, body_geoms) -> tuple:
+    """The arm's chain (without spheres), its names, the bodies moving with it and its
+    rigid groups: root element -> (geoms in the root element's frame, {body name: (geom
+    indices, link class)})."""
+    base = _body_id(model, base_name, "base")
+    path = _body_path(model, base, _body_id(model, tip_name, "tip"))
+    js = _path_joints(model, path)
+    if not js["jnames"]:
+        raise ValueError(f"no movable joint between {base_name!r} and {tip_name!r}")
+    moving, groups = _moving_groups(model, data, path, js["jtype"], body_geoms)
     base_t = _pose(data, base)
-    chain = ArmChain(
-        base_rot=jnp.asarray(base_t[:3, :3]),
-        base_pos=jnp.asarray(base_t[:3, 3]),
-        rot0=jnp.asarray(np.array(rot0)),
-        pos0=jnp.asarray(np.array(pos0)),
-        axis=jnp.asarray(np.array(axis)),
-        jpos=jnp.asarray(np.array(jpos)),
-        lower=jnp.asarray(np.array(lower)),
-        upper=jnp.asarray(np.array(upper)),
-        sphere_centres=jnp.zeros((0, 3)),
-        sphere_radii=jnp.zeros((0,)),
-        jtype=tuple(jtype),
-        qidx=tuple(qidx),
-        sphere_link=(),
-        grasp_link=len(path) - 1,
-    )
-    names = (tuple(jnames), tuple(model.body(b).name for b in path))
+    arr = {k: jnp.asarray(np.array(js[k])) for k in ("rot0", "pos0", "axis", "jpos",
+                                                       "lower", "upper")}
+    chain = ArmChain(base_rot=jnp.asarray(base_t[:3, :3]), base_pos=jnp.asarray(base_t[:3, 3]),
+                     **arr, sphere_centres=jnp.zeros((0, 3)), sphere_radii=jnp.zeros((0,)),
+                     jtype=tuple(js["jtype"]), qidx=tuple(js["qidx"]), sphere_link=(),
+                     grasp_link=len(path) - 1)
+    names = (tuple(js["jnames"]), tuple(model.body(b).name for b in path))
     return chain, names, moving, groups
 
 

@@ -486,25 +486,41 @@ def segment_centre(origin, rot, unit, digit: int, seg: str) -> np.ndarray:
 def build_scene(vis, pd: PlaybackData, frame: int = 0, play: bool = True) -> None:
     """Draw a plan into a meshcat visualizer: static poses at animation ``frame``, then the
     animation over all frames (started when ``play``)."""
-    import meshcat.geometry as g
-
     F = len(pd.idx)
     frame = int(np.clip(frame if frame >= 0 else F + frame, 0, F - 1))
     tracks = _Tracks(pd.frame_times)
     vis.delete()
     _background(vis)
     vis["/Axes"].set_property("visible", False)
-
     draw_robot(vis, pd.visuals, pd.link_poses, tracks, frame)
+    _draw_cylinder(vis, pd.arrays)
+    _draw_ring(vis, pd, tracks, frame)
+    _draw_traces(vis, pd.arrays)
+    _draw_step_display(vis, pd, tracks, frame)
+    # meshcat's orbit controls look at the world origin: move the scene, not the camera
+    pivot, off = _camera(pd)
+    vis.set_transform(_tf(None, -pivot))
+    vis["/Cameras/default/rotated/<object>"].set_property(
+        "position", [float(off[0]), float(off[2]), float(-off[1])])
+    _send_animation(vis, tracks.animation(vis, pd.fps), play)
 
-    # cylinder
-    arr = pd.arrays
+
+def _draw_cylinder(vis, arr) -> None:
+    """The cylinder [m], from the plan's cylinder frame, top centre, radius and height."""
+    import meshcat.geometry as g
+
     cf, top = np.asarray(arr["cylinder_frame"]), np.asarray(arr["cylinder_top_centre"])
     R, H = float(arr["cylinder_radius"]), float(arr["cylinder_height"])
     vis["cylinder"].set_object(g.Cylinder(H, R), g.MeshPhongMaterial(color=CYLINDER_COLOR))
     vis["cylinder"].set_transform(_tf(cf @ _RX90, top - 0.5 * H * cf[:, 2]))
 
-    # ring: unit tubes per polyline segment, and contact points
+
+def _draw_ring(vis, pd: PlaybackData, tracks, frame: int) -> None:
+    """The ring: a unit tube per polyline segment of s_in and s_out, coloured by the
+    strain, and its (up to four) contact points, each animated over the frames."""
+    import meshcat.geometry as g
+
+    F = len(pd.idx)
     for name, poly in (("in", pd.ring_in), ("out", pd.ring_out)):
         for s in range(poly.shape[1] - 1):
             path = f"ring/{name}/s{s:02d}"
@@ -530,7 +546,11 @@ def build_scene(vis, pd: PlaybackData, frame: int = 0, play: bool = True) -> Non
         vis[path].set_transform(_tf(None, pos[frame], scale[frame]))
         tracks.pose(path, mats, scale)
 
-    # grasp-point traces (the whole plan)
+
+def _draw_traces(vis, arr) -> None:
+    """The grasp points' traces over the whole plan, one line per arm."""
+    import meshcat.geometry as g
+
     for arm, col in TRACE_COLORS.items():
         key = f"grasp_{arm}"
         if key in arr:
@@ -538,8 +558,12 @@ def build_scene(vis, pd: PlaybackData, frame: int = 0, play: bool = True) -> Non
             vis[f"traces/{arm}"].set_object(g.Line(g.PointsGeometry(pts),
                                                    g.LineBasicMaterial(color=col)))
 
-    # step number: a two-digit seven-segment display above the cylinder
-    pivot, off = _camera(pd)
+
+def _draw_step_display(vis, pd: PlaybackData, tracks, frame: int) -> None:
+    """The step number: a two-digit seven-segment display above the cylinder
+    (:func:`step_display_layout`), its segments switched per frame."""
+    import meshcat.geometry as g
+
     origin, rot, unit = step_display_layout(pd)
     thick = 0.25 * unit
     # unlit: the same colour from any side; drawn in the transparent pass without a depth
@@ -558,12 +582,6 @@ def build_scene(vis, pd: PlaybackData, frame: int = 0, play: bool = True) -> Non
             vis[path].set_transform(_tf(rot, segment_centre(origin, rot, unit, d, seg),
                                         scale[frame]))
             tracks.steps(path, "scale", "vector3", scale)
-
-    # meshcat's orbit controls look at the world origin: move the scene, not the camera
-    vis.set_transform(_tf(None, -pivot))
-    vis["/Cameras/default/rotated/<object>"].set_property(
-        "position", [float(off[0]), float(off[2]), float(-off[1])])
-    _send_animation(vis, tracks.animation(vis, pd.fps), play)
 
 
 # --------------------------------------------------------------------------------------------

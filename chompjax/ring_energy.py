@@ -657,25 +657,43 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
     R = jnp.asarray(R, dtype)
     h = jnp.asarray(h, dtype)
     g_w = jnp.asarray(ring.g_w, dtype)
-
-    def spans(a, b):  # at least one end below the top and not both below the bottom
-        zmin = jnp.minimum(a[..., 2], b[..., 2])
-        zmax = jnp.maximum(a[..., 2], b[..., 2])
-        return (zmin < 0) & (zmax > -h)
-
     wrap, drape = (_wrap, _drape) if polylines else (_wrap_fast, _drape_fast)
+    l_in, in_wrapped, w_in = _s_in(gL_in, gR_in, R, h, g_w, caught, wrap, dtype)
+    o = _s_out(gL_out, gR_out, R, h, g_w, caught, front, wrap, drape, dtype)
+    x_d = deformation_from_lengths(l_in, o["l_out"], ring, model)
+    if not polylines:
+        empty = jnp.zeros(shape[:-1] + (0, 3), dtype)
+        return RingShape(l_in, o["l_out"], x_d, in_wrapped, o["mode"], o["out_contacts"],
+                         empty, empty, empty, empty)
+    return RingShape(l_in, o["l_out"], x_d, in_wrapped, o["mode"], o["out_contacts"],
+                     *_shape_polylines(gL_in, gR_in, gL_out, gR_out, w_in, in_wrapped, o))
 
-    # s_in: wrapped (eq. 12) or straight (eq. 11); the shorter way round, or once caught
-    # round the back (via -x) however far the grippers advance.
+
+def _spans(a, b, h):
+    """At least one end below the top and not both below the bottom (z [m])."""
+    zmin = jnp.minimum(a[..., 2], b[..., 2])
+    zmax = jnp.maximum(a[..., 2], b[..., 2])
+    return (zmin < 0) & (zmax > -h)
+
+
+def _s_in(gL_in, gR_in, R, h, g_w, caught, wrap, dtype) -> tuple:
+    """s_in's length [m] (with its held piece g_w), whether it is wrapped, and its wrap:
+    wrapped (eq. 12) or straight (eq. 11); the shorter way round, or once caught round
+    the back (via -x) however far the grippers advance."""
     straight_in = _safe_norm(gR_in - gL_in)
     w_in = wrap(gL_in, gR_in, R, jnp.where(caught, -1.0, 0.0).astype(dtype))
-    in_wrapped = spans(gL_in, gR_in) & w_in["wrapped"]
+    in_wrapped = _spans(gL_in, gR_in, h) & w_in["wrapped"]
     l_in = jnp.where(in_wrapped, w_in["length"], straight_in) + g_w
+    return l_in, in_wrapped, w_in
 
-    # s_out: straight (eq. 13) or the shortest of draped over the top (eq. 14), draped under
-    # the bottom (eq. 14 mirrored) and wrapped around the side (eq. 12; the shorter way, or
-    # once s_in is caught round the front). Once s_out has slipped off to the front
-    # (state.out_front) only the front wrap remains (straight when the chord clears the disk).
+
+def _s_out(gL_out, gR_out, R, h, g_w, caught, front, wrap, drape, dtype) -> dict:
+    """s_out: straight (eq. 13) or the shortest of draped over the top (eq. 14), draped
+    under the bottom (eq. 14 mirrored) and wrapped around the side (eq. 12; the shorter
+    way, or once s_in is caught round the front). Once s_out has slipped off to the front
+    (state.out_front) only the front wrap remains (straight when the chord clears the
+    disk). Returns its length [m] (with g_w), mode (0 straight, 1 top, 2 bottom, 3 wrap),
+    rim contacts, and the paths (with the bottom's mirror and shift) for the polylines."""
     straight_out = _safe_norm(gR_out - gL_out)
     top = drape(gL_out, gR_out, R)
     mirror = jnp.array([1.0, 1.0, -1.0], dtype)
@@ -683,7 +701,7 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
     bot = drape(mirror * gL_out + shift, mirror * gR_out + shift, R)
     w_out = wrap(gL_out, gR_out, R, jnp.where(caught, 1.0, 0.0).astype(dtype))
     outside = (_safe_norm(gL_out[..., :2]) >= R) & (_safe_norm(gR_out[..., :2]) >= R)
-    out_spans = spans(gL_out, gR_out)
+    out_spans = _spans(gL_out, gR_out, h)
     wrap_ok = (outside | front) & out_spans & w_out["wrapped"]
     inf = jnp.asarray(jnp.inf, dtype)
     not_front = ~front
@@ -708,42 +726,30 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
     out_contacts = jnp.where(mode == 1, n_top, jnp.where(mode == 2, n_bot, 0)).astype(jnp.int32)
     # a draped path without rim contacts is the straight spring
     mode = jnp.where((mode == 1) | (mode == 2), jnp.where(out_contacts > 0, mode, 0), mode)
-    x_d = deformation_from_lengths(l_in, l_out, ring, model)
+    return {"l_out": l_out, "mode": mode, "out_contacts": out_contacts, "top": top,
+            "bot": bot, "w_out": w_out, "mirror": mirror, "shift": shift}
 
-    if not polylines:
-        empty = jnp.zeros(shape[:-1] + (0, 3), dtype)
-        return RingShape(
-            l_in, l_out, x_d, in_wrapped, mode, out_contacts, empty, empty, empty, empty
-        )
 
+def _shape_polylines(gL_in, gR_in, gL_out, gR_out, w_in, in_wrapped, o: dict) -> tuple:
+    """The strands' polylines and contact points [m] (:class:`RingShape`'s last four
+    fields) from the paths :func:`_s_in` and :func:`_s_out` chose."""
     wp_in, wc_in = _wrap_poly(w_in, gL_in, gR_in)
     in_points = jnp.where(in_wrapped[..., None, None], wp_in, _straight_poly(gL_in, gR_in))
     ends_in = jnp.stack([gL_in, gR_in], -2)
     in_contact_points = jnp.where(in_wrapped[..., None, None], wc_in, ends_in)
-
-    tp, tc = _drape_poly(top, gL_out, gR_out)
-    bp, bc = _drape_poly(bot, mirror * gL_out + shift, mirror * gR_out + shift)
+    mirror, shift = o["mirror"], o["shift"]
+    tp, tc = _drape_poly(o["top"], gL_out, gR_out)
+    bp, bc = _drape_poly(o["bot"], mirror * gL_out + shift, mirror * gR_out + shift)
     bp, bc = mirror * bp + shift[..., None, :], mirror * bc + shift[..., None, :]
-    wp, wc = _wrap_poly(w_out, gL_out, gR_out)
+    wp, wc = _wrap_poly(o["w_out"], gL_out, gR_out)
     sp = _straight_poly(gL_out, gR_out)
     ends_out = jnp.stack([gL_out, gR_out], -2)
-    m = mode[..., None, None]
+    m = o["mode"][..., None, None]
     out_points = jnp.where(m == 1, tp, jnp.where(m == 2, bp, jnp.where(m == 3, wp, sp)))
     out_contact_points = jnp.where(
         m == 1, tc, jnp.where(m == 2, bc, jnp.where(m == 3, wc, ends_out))
     )
-    return RingShape(
-        l_in,
-        l_out,
-        x_d,
-        in_wrapped,
-        mode,
-        out_contacts,
-        in_points,
-        out_points,
-        in_contact_points,
-        out_contact_points,
-    )
+    return in_points, out_points, in_contact_points, out_contact_points
 
 
 @exported_jit(name="ring_shape_full")

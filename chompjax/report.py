@@ -191,45 +191,13 @@ def report_dict(plan, versions: dict | None = None, arr: dict | None = None) -> 
     if arr is None:
         arr = trajectory_arrays(plan)
     events = ring_events(arr)
-    steps = []
-    for st in plan.steps:
-        r = st.result
-        steps.append({
-            "index": st.index,
-            "arm": st.arm,
-            "key_pose": [float(v) for v in st.key_pose],
-            "D": None if np.isnan(st.D) else float(st.D),
-            "alpha_deg": None if np.isnan(st.alpha) else float(np.degrees(st.alpha)),
-            "fallback": bool(st.fallback),
-            "collision_free": bool(r["collision_free"]) and st.verified_sdf
-            and st.verified_mujoco,
-            "verified_sdf_10x": bool(st.verified_sdf),
-            "verified_mujoco": bool(st.verified_mujoco),
-            **_arm_check(getattr(st, "check", {})),
-            "min_clearance_m": float(r["min_clearance"]),
-            "max_deformation_m": float(r["max_deformation"]),
-            "energy_cost": float(r["energy_cost"]),
-            "collision_cost": float(r["obstacle_cost"]),
-            "smoothness_cost": float(r["smoothness_cost"]),
-            "objective": float(r["objective"]),
-            "iterations": int(r["iterations"]),
-            "converged": bool(r["converged"]),
-            "clipped_fraction": float(r["clipped_fraction"]),
-            "attempts": int(st.attempts),
-            "time_s": float(st.time_s),
-            "inserted_after": bool(st.inserted_after),
-            "caught_after": bool(getattr(st, "caught_after", False)),
-            **({"release": dict(st.release)} if getattr(st, "release", None) else {}),
-            "ring_state": dict(getattr(st, "ring_state", None)
-                               or {"in_caught": False, "out_front": False}),
-        })
     sc = plan.scenario
     return {
         "scenario": sc.name,
         "robot": sc.robot,
         "inserted": bool(plan.inserted),
         "n_steps": len(plan.steps),
-        "steps": steps,
+        "steps": [_step_dict(st) for st in plan.steps],
         "start_pose": _arm_check(getattr(plan, "start_check", {})),
         # a derived start's place in the catch window (chompjax.start_pose; None: stated)
         "start_window_at": getattr(plan, "start_window_at", None),
@@ -245,6 +213,42 @@ def report_dict(plan, versions: dict | None = None, arr: dict | None = None) -> 
         "ring_events": events,
         "x_d_continuity": x_d_continuity(arr, events),
         "versions": versions or library_versions(),
+    }
+
+
+def _step_dict(st) -> dict:
+    """One step of ``report.json``: its key pose [m] and search (D [m], alpha [deg]), its
+    checks, clearance and largest x_d [m], the costs of eq. 4, the solve's counts, its
+    time [s] and the ring after it."""
+    r = st.result
+    return {
+        "index": st.index,
+        "arm": st.arm,
+        "key_pose": [float(v) for v in st.key_pose],
+        "D": None if np.isnan(st.D) else float(st.D),
+        "alpha_deg": None if np.isnan(st.alpha) else float(np.degrees(st.alpha)),
+        "fallback": bool(st.fallback),
+        "collision_free": bool(r["collision_free"]) and st.verified_sdf
+        and st.verified_mujoco,
+        "verified_sdf_10x": bool(st.verified_sdf),
+        "verified_mujoco": bool(st.verified_mujoco),
+        **_arm_check(getattr(st, "check", {})),
+        "min_clearance_m": float(r["min_clearance"]),
+        "max_deformation_m": float(r["max_deformation"]),
+        "energy_cost": float(r["energy_cost"]),
+        "collision_cost": float(r["obstacle_cost"]),
+        "smoothness_cost": float(r["smoothness_cost"]),
+        "objective": float(r["objective"]),
+        "iterations": int(r["iterations"]),
+        "converged": bool(r["converged"]),
+        "clipped_fraction": float(r["clipped_fraction"]),
+        "attempts": int(st.attempts),
+        "time_s": float(st.time_s),
+        "inserted_after": bool(st.inserted_after),
+        "caught_after": bool(getattr(st, "caught_after", False)),
+        **({"release": dict(st.release)} if getattr(st, "release", None) else {}),
+        "ring_state": dict(getattr(st, "ring_state", None)
+                           or {"in_caught": False, "out_front": False}),
     }
 
 

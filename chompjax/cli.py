@@ -182,12 +182,26 @@ def _joint_values(text: str, names: tuple, what: str) -> np.ndarray:
 
 
 def _cmd_motion(args) -> int:
-    import json
     import time
 
     import jax
 
-    from chompjax import motion, report
+    from chompjax import motion
+
+    robot, names, qa, qb, scene, params = _motion_problem(args)
+    t0 = time.perf_counter()
+    plan = motion.plan_motion(robot, "arm", scene, qa, qb, params=params, seeds=args.seeds,
+                              key=jax.random.PRNGKey(args.seed))
+    wall = time.perf_counter() - t0
+    rep = _write_motion(args, robot, scene, plan, names, wall)
+    _say_motion(args, plan, rep, wall)
+    return 0 if plan.collision_free else 1
+
+
+def _motion_problem(args) -> tuple:
+    """``chompjax motion``'s robot (one arm, BASE:TIP), its joint names, start and goal
+    [rad], the MoveIt scene and the planner settings; says what it plans."""
+    from chompjax import motion
     from chompjax.kinematics import load_robot
     from chompjax.moveit import scene_from_moveit
 
@@ -204,14 +218,19 @@ def _cmd_motion(args) -> int:
     params = motion.default_params(**changes)
     print(f"chompjax motion: {len(names)} joints {base} -> {tip}, {scene.num_primitives} "
           f"primitives, {args.seeds} starts, n = {params.n}, dt = {params.dt} s", flush=True)
-    t0 = time.perf_counter()
-    plan = motion.plan_motion(robot, "arm", scene, qa, qb, params=params, seeds=args.seeds,
-                              key=jax.random.PRNGKey(args.seed))
-    wall = time.perf_counter() - t0
+    return robot, names, qa, qb, scene, params
+
+
+def _write_motion(args, robot, scene, plan, names, wall: float) -> dict:
+    """Write ``trajectory.npz`` / ``.csv`` (t [s], q [rad]), ``report.json`` (with the
+    MuJoCo check when ``--verify``) and ``playback.html``; returns the report."""
+    import io
+    import json
+
+    from chompjax import report
+
     t = np.arange(len(plan.trajectory)) * plan.dt
     os.makedirs(args.out, exist_ok=True)
-    import io
-
     buf = io.BytesIO()
     np.savez(buf, t=t, q=plan.trajectory, dt=plan.dt, joint_names=np.array(names))
     report.atomic_write(os.path.join(args.out, "trajectory.npz"), buf.getvalue())
@@ -233,6 +252,11 @@ def _cmd_motion(args) -> int:
 
         export_motion_html(robot, "arm", scene, plan.trajectory, plan.dt,
                            os.path.join(args.out, "playback.html"))
+    return rep
+
+
+def _say_motion(args, plan, rep: dict, wall: float) -> None:
+    """``chompjax motion``'s last lines: the verdict, clearances [mm], velocity limits."""
     free = "collision-free" if plan.collision_free else "IN COLLISION"
     print(f"{free}: min clearance {1e3 * plan.min_clearance:.1f} mm (10x: "
           f"{1e3 * plan.fine_clearance:.1f} mm), {plan.iterations} iterations, start "
@@ -244,7 +268,6 @@ def _cmd_motion(args) -> int:
     if "mujoco_check" in rep:
         print(f"  MuJoCo (URDF geometry, 10x): "
               f"{'free' if rep['mujoco_check']['collision_free'] else 'CONTACT'}")
-    return 0 if plan.collision_free else 1
 
 
 def motion_report(plan, args, wall: float, versions: dict) -> dict:

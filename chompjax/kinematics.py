@@ -958,6 +958,25 @@ def _body_geoms(text: str, model) -> dict:
     return _body_geoms_cached(text, _robots.mujoco_urdf(text))
 
 
+def _posed_model(mj_text: str, urdf_path: str, fixed: dict) -> tuple:
+    """MuJoCo's model of the URDF text and its data at the ``fixed`` joint values [rad or
+    m] (each checked against the joint's limits), kinematics computed."""
+    try:
+        model = mujoco.MjModel.from_xml_string(mj_text)
+    except ValueError as err:
+        raise ValueError(f"MuJoCo could not compile URDF {urdf_path!r}: {err}") from err
+    data = mujoco.MjData(model)
+    for jn, val in fixed.items():
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
+        if j < 0:
+            raise ValueError(f"unknown fixed joint {jn!r} in {urdf_path!r}")
+        if model.jnt_limited[j] and not (model.jnt_range[j, 0] <= val <= model.jnt_range[j, 1]):
+            raise ValueError(f"{jn} = {val} is outside its limits {tuple(model.jnt_range[j])}")
+        data.qpos[model.jnt_qposadr[j]] = val
+    mujoco.mj_kinematics(model, data)
+    return model, data
+
+
 @functools.lru_cache(maxsize=16)
 def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tuple,
                  approach: tuple, name: str, package_dirs: tuple = (),
@@ -970,20 +989,8 @@ def _load_cached(urdf_path: str, arms_key: tuple, fixed_key: tuple, strand: tupl
                                         approach, strand)
         arms_key = tuple((a, (b, tips[t])) for a, (b, t) in arms_key)
     mj_text = _robots.mujoco_urdf(text)
-    try:
-        model = mujoco.MjModel.from_xml_string(mj_text)
-    except ValueError as err:
-        raise ValueError(f"MuJoCo could not compile URDF {urdf_path!r}: {err}") from err
-    data = mujoco.MjData(model)
     fixed = dict(fixed_key)
-    for jn, val in fixed.items():
-        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
-        if j < 0:
-            raise ValueError(f"unknown fixed joint {jn!r} in {urdf_path!r}")
-        if model.jnt_limited[j] and not (model.jnt_range[j, 0] <= val <= model.jnt_range[j, 1]):
-            raise ValueError(f"{jn} = {val} is outside its limits {tuple(model.jnt_range[j])}")
-        data.qpos[model.jnt_qposadr[j]] = val
-    mujoco.mj_kinematics(model, data)
+    model, data = _posed_model(mj_text, urdf_path, fixed)
     body_geoms = _body_geoms(text, model)
     chains, names, moving, groups = {}, {}, set(), {}
     for arm, (base, tip) in arms_key:

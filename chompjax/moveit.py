@@ -250,6 +250,8 @@ def _mesh_box(mesh: Any, t: np.ndarray, where: str) -> sdf.Box:
 
 def _object_primitives(obj: Mapping, i: int, frames: Mapping, meshes: str
                        ) -> tuple[list, list, list, list]:
+    """One collision object of a PlanningScene as our shapes: (boxes, cylinders, spheres,
+    half-spaces) in the world [m], its pose in its header's frame (``frames``)."""
     name = obj.get("id", f"#{i}")
     where = f"collision_objects[{i}] ({name!r})"
     op = obj.get("operation", 0)
@@ -259,22 +261,36 @@ def _object_primitives(obj: Mapping, i: int, frames: Mapping, meshes: str
                          f"to ADD (0) or APPEND (2)")
     header = obj.get("header")
     frame = header.get("frame_id", "") if isinstance(header, Mapping) else ""
-    t_frame = frames.get(frame, np.eye(4))
-    t_obj = t_frame @ _pose(obj.get("pose"), f"{where}.pose")
-    boxes, cyls, sphs, hsp = [], [], [], []
+    t_obj = frames.get(frame, np.eye(4)) @ _pose(obj.get("pose"), f"{where}.pose")
+    boxes = _mesh_boxes(obj, t_obj, where, meshes)
+    b, cyls, sphs = _solid_primitives(obj, t_obj, where)
+    hsp = _planes(obj, t_obj, where)
+    if not (boxes or b or cyls or sphs or hsp):
+        raise ValueError(f"{where} has no primitives, meshes or planes")
+    return boxes + b, cyls, sphs, hsp
+
+
+def _mesh_boxes(obj: Mapping, t_obj: np.ndarray, where: str, meshes: str) -> list:
+    """An object's meshes as their oriented bounding boxes (``meshes = "box"``)."""
     mesh_list = obj.get("meshes") or []
-    if mesh_list:
-        if meshes != "box":
-            raise ValueError(
-                f"{where} has meshes; only box, sphere and cylinder primitives and planes are "
-                f"supported (or pass meshes='box' to use each mesh's oriented bounding box)")
-        mesh_poses = obj.get("mesh_poses") or []
-        if len(mesh_poses) not in (0, len(mesh_list)):
-            raise ValueError(f"{where}: {len(mesh_list)} meshes but {len(mesh_poses)} "
-                             f"mesh_poses")
-        for k, mesh in enumerate(mesh_list):
-            t = t_obj @ _pose(mesh_poses[k] if mesh_poses else None, f"{where}.mesh_poses[{k}]")
-            boxes.append(_mesh_box(mesh, t, f"{where}.meshes[{k}]"))
+    if not mesh_list:
+        return []
+    if meshes != "box":
+        raise ValueError(
+            f"{where} has meshes; only box, sphere and cylinder primitives and planes are "
+            f"supported (or pass meshes='box' to use each mesh's oriented bounding box)")
+    mesh_poses = obj.get("mesh_poses") or []
+    if len(mesh_poses) not in (0, len(mesh_list)):
+        raise ValueError(f"{where}: {len(mesh_list)} meshes but {len(mesh_poses)} "
+                         f"mesh_poses")
+    return [_mesh_box(mesh, t_obj @ _pose(mesh_poses[k] if mesh_poses else None,
+                                          f"{where}.mesh_poses[{k}]"), f"{where}.meshes[{k}]")
+            for k, mesh in enumerate(mesh_list)]
+
+
+def _solid_primitives(obj: Mapping, t_obj: np.ndarray, where: str) -> tuple[list, list, list]:
+    """An object's box, cylinder and sphere primitives [m], each at its primitive pose."""
+    boxes, cyls, sphs = [], [], []
     prims = obj.get("primitives") or []
     poses = obj.get("primitive_poses") or []
     if not _is_list(prims) or not _is_list(poses):
@@ -297,6 +313,12 @@ def _object_primitives(obj: Mapping, i: int, frames: Mapping, meshes: str
         else:
             cyls.append(sdf.Cylinder(centre=c, axis=r[:, 2], radius=float(d[1]),
                                      height=float(d[0])))
+    return boxes, cyls, sphs
+
+
+def _planes(obj: Mapping, t_obj: np.ndarray, where: str) -> list:
+    """An object's planes ``a x + b y + c z + d = 0`` (object frame) as half-spaces."""
+    hsp = []
     for k, plane in enumerate(obj.get("planes") or []):
         pw = f"{where}.planes[{k}]"
         coef = plane.get("coef") if isinstance(plane, Mapping) else None
@@ -309,9 +331,7 @@ def _object_primitives(obj: Mapping, i: int, frames: Mapping, meshes: str
         n_obj, p_obj = a[:3] / n_norm, -a[3] / n_norm * a[:3] / n_norm
         hsp.append(sdf.HalfSpace(point=t_obj[:3, :3] @ p_obj + t_obj[:3, 3],
                                  normal=t_obj[:3, :3] @ n_obj))
-    if not (boxes or cyls or sphs or hsp):
-        raise ValueError(f"{where} has no primitives, meshes or planes")
-    return boxes, cyls, sphs, hsp
+    return hsp
 
 
 def _moved(shapes: list, t: np.ndarray) -> list:

@@ -189,23 +189,15 @@ def link_frames(chain: ArmChain, q: jax.Array) -> tuple[jax.Array, jax.Array]:
     return f[..., :3], f[..., 3]
 
 
-_KINEMATIC: dict = {}          # id(chain) -> (chain, the chain without its spheres)
-
-
 def kinematic_chain(chain: ArmChain) -> ArmChain:
     """``chain`` without its collision spheres (no sphere arrays, no ``sphere_link``):
     all that forward and inverse kinematics read. Arms of one kinematic structure whose
-    sphere fits differ (Baxter's left and right) then share one compiled program."""
+    sphere fits differ (Baxter's left and right) then share one compiled program
+    (:meth:`Robot.ik` and :meth:`Robot.fk` use it, kept per robot)."""
     if not chain.sphere_link and chain.sphere_centres.shape[0] == 0:
         return chain
-    hit = _KINEMATIC.get(id(chain))
-    if hit is None or hit[0] is not chain:
-        if len(_KINEMATIC) > 64:                 # keeps the chains it holds few
-            _KINEMATIC.clear()
-        hit = _KINEMATIC[id(chain)] = (chain, dataclasses.replace(
-            chain, sphere_centres=chain.sphere_centres[:0], sphere_radii=chain.sphere_radii[:0],
-            sphere_link=()))
-    return hit[1]
+    return dataclasses.replace(chain, sphere_centres=chain.sphere_centres[:0],
+                               sphere_radii=chain.sphere_radii[:0], sphere_link=())
 
 
 @exported_jit(name="grasp_frame")
@@ -628,6 +620,11 @@ class Robot:
     def arms(self) -> tuple:
         return tuple(self.chains)
 
+    @functools.cached_property
+    def _kinematic_chains(self) -> dict:
+        """arm -> :func:`kinematic_chain` of its chain (made once per robot)."""
+        return {arm: kinematic_chain(c) for arm, c in self.chains.items()}
+
     def chain(self, arm: str) -> ArmChain:
         if arm not in self.chains:
             raise ValueError(f"unknown arm {arm!r} of robot {self.name!r}: use one of "
@@ -670,7 +667,8 @@ class Robot:
 
     def fk(self, arm: str, q) -> tuple[jax.Array, jax.Array]:
         """Grasp-frame position (..., 3) [m] and rotation (..., 3, 3) for q (..., n)."""
-        return grasp_frame(kinematic_chain(self.chain(arm)), self._check_q(arm, q))
+        self.chain(arm)
+        return grasp_frame(self._kinematic_chains[arm], self._check_q(arm, q))
 
     def link_frames(self, arm: str, q) -> tuple[jax.Array, jax.Array]:
         """Rotations (..., E, 3, 3) and positions (..., E, 3) of every link of the arm."""
@@ -692,7 +690,8 @@ class Robot:
            rot_tol: float = np.deg2rad(1.0)) -> IKResult:
         """Inverse kinematics of the grasp frame, batched over targets (see
         :func:`solve_ik`). Position-only when ``target_rot`` is None."""
-        c = kinematic_chain(self.chain(arm))
+        self.chain(arm)
+        c = self._kinematic_chains[arm]
         tp = np.asarray(target_pos, dtype=np.float64)
         if tp.shape[-1:] != (3,) or not np.all(np.isfinite(tp)):
             raise ValueError(f"target_pos must be finite with shape (..., 3), got {tp.shape}")

@@ -33,6 +33,7 @@ import numpy as np
 from chompjax import ring_energy as re
 from chompjax.catch import strand_behind
 
+#: the two arms of a ring assembly (chompjax.task.ARMS)
 ARMS = ("left", "right")
 #: the start's IK tolerance margin behind the back edge [m] (as chompjax.task.Z_TOL)
 IK_MARGIN = 1e-3

@@ -115,7 +115,7 @@ from chompjax.report import grasp_points
 from chompjax.ring_step import StepProblem, solve_step
 from chompjax.scenario import Scenario
 
-ARMS = ("left", "right")
+ARMS = sp.ARMS                   # ("left", "right")
 #: how :meth:`Planner.plan` begins what it says after a plan from the derived start that
 #: is not inserted (before it plans again from the second start, or finds none)
 RETRY_SAID = "not inserted from the derived start"

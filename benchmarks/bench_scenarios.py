@@ -138,17 +138,19 @@ def taut_loop_minimum(ring: re.Ring, R: float) -> float:
     return rc.convex_hull_perimeter(pts, R + t / 2) / (math.pi * (float(ring.d_ring) + t)) - 1
 
 
-def ending_floor(sc, key: str = "perimeter_held", anywhere: bool = False) -> float:
+def ending_floor(sc, key: str = "perimeter_held", anywhere: bool = False):
     """Perimeter strain the sec. 4.2 ending forces with the scenario's grasp (the grasp
     points at least R + holder radius + clearance from the axis; chompjax.ending_floor):
     ``perimeter_held`` with the firm grasp (s_out slack, the replay's perimeter),
     ``perimeter`` the taut loop through the grasp points (pieces free to slide);
-    ``anywhere``: the grasp points at any |y| from R / 2 (no holder beside the cylinder)."""
+    ``anywhere``: the grasp points at any |y| from R / 2 (no holder beside the cylinder);
+    ``key = None``: the whole :func:`chompjax.ending_strain_floor` dictionary."""
     r = float(sc.holder.radius) if sc.holder is not None else 0.0
     R = float(sc.cylinder.radius)
     y_min, span = (0.5 * R, R + 0.06) if anywhere else (R + r + float(sc.task.clearance), 0.06)
-    return ending_strain_floor(R, float(sc.ring.d_ring), float(sc.ring.thickness),
-                               float(sc.ring.g_w), y_min, y_span=span)[key]
+    f = ending_strain_floor(R, float(sc.ring.d_ring), float(sc.ring.thickness),
+                            float(sc.ring.g_w), y_min, y_span=span)
+    return f[key] if key else f
 
 
 #: where the draws may move the cylinder's top centre [m] (x towards the robot first,
@@ -235,8 +237,9 @@ def floors(a) -> int:
             with open(path, "w", encoding="utf-8") as f:
                 f.write(scenario_text(d, a.ending))
             sc = load_scenario(path)
-            lo, fl = taut_loop_minimum(sc.ring, d["R"]), ending_floor(sc)
-            taut, anyy = ending_floor(sc, "perimeter"), ending_floor(sc, anywhere=True)
+            lo, here = taut_loop_minimum(sc.ring, d["R"]), ending_floor(sc, None)
+            fl, taut = here["perimeter_held"], here["perimeter"]
+            anyy = ending_floor(sc, anywhere=True)
             ratios.append(fl / lo)
             taut_ratios.append(taut / lo)
             any_ratios.append(anyy / lo)

@@ -29,6 +29,7 @@ import numpy as np
 
 from chompjax import physics
 from chompjax import ring_energy as re
+from chompjax.ending_floor import ending_strain_floor
 
 __all__ = ["capstan_check", "convex_hull_perimeter", "ending_floor_check", "release_check",
            "taut_loop_check"]
@@ -272,8 +273,6 @@ def ending_floor_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: fl
     longer than the chord). Returns the simulated s_in strain and perimeter strain beside
     the floor's ``strand`` and ``perimeter_held`` [-], the final speed and the model's
     numerics."""
-    from chompjax.ending_floor import ending_strain_floor
-
     ring = physics.resolve_ring(ring)
     t, g_w = float(ring.thickness), float(ring.g_w)
     floor = ending_strain_floor(R, float(ring.d_ring), t, g_w, y_min)

@@ -8,13 +8,16 @@ numerics, and every plan's verdict at half the time step and twice the ring's ve
    cylinder (target: stays on), a ring held at the end pose of least stretch that sec.
    4.2's ending allows (``chompjax.ending_strain_floor``, pr2-paper's holder clearance;
    target: s_in within 1.5 points of the floor's strand strain, the perimeter within 1
-   point of its firm-grasp perimeter).
+   point of its firm-grasp perimeter), a ring through two fixed eyelets ahead of the
+   cylinder (the sliding grasp: the taut loop through the eyelets' centres, target within
+   3 mm, the ring threaded).
 2. ``chompjax.physics.refinement_check`` on each plan folder given (the example plans;
-   with each of the rings named): the verdict (inserted in physics) the same in all three
-   runs and the largest strain while held within 2 points.
+   with each of the rings and grasps named): the verdict (inserted in physics) the same in
+   all three runs and the largest strain while held within 2 points.
 
     python benchmarks/bench_replay.py --plans /tmp/ex-pr2 /tmp/ex-baxter \\
         --rings plan silicone rubber-band
+    python benchmarks/bench_replay.py --plans /tmp/ex-pr2 --grasps plan sliding
     python benchmarks/bench_replay.py --no-append            # analytic checks only
 """
 
@@ -37,7 +40,8 @@ from chompjax import ring_energy as re  # noqa: E402
 
 def analytic_rows() -> tuple[list, list]:
     """Rows (check, numerics, measured, reference, error, ok) and the targets."""
-    rows, ok_all = [], {"taut": True, "capstan": True, "release": True, "floor": True}
+    rows, ok_all = [], {"taut": True, "capstan": True, "release": True, "floor": True,
+                        "sliding": True}
     ring = re.RINGS["pr2-paper"]
     N, _ = physics.element_count(ring)
     for name, kw in (("default", {}), ("half dt", {"dt": 5e-5}),
@@ -61,6 +65,12 @@ def analytic_rows() -> tuple[list, list]:
                      f"{100 * f['floor_strand']:.1f} / {100 * f['floor_perimeter_held']:.1f} %",
                      f"{100 * (f['s_in_strain'] - f['floor_strand']):+.1f} / "
                      f"{100 * (f['strain'] - f['floor_perimeter_held']):+.1f} pt", ok])
+        e = rc.sliding_loop_check(ring, 0.05, **kw)
+        ok = abs(e["error_m"]) < 0.003 and e["off_eyelet_m"] < e["eyelet_radius_m"]
+        ok_all["sliding"] &= ok
+        rows.append(["through two eyelets (sliding grasp)", name,
+                     f"{e['perimeter_m'] * 1e3:.1f} mm", f"{e['taut_loop_m'] * 1e3:.1f} mm",
+                     f"{e['error_m'] * 1e3:+.2f} mm", ok])
         for mu in (0.3, 0.6):
             ck = ({"n_vert": 80, "dt": kw["dt"]} if "n_elements" in kw else
                   {"dt": kw["dt"]} if "dt" in kw else {})
@@ -74,23 +84,23 @@ def analytic_rows() -> tuple[list, list]:
     return rows, ok_all
 
 
-def plan_rows(plans, rings) -> tuple[list, bool, bool]:
+def plan_rows(plans, rings, grasps=("plan",)) -> tuple[list, bool, bool]:
     rows, verdicts, strains = [], True, True
-    for folder in plans:
-        for ring in rings:
-            t0 = time.perf_counter()
-            r = physics.refinement_check(folder, None if ring == "plan" else ring)
-            verdicts &= r["verdict_holds"]
-            strains &= r["strain_holds"]
-            runs = r["runs"]
-            cells = [f"{'in' if v['inserted'] else 'NOT in'}, "
-                     f"{100 * v['max_strain_while_held']:.1f} % / "
-                     f"{100 * v['max_strand_strain_while_held']:.1f} %"
-                     for v in runs.values()]
-            rows.append([os.path.basename(os.path.normpath(folder)), ring, *cells,
-                         r["verdict_holds"], r["strain_holds"],
-                         f"{time.perf_counter() - t0:.0f}"])
-            print(rows[-1], flush=True)
+    for folder, ring, grasp in ((f, r, g) for f in plans for r in rings for g in grasps):
+        t0 = time.perf_counter()
+        r = physics.refinement_check(folder, None if ring == "plan" else ring,
+                                     grasp=None if grasp == "plan" else grasp)
+        verdicts &= r["verdict_holds"]
+        strains &= r["strain_holds"]
+        runs = r["runs"]
+        cells = [f"{'in' if v['inserted'] else 'NOT in'}, "
+                 f"{100 * v['max_strain_while_held']:.1f} % / "
+                 f"{100 * v['max_strand_strain_while_held']:.1f} %"
+                 for v in runs.values()]
+        rows.append([os.path.basename(os.path.normpath(folder)), ring, grasp, *cells,
+                     r["verdict_holds"], r["strain_holds"],
+                     f"{time.perf_counter() - t0:.0f}"])
+        print(rows[-1], flush=True)
     return rows, verdicts, strains
 
 
@@ -100,6 +110,8 @@ def main(argv=None) -> int:
                     "none, only the analytic checks)")
     ap.add_argument("--rings", nargs="*", default=["plan"], help="rings to replay each plan "
                     "with: 'plan' (its own) or presets (default: plan)")
+    ap.add_argument("--grasps", nargs="*", default=["plan"], help="grasps to replay each plan "
+                    "with: 'plan' (its scenario's), 'firm' or 'sliding' (default: plan)")
     ap.add_argument("--no-append", action="store_true", help="do not append to RESULTS.md")
     a = ap.parse_args(argv)
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
@@ -114,12 +126,15 @@ def main(argv=None) -> int:
                ["capstan within 10 % at mu 0.3, 0.6 (all numerics)", "", ok["capstan"]],
                ["ring released at 3 % strain stays on (all numerics)", "", ok["release"]],
                ["held at the ending floor: s_in within 1.5, perimeter within 1 point "
-                "(all numerics)", "", ok["floor"]]]
+                "(all numerics)", "", ok["floor"]],
+               ["through two eyelets: the taut loop within 3 mm, threaded (all numerics)", "",
+                ok["sliding"]]]
     if a.plans:
-        prow, v_ok, s_ok = plan_rows(a.plans, a.rings)
+        prow, v_ok, s_ok = plan_rows(a.plans, a.rings, a.grasps)
         sections += ["Refinement of the plan replays (inserted?, max strain while held: "
                      "perimeter / the more stretched strand)",
-                     markdown_table(["plan", "ring", "default", "half dt", "twice the vertices",
+                     markdown_table(["plan", "ring", "grasp", "default", "half dt",
+                                     "twice the vertices",
                                      "verdict holds", "strain within 2 points", "wall [s]"],
                                     prow)]
         targets += [["every verdict unchanged at half dt and twice the vertices", "", v_ok],

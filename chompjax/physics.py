@@ -16,7 +16,10 @@ the top, x the assembly direction; gravity is the world's -z expressed in that f
 * the grippers: each holds ``n_hold`` consecutive vertices (spanning the gripper width g_w)
   that are tied by ``connect`` equalities to mocap bodies, one per held vertex, driven along
   the planned grasp segment ``g_in -> g_out`` (linear interpolation in time between the plan
-  samples), released at the end (``eq_active = 0``), then the ring settles.
+  samples), released at the end (``eq_active = 0``), then the ring settles. With a
+  sliding grasp (``[holder] grasp = "sliding"``) each gripper is instead one mocap eyelet
+  at the middle of its grasp segment, across it, that the ring runs through (frictionless;
+  its contacts switched off at the release).
 
 The ring starts with its held pieces on the start grasp segments and the two free strands
 as circular arcs bulging away from the ring's centre across gravity (a ring held flat at
@@ -70,6 +73,15 @@ MARGIN = 2e-4
 CONTACT_TIMECONST = 2e-4
 #: the grip fades over this time at the release [s] (``simulate``); 0 = let go at once
 RELEASE_S = 0.0
+#: a sliding grasp's eyelet (:func:`_eyelet_xml`): EYELET_SEGMENTS capsules of radius
+#: EYELET_CAPSULE [m] round a circle that leaves EYELET_GAP [m] between the ring's tube
+#: and the capsules. Frictionless: measured on pr2-paper's plan replayed with it
+#: (docs/validation.md), friction 0.3 on the eyelets gives the same peak (13.4 against
+#: 13.5 %) and verdict
+EYELET_SEGMENTS = 8
+EYELET_CAPSULE = 5e-4
+EYELET_GAP = 1.5e-3
+GRASPS = ("firm", "sliding")
 
 
 # --------------------------------------------------------------------------------------------
@@ -147,6 +159,9 @@ class RingModel:
     vert_pos0: np.ndarray  # (n_vert, 3) model positions
     contact_radius: float  # the tube radius MuJoCo collides [m] (t/2 unless refined)
     friction: float
+    grasp: str = "firm"  # "firm" (held vertices) or "sliding" (the ring through eyelets)
+    eyelet_geoms: tuple = ()  # the eyelets' capsule geoms (sliding grasp)
+    eyelet_radius: float = 0.0  # an eyelet's centre-line radius [m] (sliding grasp)
 
 
 def _f(x) -> str:
@@ -262,6 +277,27 @@ def _grip_xml(pos0, hold_l, hold_r, tc) -> tuple[str, str]:
     return "".join(mocaps), "".join(eqs)
 
 
+def eyelet_radius(thickness: float) -> float:
+    """Centre-line radius [m] of a sliding grasp's eyelet for a ring of ``thickness`` [m]:
+    the tube radius, :data:`EYELET_GAP` and the capsule radius."""
+    return 0.5 * float(thickness) + EYELET_GAP + EYELET_CAPSULE
+
+
+def _eyelet_xml(rho: float, dt: float) -> str:
+    """Two mocap eyelets ``eye_l``, ``eye_r``: :data:`EYELET_SEGMENTS` capsules round a
+    circle of radius ``rho`` [m] in the body's yz plane (the ring runs along its x),
+    frictionless (condim 1, priority over the flex's friction), the contacts' solref and
+    solimp as the cylinder's. Mocap bodies do not collide with the cylinder or the base."""
+    ang = 2 * np.pi * np.arange(EYELET_SEGMENTS + 1) / EYELET_SEGMENTS
+    yz = rho * np.stack([np.cos(ang), np.sin(ang)], 1)
+    attrs = (f'priority="1" condim="1" solref="{contact_timeconst(dt):.6g} 1" '
+             f'solimp="0.95 0.99 0.001" margin="{MARGIN:.6g}"')
+    caps = "".join(f'<geom type="capsule" size="{EYELET_CAPSULE:.6g}" fromto="0 '
+                   f'{_f(yz[j])} 0 {_f(yz[j + 1])}" {attrs}/>' for j in range(EYELET_SEGMENTS))
+    return "".join(f'    <body name="eye_{side}" mocap="true" pos="0 {0.3 * k:.3g} 1">{caps}'
+                   '</body>\n' for k, side in ((1, "l"), (-1, "r")))
+
+
 def _add_bending(spec, ring: re.Ring, pos0, s_e: float, dt: float) -> float:
     """Second-neighbour tendons acting only in compression (below their rest chord): a 1D
     flex has no bending stiffness and the slack strands would fold like a string. k_b
@@ -284,7 +320,8 @@ def _add_bending(spec, ring: re.Ring, pos0, s_e: float, dt: float) -> float:
 
 
 def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int | None = None,
-                dt: float | None = None, bending: bool = True, friction: float = FRICTION):
+                dt: float | None = None, bending: bool = True, friction: float = FRICTION,
+                grasp: str = "firm"):
     """The MuJoCo model of the cylinder, the ring and the gripper mocap bodies.
 
     Args:
@@ -294,12 +331,16 @@ def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int |
         dt: time step [s] (default :func:`default_timestep`).
         bending: add the bending tendons (:func:`_add_bending`).
         friction: Coulomb friction of the ring on the cylinder and the base.
+        grasp: ``"firm"`` (each gripper holds n_hold vertices) or ``"sliding"`` (each
+            gripper is an eyelet the ring runs through, :func:`_eyelet_xml`).
 
     Returns a :class:`RingModel` (mocap bodies at the vertices' model positions; move the
     vertices with :func:`set_ring_shape`)."""
     import mujoco
 
     ring = _check_ring(ring)
+    if grasp not in GRASPS:
+        raise ValueError(f"grasp must be one of {GRASPS}, got {grasp!r}")
     d_ring, t, g_w = float(ring.d_ring), float(ring.thickness), float(ring.g_w)
     L0c = math.pi * (d_ring + t)
     N, r_c = element_count(ring, n_elements)
@@ -333,14 +374,18 @@ def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int |
     hold_l = np.arange(n_hold)
     start_r = n_hold + (N - 2 * n_hold) // 2
     hold_r = np.arange(start_r, start_r + n_hold)
-    mocaps, eqs = _grip_xml(pos0, hold_l, hold_r, tc)
+    mocaps, eqs = (_grip_xml(pos0, hold_l, hold_r, tc) if grasp == "firm"
+                   else (_eyelet_xml(eyelet_radius(t), dt), ""))
     spec = mujoco.MjSpec.from_string(_scene_xml(dt, g, R, h, grow, contact, flex + mocaps, eqs))
     k_b = _add_bending(spec, ring, pos0, s_e, dt) if bending else 0.0
     m = spec.compile()
     qadr, dadr = _vertex_addresses(m, N)
+    eyes = tuple(int(i) for i in np.flatnonzero(m.body_mocapid[m.geom_bodyid] >= 0)
+                 if m.geom_contype[i]) if grasp == "sliding" else ()
     return RingModel(m, mujoco.MjData(m), N, hold_l, hold_r, L0c, k_e, m_v, dt, k_b,
                      mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cylinder"), qadr, dadr,
-                     pos0, r_c, friction)
+                     pos0, r_c, friction, grasp, eyes,
+                     eyelet_radius(t) if grasp == "sliding" else 0.0)
 
 
 def _vertex_addresses(m, N: int, name: str = "ring"):
@@ -369,6 +414,56 @@ def _hold_targets_at(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
     left = gl_in[:, None] + u * (gl_out - gl_in)[:, None]
     right = gr_out[:, None] + u * (gr_in - gr_out)[:, None]
     return np.concatenate([left, right], axis=1)
+
+
+def _quat_x_to(u: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w, x, y, z), (..., 4), turning the x axis onto the directions
+    ``u`` (..., 3) by the shortest rotation (half a turn about z for u = -x)."""
+    u = u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), 1e-12)
+    q = np.concatenate([1.0 + u[..., :1], np.zeros_like(u[..., :1]), -u[..., 2:3],
+                        u[..., 1:2]], -1)
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(n > 1e-9, q / np.maximum(n, 1e-12), np.array([0.0, 0.0, 0.0, 1.0]))
+
+
+def _grip_poses_at(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
+    """The grippers' mocap poses (..., M, 7) (position [m], quaternion) at grasp points
+    (..., 3): the held vertices' targets (:func:`_hold_targets_at`) for a firm grasp, the
+    eyelets at the middle of each grasp segment, across it, for a sliding one."""
+    if rm.grasp == "firm":
+        pos = (_hold_targets_at(rm, gl_in, gl_out, gr_in, gr_out) if np.ndim(gl_in) == 2
+               else _hold_targets(rm, gl_in, gl_out, gr_in, gr_out))
+        quat = np.broadcast_to(np.array([1.0, 0.0, 0.0, 0.0]), pos.shape[:-1] + (4,))
+    else:
+        pos = np.stack([0.5 * (gl_in + gl_out), 0.5 * (gr_in + gr_out)], -2)
+        quat = _quat_x_to(np.stack([gl_out - gl_in, gr_out - gr_in], -2))
+    return np.concatenate([pos, quat], -1)
+
+
+def _set_grip(rm: RingModel, pose: np.ndarray) -> None:
+    """Put the grippers' mocap bodies at ``pose`` (M, 7)."""
+    rm.data.mocap_pos[:] = pose[:, :3]
+    rm.data.mocap_quat[:] = pose[:, 3:] / np.linalg.norm(pose[:, 3:], axis=1, keepdims=True)
+
+
+def _grip_error(rm: RingModel, pose: np.ndarray) -> float:
+    """How far the ring is from its grip now [m]: a firm grasp's largest held-vertex
+    distance from its target (slip), a sliding one's largest distance from an eyelet's
+    centre to the ring's polyline (the ring off an eyelet when above its radius)."""
+    p = rm.data.flexvert_xpos
+    if rm.grasp == "firm":
+        held = np.concatenate([rm.hold_left, rm.hold_right])
+        return float(np.linalg.norm(p[held] - pose[:, :3], axis=1).max())
+    a, e = p[None], np.roll(p, -1, axis=0)[None] - p[None]
+    c = pose[:, None, :3]
+    u = np.clip(np.sum((c - a) * e, -1) / np.maximum(np.sum(e * e, -1), 1e-18), 0.0, 1.0)
+    return float(np.linalg.norm(a + u[..., None] * e - c, axis=-1).min(axis=1).max())
+
+
+def grip_limit(rm: RingModel, g_w: float) -> float:
+    """The grip error [m] above which the ring has left its grip (:func:`_grip_error`):
+    max(g_w, 1 cm) of slip for a firm grasp, the eyelet's radius for a sliding one."""
+    return max(float(g_w), 0.01) if rm.grasp == "firm" else rm.eyelet_radius
 
 
 def initial_shape(rm: RingModel, gl_in, gl_out, gr_in, gr_out, gravity,
@@ -496,7 +591,7 @@ def _start(rm: RingModel, pts, gravity, cylinder) -> None:
 
     first = [p[0] for p in pts]
     set_ring_shape(rm, initial_shape(rm, *first, gravity, cylinder))
-    rm.data.mocap_pos[:] = _hold_targets(rm, *first)
+    _set_grip(rm, _grip_poses_at(rm, *first))
     mujoco.mj_forward(rm.model, rm.data)
 
 
@@ -506,10 +601,9 @@ def _drive(rm: RingModel, t, pts, speed: float, record: _Recorder) -> bool:
     import mujoco
 
     m, d = rm.model, rm.data
-    held = np.concatenate([rm.hold_left, rm.hold_right])
-    # the held vertices' targets at every plan sample: linear in the grasp points, so the
-    # targets between two samples are the samples' targets interpolated
-    targets = _hold_targets_at(rm, *pts)
+    # the grippers' poses at every plan sample (linear in the grasp points), interpolated
+    # between two samples (the quaternions renormalised)
+    targets = _grip_poses_at(rm, *pts)
     i, last = 0, len(t) - 1
 
     def at(tq):
@@ -523,11 +617,11 @@ def _drive(rm: RingModel, t, pts, speed: float, record: _Recorder) -> bool:
 
     for ts in t / speed:
         while d.time + 1e-12 < ts:
-            d.mocap_pos[:] = at(max(d.time * speed, t[0]))
+            _set_grip(rm, at(max(d.time * speed, t[0])))
             mujoco.mj_step(m, d)
         targ = at(max(d.time * speed, t[0]))
-        d.mocap_pos[:] = targ
-        if record("hold", float(np.linalg.norm(d.flexvert_xpos[held] - targ, axis=1).max())):
+        _set_grip(rm, targ)
+        if record("hold", _grip_error(rm, targ)):
             return True
     return False
 
@@ -535,10 +629,15 @@ def _drive(rm: RingModel, t, pts, speed: float, record: _Recorder) -> bool:
 def _release(rm: RingModel, release_s: float, record: _Recorder) -> bool:
     """Let go of the ring. With ``release_s`` > 0 the grip fades over that time, as a real
     gripper opens (the grip constraints' solref time constant grows geometrically 1000x),
-    then the constraints are switched off (``eq_active = 0``). Returns True if it flew."""
+    then the constraints are switched off (``eq_active = 0``). A sliding grasp's eyelets
+    let go at once (their contacts switched off in the model). Returns True if it flew."""
     import mujoco
 
     m, d = rm.model, rm.data
+    if rm.grasp == "sliding":
+        m.geom_contype[list(rm.eyelet_geoms)] = 0
+        m.geom_conaffinity[list(rm.eyelet_geoms)] = 0
+        return False
     n = int(round(release_s / rm.dt))
     tc0 = m.eq_solref[:, 0].copy()
     every = max(1, int(round(0.01 / rm.dt)))
@@ -629,6 +728,11 @@ def _runs(mask: np.ndarray, t: np.ndarray) -> list:
     return out
 
 
+def plan_grasp(sc) -> str:
+    """The grasp of a scenario's grippers: its holder's (``[holder] grasp``), else firm."""
+    return "firm" if sc.holder is None else sc.holder.grasp
+
+
 def plan_ring_state(arr: dict) -> re.RingState:
     """The per-sample ring state (T,) a plan's x_d was computed with (trajectory.npz's
     ``ring_in_caught`` / ``ring_out_front``; nothing caught where a plan lacks them)."""
@@ -695,8 +799,13 @@ def strand_strains(rm: RingModel, pos: np.ndarray) -> np.ndarray:
     """Strain of each free strand between the grippers, (T, 2) [-]: s_out (from the left
     gripper's last held vertex to the right's first) and s_in (from the right's last to
     the left's first), each over its rest length. The grippers hold the ring, so the two
-    strands do not share length: the more stretched one is what the ring suffers."""
+    strands do not share length: the more stretched one is what the ring suffers. With a
+    sliding grasp the ring runs through the eyelets and the tension equalises round it:
+    both columns are the perimeter's strain."""
     pos = np.asarray(pos)
+    if rm.grasp == "sliding":
+        per = np.linalg.norm(np.roll(pos, -1, axis=1) - pos, axis=-1).sum(-1)
+        return np.repeat((per / rm.rest_perimeter - 1.0)[:, None], 2, axis=1)
     N, a, b = rm.n_vert, int(rm.hold_left[-1]), int(rm.hold_right[0])
     c, d = int(rm.hold_right[-1]), int(rm.hold_left[0]) + N
     p = np.concatenate([pos, pos], axis=1)
@@ -782,7 +891,7 @@ def insertion_criteria(sim: dict, h: float, rest_perimeter: float) -> dict:
 def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, write=True,
              settle_s: float = 1.0, n_elements: int | None = None, timestep: float | None = None,
              friction: float = FRICTION, release_s: float = RELEASE_S, plot: bool = True,
-             _debug: dict | None = None) -> dict:
+             grasp: str | None = None, _debug: dict | None = None) -> dict:
     """Replay the plan in ``folder`` with an elastic ring in MuJoCo and measure it.
 
     Args:
@@ -800,6 +909,8 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
             :func:`element_count`, :func:`default_timestep`); the refinement check
             (:func:`refinement_check`) doubles one or halves the other.
         friction: ring-cylinder Coulomb friction; release_s: how long the grip fades [s].
+        grasp: ``"firm"`` or ``"sliding"`` (:func:`build_model`); default: the plan's
+            scenario's (``[holder] grasp``, firm without a holder).
 
     Returns:
         the ``validation.json`` dictionary.
@@ -812,7 +923,7 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
     if not (np.isfinite(release_s) and release_s >= 0):
         raise ValueError(f"release_s must be >= 0, got {release_s!r}")
     rm = build_model(inp.ring, inp.R, inp.h, inp.gravity, n_elements=n_elements, dt=timestep,
-                     friction=friction)
+                     friction=friction, grasp=plan_grasp(inp.sc) if grasp is None else grasp)
     sim = simulate(rm, inp.arr, speed=inp.speed, settle_s=inp.settle_s, gravity=inp.gravity,
                    cylinder=(inp.R, inp.h, 0.5 * float(inp.ring.thickness)),
                    release_s=release_s)
@@ -829,6 +940,8 @@ def _write(inp: ReplayInputs, out: dict, plot: bool) -> None:
 
     suffix = "" if not inp.other_ring else "-" + "".join(
         c if c.isalnum() or c in "-_" else "_" for c in inp.ring.name)
+    if out["grip"]["grasp"] != plan_grasp(inp.sc):      # replayed with another grasp
+        suffix += "-" + out["grip"]["grasp"]
     atomic_write(os.path.join(inp.folder, f"validation{suffix}.json"),
                  json.dumps(out, indent=1).encode())
     if plot:
@@ -859,10 +972,11 @@ def _report(inp: ReplayInputs, rm: RingModel, sim: dict, m: dict, release_s: flo
             "in_contact_final": bool(sim["final_contacts"] > 0),
         },
         "grip": {
-            "held_vertices_per_gripper": sim["n_hold"],
+            "grasp": rm.grasp,
+            "held_vertices_per_gripper": sim["n_hold"] if rm.grasp == "firm" else 0,
             "max_slip_m": float(slip.max()) if len(slip) else None,
-            "slip_limit_m": max(g_w, 0.01),
-            "slipped": bool(len(slip) and slip.max() > max(g_w, 0.01)),
+            "slip_limit_m": grip_limit(rm, g_w),
+            "slipped": bool(len(slip) and slip.max() > grip_limit(rm, g_w)),
         },
         "simulation": _numerics(inp, rm, sim, release_s),
         "series": _series_block(inp, sim, m, slip),
@@ -937,6 +1051,7 @@ def _numerics(inp: ReplayInputs, rm: RingModel, sim: dict, release_s: float) -> 
         "contact_solref_timeconst_s": contact_timeconst(rm.dt),
         "contact_solimp": [0.95, 0.99, 0.001],
         "grip_solimp": [0.99, 0.9999, 0.001], "margin_m": MARGIN, "release_s": release_s,
+        "grasp": rm.grasp, "eyelet_radius_m": rm.eyelet_radius or None,
         "base_plane_at_z_m": -inp.h,
         "realtime_factor": inp.speed, "plan_duration_s": float(t[-1] - t[0]),
         "drive_sim_s": sim["t_release"], "settle_sim_s": sim["sim_s"] - sim["t_release"],
@@ -1047,7 +1162,9 @@ def summary(v: dict) -> str:
         + ("" if sm["within_tolerance"] else
            f", exceeded at plan t = {sm['exceeded_at_plan_s']} s by up to "
            f"{1e3 * sm['exceeded_max_m']:.1f} mm"),
-        f"  ring-cylinder contacts at the end: {v['contact']['contacts_final']}; max grip slip "
+        f"  ring-cylinder contacts at the end: {v['contact']['contacts_final']}; "
+        f"{v['grip']['grasp']} grasp, max "
+        f"{'grip slip' if v['grip']['grasp'] == 'firm' else 'ring-to-eyelet distance'} "
         f"{1e3 * (v['grip']['max_slip_m'] or 0):.2f} mm (slipped: {v['grip']['slipped']})",
         f"  dt {st['timestep_s']} s, {st['integrator']}, {st['solver']}, {st['n_elements']} "
         f"elements, plan x{st['realtime_factor']:.2f} speed; {st['sim_s']:.2f} sim s in "
@@ -1056,13 +1173,13 @@ def summary(v: dict) -> str:
     return "\n".join(lines)
 
 
-def main_validate(folder, ring=None) -> int:
+def main_validate(folder, ring=None, grasp: str | None = None) -> int:
     """CLI entry: validate and print a summary; 0 if inserted in physics, 1 if not, 2 on bad
     input."""
     import sys
 
     try:
-        v = validate(folder, ring)
+        v = validate(folder, ring, grasp=grasp)
     except (FileNotFoundError, ValueError) as err:
         print(f"chompjax validate: error: {err}", file=sys.stderr)
         return 2

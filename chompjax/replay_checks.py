@@ -14,7 +14,9 @@ is known without it:
 * :func:`release_check`: a ring slightly stretched round the cylinder and let go stays on
   it (winds once, between top and bottom, comes to rest);
 * :func:`ending_floor_check`: a ring held at the end pose of least stretch that sec. 4.2's
-  ending allows (:func:`chompjax.ending_strain_floor`) settles to that floor's strains.
+  ending allows (:func:`chompjax.ending_strain_floor`) settles to that floor's strains;
+* :func:`sliding_loop_check`: a ring running through two fixed eyelets ahead of the
+  cylinder (the sliding grasp) settles to the taut loop through the eyelets' centres.
 
 Units: metres, newtons, seconds. Frame: the cylinder's (origin at the centre of its top
 face, z out of the top).
@@ -32,7 +34,7 @@ from chompjax import ring_energy as re
 from chompjax.ending_floor import ending_strain_floor
 
 __all__ = ["capstan_check", "convex_hull_perimeter", "ending_floor_check", "release_check",
-           "taut_loop_check"]
+           "sliding_loop_check", "taut_loop_check"]
 
 
 def _cross2(u, v) -> float:
@@ -93,7 +95,7 @@ def _hold_and_settle(rm: physics.RingModel, g: tuple, rw: float, z: float,
     s_out = _arc(g[1], g[3], rw, k, z, 0.0)             # gl_out -> front -> gr_out
     s_in = _arc(g[2], g[0], rw, k, z, np.pi)            # gr_in -> back -> gl_in
     physics.set_ring_shape(rm, np.concatenate([held[:n], s_out, held[n:], s_in]))
-    rm.data.mocap_pos[:] = held
+    physics._set_grip(rm, physics._grip_poses_at(rm, *g))
     speed = _run(rm, settle_s)
     return rm.data.flexvert_xpos.copy(), speed
 
@@ -120,6 +122,33 @@ def taut_loop_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: float
     ref = convex_hull_perimeter(np.stack(g), R + t / 2)
     return {"perimeter_m": sim, "taut_loop_m": ref, "error_m": sim - ref,
             "strain": sim / rm.rest_perimeter - 1, "final_speed_m_s": speed,
+            "winding_number": physics.winding_number(p), "dt_s": rm.dt,
+            "n_elements": rm.n_vert}
+
+
+def sliding_loop_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: float = 0.2, *,
+                       x: float = 0.07, y: float = 0.03, z: float = -0.025,
+                       settle_s: float = 1.0, **model_kw) -> dict:
+    """The ring through two fixed eyelets (``build_model(grasp="sliding")``) at (x, +-y,
+    z) [m], ahead of the cylinder, settles: it slides through them until the tension is
+    the same round the whole loop, which is then the taut loop through the eyelets'
+    centres (:func:`convex_hull_perimeter` of the two points and the disk of radius R +
+    t/2; its length is the planner's eq. 9 with the grasp points at the eyelets and no
+    grasp width). Started 15 mm wide round the back, the chord between the eyelets on an
+    arc. Returns the simulated and the taut-loop perimeter [m], their difference, the
+    strain, the largest ring-to-eyelet distance [m], the final speed and the numerics."""
+    ring = physics.resolve_ring(ring)
+    t, g_w = float(ring.thickness), float(ring.g_w)
+    rm = physics.build_model(ring, R, h, (0.0, 0.0, -9.81), grasp="sliding", **model_kw)
+    gl_in, gl_out = np.array([x - g_w / 2, y, z]), np.array([x + g_w / 2, y, z])
+    g = (gl_in, gl_out, gl_in * [1, -1, 1], gl_out * [1, -1, 1])
+    p, speed = _hold_and_settle(rm, g, R + t / 2 + 0.015, z, settle_s)
+    sim = physics._perimeter(p)
+    ref = convex_hull_perimeter(np.array([[x, y, z], [x, -y, z]]), R + t / 2)
+    return {"perimeter_m": sim, "taut_loop_m": ref, "error_m": sim - ref,
+            "strain": sim / rm.rest_perimeter - 1, "final_speed_m_s": speed,
+            "off_eyelet_m": physics._grip_error(rm, physics._grip_poses_at(rm, *g)),
+            "eyelet_radius_m": rm.eyelet_radius,
             "winding_number": physics.winding_number(p), "dt_s": rm.dt,
             "n_elements": rm.n_vert}
 

@@ -99,6 +99,7 @@ __all__ = [
     "MATERIALS",
     "N_ARC",
     "RING_MODELS",
+    "eyelet_points",
     "N_POLY",
     "RINGS",
     "Material",
@@ -129,9 +130,13 @@ __all__ = [
 #: state g_w; 2 cm is the order of a PR2 / Baxter parallel-jaw finger pad.
 DEFAULT_GRIPPER_WIDTH = 0.02
 
-#: The deformation models: eq. 9 as printed, and the firm grasp (each spring its own rest
-#: length; :func:`deformation_from_lengths`)
-RING_MODELS = ("paper", "held")
+#: The deformation models: eq. 9 as printed, the firm grasp (each spring its own rest
+#: length; :func:`deformation_from_lengths`), and the sliding grasp (eq. 9 with the ring
+#: through one eyelet at the middle of each grasp segment: :func:`eyelet_points`)
+RING_MODELS = ("paper", "held", "sliding")
+#: half the length of the grasp segment left at an eyelet by the sliding model [m]: the
+#: loop runs through the eyelet's centre (:func:`eyelet_points`)
+EYELET_HALF = 1e-4
 
 #: Number of arc samples in a wrapped spring's polyline, and polyline length (arc + 2 ends).
 N_ARC = 16
@@ -644,10 +649,22 @@ def _state_flags(state: RingState | None, batch_shape):
     return caught, jnp.broadcast_to(front, batch_shape) & caught
 
 
+def eyelet_points(g_in, g_out) -> tuple[jax.Array, jax.Array]:
+    """The sliding model's grasp points [m]: the ring runs through an eyelet at the middle
+    of the grasp segment g_in -> g_out, so the segment shrinks onto its midpoint, keeping
+    2 :data:`EYELET_HALF` along its direction (eqs. 11-14 then add that, not g_w)."""
+    mid, e = 0.5 * (g_in + g_out), g_out - g_in
+    u = e / _safe_norm(e)[..., None]
+    return mid - EYELET_HALF * u, mid + EYELET_HALF * u
+
+
 def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
            polylines: bool, model: str = "paper") -> RingShape:
     dtype = _float_dtype(gL_in, gL_out, gR_in, gR_out)
     gL_in, gL_out, gR_in, gR_out = (jnp.asarray(p, dtype) for p in (gL_in, gL_out, gR_in, gR_out))
+    if model == "sliding":
+        gL_in, gL_out = eyelet_points(gL_in, gL_out)
+        gR_in, gR_out = eyelet_points(gR_in, gR_out)
     shape = jnp.broadcast_shapes(gL_in.shape, gL_out.shape, gR_in.shape, gR_out.shape)
     caught, front = _state_flags(state, shape[:-1])
     shape = caught.shape + (3,)
@@ -656,7 +673,7 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
     )
     R = jnp.asarray(R, dtype)
     h = jnp.asarray(h, dtype)
-    g_w = jnp.asarray(ring.g_w, dtype)
+    g_w = jnp.asarray(2 * EYELET_HALF if model == "sliding" else ring.g_w, dtype)
     wrap, drape = (_wrap, _drape) if polylines else (_wrap_fast, _drape_fast)
     l_in, in_wrapped, w_in = _s_in(gL_in, gR_in, R, h, g_w, caught, wrap, dtype)
     o = _s_out(gL_out, gR_out, R, h, g_w, caught, front, wrap, drape, dtype)
@@ -793,8 +810,10 @@ def deformation_from_lengths(l_in, l_out, ring: Ring, model: str = "paper") -> j
     replay): "held" agrees with the simulated stretch within tolerance at every taut sample
     (largest error 13.7 mm), eq. 9 misses it at 989 of 1495 (by up to 79.6 mm), because
     the replayed ring's s_out hangs slack in front while s_in carries the stretch.
+    ``"sliding"``: eq. 9 (the ring slides through the eyelets, so the springs share their
+    length), its lengths those of :func:`eyelet_points`.
     """
-    if check_ring_model(model) == "paper":
+    if check_ring_model(model) in ("paper", "sliding"):
         return l_in + l_out - rest_length(ring).astype(_float_dtype(l_in, l_out))
     x_in, x_out = strand_extensions(l_in, l_out, ring)
     return (jnp.maximum(x_in, 0.0) + jnp.maximum(x_out, 0.0)
@@ -807,8 +826,8 @@ def energy_from_lengths(l_in, l_out, ring: Ring, model: str = "paper") -> jax.Ar
     ``"paper"``: ``1/2 k max(x_d, 0)^2`` with x_d of eq. 9 and k of eq. 8. ``"held"``: the
     two springs side by side between the grippers, each of rest length L0/2 and so of
     stiffness 2k: ``1/2 (2k) (max(x_in, 0)^2 + max(x_out, 0)^2)`` (equal to the paper's
-    when x_in = x_out)."""
-    if check_ring_model(model) == "paper":
+    when x_in = x_out). ``"sliding"``: as ``"paper"`` (its lengths are eyelet_points')."""
+    if check_ring_model(model) in ("paper", "sliding"):
         return ring_energy(deformation_from_lengths(l_in, l_out, ring), ring)
     x_in, x_out = strand_extensions(l_in, l_out, ring)
     k2 = 2.0 * ring_stiffness(ring).astype(_float_dtype(l_in, l_out))
@@ -816,10 +835,14 @@ def energy_from_lengths(l_in, l_out, ring: Ring, model: str = "paper") -> jax.Ar
 
 
 def spring_lengths(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
-                   state: RingState | None = None) -> tuple[jax.Array, jax.Array]:
-    """The spring lengths ``(l_in, l_out)`` [m] (eqs. 11-14, each with its g_w) of
-    :func:`ring_deformation`."""
-    sh = _shape_fast(gL_in, gL_out, gR_in, gR_out, ring, R, h, state)
+                   state: RingState | None = None,
+                   model: str = "paper") -> tuple[jax.Array, jax.Array]:
+    """The spring lengths ``(l_in, l_out)`` [m] (eqs. 11-14, each with its g_w; with
+    ``model="sliding"`` through :func:`eyelet_points`) of :func:`ring_deformation`."""
+    if model == "sliding":
+        sh = _shape_fast(gL_in, gL_out, gR_in, gR_out, ring, R, h, state, model=model)
+    else:                                   # the same program for "paper" and "held"
+        sh = _shape_fast(gL_in, gL_out, gR_in, gR_out, ring, R, h, state)
     return sh.l_in, sh.l_out
 
 
@@ -838,7 +861,8 @@ def ring_deformation(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
         R: cylinder radius [m].
         h: cylinder height [m] (finite).
         state: the ring's :class:`RingState` (None: nothing caught).
-        model: ``"paper"`` (eq. 9) or ``"held"`` (:func:`deformation_from_lengths`).
+        model: ``"paper"`` (eq. 9), ``"held"`` or ``"sliding"``
+            (:func:`deformation_from_lengths`).
     """
     return _shape_fast(gL_in, gL_out, gR_in, gR_out, ring, R, h, state,
                        model=check_ring_model(model)).x_d
@@ -931,7 +955,8 @@ def ring_energy_from_grasp(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h,
         R: cylinder radius [m].
         h: cylinder height [m].
         state: the ring's :class:`RingState` (None: nothing caught).
-        model: ``"paper"`` (eq. 9) or ``"held"`` (:func:`deformation_from_lengths`).
+        model: ``"paper"`` (eq. 9), ``"held"`` or ``"sliding"``
+            (:func:`deformation_from_lengths`).
     """
-    return energy_from_lengths(*spring_lengths(gL_in, gL_out, gR_in, gR_out, ring, R, h, state),
-                               ring, model)
+    return energy_from_lengths(*spring_lengths(gL_in, gL_out, gR_in, gR_out, ring, R, h, state,
+                                               model), ring, model)

@@ -66,8 +66,9 @@ class StepProblem:
         term (other_centres then empty).
       moving_is_left: the moving arm is the left one (bool; data, so that one
         compiled solver serves both arms).
-      ring_model: the deformation model, ``"paper"`` (eq. 9) or ``"held"`` (each spring
-        its own rest length; :func:`chompjax.ring_energy.deformation_from_lengths`).
+      ring_model: the deformation model, ``"paper"`` (eq. 9), ``"held"`` (each spring
+        its own rest length) or ``"sliding"`` (eq. 9 through an eyelet at each grasp
+        segment's middle; :func:`chompjax.ring_energy.deformation_from_lengths`).
     """
 
     chain: ArmChain
@@ -143,7 +144,7 @@ def _lengths(problem, g_in, g_out):
     args = (jnp.where(left, g_in, o_in), jnp.where(left, g_out, o_out),
             jnp.where(left, o_in, g_in), jnp.where(left, o_out, g_out))
     return re.spring_lengths(*args, problem.ring, problem.cyl_radius, problem.cyl_height,
-                             state=problem.ring_state)
+                             state=problem.ring_state, model=problem.ring_model)
 
 
 def deformation(problem: StepProblem, q: jax.Array) -> jax.Array:

@@ -66,6 +66,10 @@ BUILTIN_ROBOTS = {
 }
 
 
+#: how a holder carries the ring (:class:`Holder`)
+GRASPS = ("firm", "sliding")
+
+
 @dataclass(frozen=True)
 class Holder:
     """A rigid ring holder fixed to each gripper's grasp frame (not in the paper's PR2
@@ -75,6 +79,12 @@ class Holder:
     ``radius`` [m]. The grasp point moves to the cross-bar, so the bulky fingers stay
     ``length`` away from the ring and the cylinder wall (issue 11).
 
+    ``grasp`` is how the cross-bar carries the ring: ``"firm"`` (the paper's assumption 1:
+    the ring pinched along the bar, its grasp points fixed on the ring) or ``"sliding"``
+    (the ring runs through an eyelet at each end of the bar and slides through them, so
+    the tension equalises round the whole ring, as eq. 9's springs in series assume;
+    :func:`chompjax.physics.build_model` models the eyelets).
+
     The holder is added to the URDF as a link (collision and visual cylinders) on a
     fixed joint, so the collision spheres, MuJoCo's checks and the viewer all see it.
     """
@@ -82,8 +92,11 @@ class Holder:
     length: float
     radius: float = 0.004
     width: float = 0.02
+    grasp: str = "firm"
 
     def __post_init__(self):
+        if self.grasp not in GRASPS:
+            raise ValueError(f"holder grasp must be one of {GRASPS}, got {self.grasp!r}")
         for name, lo, hi in (("length", 0.0, 0.3), ("radius", 0.0, 0.02),
                              ("width", 0.0, 0.1)):
             v = getattr(self, name)

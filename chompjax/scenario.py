@@ -92,8 +92,9 @@ class TaskParams:
         reaching in horizontally from the sides; not in the paper, issue 11).
       ring_model: the ring's deformation in F_energy, the key-pose choice and the report:
         ``"held"`` (the grippers hold the ring firmly, assumption 1, so each spring keeps
-        its rest length L0/2; :func:`chompjax.ring_energy.deformation_from_lengths`) or
-        ``"paper"`` (eq. 9 as printed).
+        its rest length L0/2; :func:`chompjax.ring_energy.deformation_from_lengths`),
+        ``"paper"`` (eq. 9 as printed) or ``"sliding"`` (eq. 9 through an eyelet at each
+        grasp segment's middle: the default with ``[holder] grasp = "sliding"``).
       catch_drape: in the catch phase a taut s_out below the top must have the drape over
         the top face as its shortest path in the ring model, not a wrap round the back
         (chompjax.task.Planner.catch_holds); false: only its chord must cross the top face.
@@ -280,12 +281,31 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
     torso = d.get("torso_height")
     if torso is not None:
         torso = _num(d, "torso_height", "", positive=False, minimum=0.0)
+    holder = _holder(d["holder"], ring) if "holder" in d else None
     return Scenario(
         name=str(d.get("name", "scenario")), robot=d["robot"], ring=ring, cylinder=cyl,
-        start_left=start_left, start_right=start_right, task=task, planner=planner,
-        torso_height=torso, source=source,
-        holder=_holder(d["holder"], ring) if "holder" in d else None,
-        start_offset=start_offset)
+        start_left=start_left, start_right=start_right,
+        task=_task_for_grasp(task, holder, d.get("task", {})), planner=planner,
+        torso_height=torso, source=source, holder=holder, start_offset=start_offset)
+
+
+def _task_for_grasp(task: TaskParams, holder, tbl: dict) -> TaskParams:
+    """A sliding grasp ([holder] grasp = "sliding") takes the "sliding" ring model by
+    default (eq. 9, the springs in series, through the eyelets: the tension equalises round
+    the ring). The firm grasp's "held" model and the ending by replay (its probes hold the
+    ring's vertices) are refused with it."""
+    if holder is None or holder.grasp != "sliding":
+        return task
+    if tbl.get("ring_model") == "held":
+        raise ValueError("scenario field task.ring_model = 'held' assumes the firm grasp (each "
+                         "strand keeps its own rest length); with [holder] grasp = 'sliding' "
+                         "the ring slides through the eyelets: use ring_model = 'sliding' "
+                         "(eq. 9 through them) or 'paper' (eq. 9 as printed)")
+    if task.ending != "paper":
+        raise ValueError(f"scenario field task.ending = {task.ending!r} is not available with "
+                         "[holder] grasp = 'sliding' (the replay probes hold the ring's "
+                         "vertices): use ending = 'paper'")
+    return task if "ring_model" in tbl else dataclasses.replace(task, ring_model="sliding")
 
 
 def _cylinder(c: dict) -> CylinderSpec:
@@ -395,15 +415,17 @@ def _start(s) -> tuple:
 
 
 def _holder(tbl, ring: re.Ring):
-    """[holder]: length, radius [m] and width [m] (default: the ring's grasp width g_w)."""
+    """[holder]: length, radius [m], width [m] (default: the ring's grasp width g_w) and
+    grasp (``"firm"``, the default, or ``"sliding"``: :class:`chompjax.robots.Holder`)."""
     from chompjax.robots import Holder
 
     if not isinstance(tbl, dict):
         raise ValueError("scenario section [holder] must be a table (length, radius, width)")
-    _check_keys(tbl, ("length", "radius", "width"), "holder")
+    _check_keys(tbl, ("length", "radius", "width", "grasp"), "holder")
     kw = {"length": _num(tbl, "length", "holder", positive=True)}
     kw["radius"] = _num(tbl, "radius", "holder", default=0.004, positive=True)
     kw["width"] = _num(tbl, "width", "holder", default=float(ring.g_w), positive=True)
+    kw["grasp"] = tbl.get("grasp", "firm")
     try:
         return Holder(**kw)
     except ValueError as err:

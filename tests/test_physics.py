@@ -212,3 +212,26 @@ def test_ring_file(tmp_path):
     r = physics.resolve_ring(str(f))
     assert float(r.d_ring) == pytest.approx(0.06)
     assert physics.resolve_ring("rubber-band") is re.RINGS["rubber-band"]
+
+
+def test_sliding_grasp_model_has_eyelets_and_no_grip_constraints():
+    ring = re.RINGS["pr2-paper"]
+    rm = physics.build_model(ring, 0.05, 0.2, (0, 0, -9.81), grasp="sliding")
+    assert rm.model.neq == 0 and rm.model.nmocap == 2
+    assert len(rm.eyelet_geoms) == 2 * physics.EYELET_SEGMENTS
+    assert rm.eyelet_radius == pytest.approx(physics.eyelet_radius(0.003))
+    firm = physics.build_model(ring, 0.05, 0.2, (0, 0, -9.81))
+    assert firm.model.neq == 2 * len(firm.hold_left) and firm.eyelet_geoms == ()
+    with pytest.raises(ValueError, match=r"one of \('firm', 'sliding'\), got 'glued'"):
+        physics.build_model(ring, 0.05, 0.2, (0, 0, -9.81), grasp="glued")
+
+
+def test_eyelet_quaternions_turn_x_onto_the_strand():
+    from scipy.spatial.transform import Rotation
+
+    u = np.concatenate([np.random.default_rng(0).normal(size=(50, 3)),
+                        [[-1.0, 0, 0], [1.0, 0, 0], [0, 0, -2.0]]])
+    q = physics._quat_x_to(u)
+    assert np.all(np.isfinite(q)) and np.allclose(np.linalg.norm(q, axis=1), 1.0)
+    x = Rotation.from_quat(q[:, [1, 2, 3, 0]]).apply([1.0, 0, 0])
+    np.testing.assert_allclose(x, u / np.linalg.norm(u, axis=1, keepdims=True), atol=1e-12)

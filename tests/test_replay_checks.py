@@ -113,3 +113,15 @@ def test_strand_strains_split_the_loop():
     p[b:] *= 1.3                         # s_in's free vertices pushed out: s_in longer
     s_out, s_in = physics.strand_strains(rm, p[None])[0]
     assert abs(s_out) < 1e-6 and s_in > 0.05
+
+
+@pytest.mark.parametrize("n_elements,dt", [(None, None), (96, 5e-5)])
+def test_sliding_loop_is_the_taut_loop_through_the_eyelets(n_elements, dt):
+    """The sliding grasp: the ring runs through two fixed eyelets ahead of the cylinder and
+    settles to the taut loop through their centres (the hull of the two points and the
+    disk of radius R + t/2, computed without MuJoCo), at the replay's numerics and at
+    twice the vertices and half the step; it stays threaded (within an eyelet's radius)."""
+    r = rc.sliding_loop_check(n_elements=n_elements, dt=dt)
+    assert r["strain"] > 0.10                       # taut: 14.8 % in the taut loop
+    assert abs(r["error_m"]) < 3e-3, r
+    assert r["off_eyelet_m"] < r["eyelet_radius_m"] and abs(r["winding_number"]) == 1

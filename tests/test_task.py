@@ -493,3 +493,21 @@ def test_max_strain_refuses_key_poses_and_steps_that_stretch_the_ring_more(monke
     plan = pl.plan(progress=said.append, q_start=q0)
     assert not plan.steps
     assert sum("more than task.max_strain = 0.2 of L0" in m for m in said) == sc.task.retries
+
+
+def test_a_sliding_holder_takes_eq_9_and_refuses_what_assumes_a_firm_grasp(tmp_path):
+    src = open(load_scenario("pr2-paper").source).read()
+    assert load_scenario("pr2-paper").holder.grasp == "firm"
+    slide = src.replace("radius = 0.004\n", "radius = 0.004\ngrasp = \"sliding\"\n", 1)
+    f = tmp_path / "s.toml"
+    f.write_text(slide)
+    sc = load_scenario(str(f))
+    assert sc.holder.grasp == "sliding" and sc.task.ring_model == "sliding"
+    for extra, match in (("ring_model = \"held\"\n", "ring_model = 'held' assumes the firm"),
+                         ("ending = \"replay\"\n", "ending = 'replay' is not available")):
+        f.write_text(slide.replace("[task]\n", "[task]\n" + extra, 1))
+        with pytest.raises(ValueError, match=match):
+            load_scenario(str(f))
+    f.write_text(src.replace("radius = 0.004\n", "radius = 0.004\ngrasp = \"glue\"\n", 1))
+    with pytest.raises(ValueError, match="holder grasp must be one of .*got 'glue'"):
+        load_scenario(str(f))

@@ -18,8 +18,8 @@ the top, x the assembly direction; gravity is the world's -z expressed in that f
   the planned grasp segment ``g_in -> g_out`` (linear interpolation in time between the plan
   samples), released at the end (``eq_active = 0``), then the ring settles. With a
   sliding grasp (``[holder] grasp = "sliding"``) each gripper is instead one mocap eyelet
-  at the middle of its grasp segment, across it, that the ring runs through (frictionless;
-  its contacts switched off at the release).
+  on its grasp segment (``ring_energy.EYELET_AT`` of the way out), across it, that the
+  ring runs through (frictionless; its contacts switched off at the release).
 
 The ring starts with its held pieces on the start grasp segments and the two free strands
 as circular arcs bulging away from the ring's centre across gravity (a ring held flat at
@@ -75,12 +75,15 @@ CONTACT_TIMECONST = 2e-4
 RELEASE_S = 0.0
 #: a sliding grasp's eyelet (:func:`_eyelet_xml`): EYELET_SEGMENTS capsules of radius
 #: EYELET_CAPSULE [m] round a circle that leaves EYELET_GAP [m] between the ring's tube
-#: and the capsules. Frictionless: measured on pr2-paper's plan replayed with it
-#: (docs/validation.md), friction 0.3 on the eyelets gives the same peak (13.4 against
-#: 13.5 %) and verdict
+#: and the capsules, with Coulomb friction EYELET_FRICTION (0: condim 1). Measured
+#: (``replay_checks.sliding_loop_check``, 96 vertices at half the step): with 1 mm
+#: capsules the ring hitched on the rim and settled 35 mm longer than the taut loop, with
+#: 0.5 mm 0.4 mm. Frictionless: the ideal eyelet; pr2-paper's plan replayed with 0.3
+#: loses its catch (docs/validation.md, "A sliding grasp")
 EYELET_SEGMENTS = 8
 EYELET_CAPSULE = 5e-4
 EYELET_GAP = 1.5e-3
+EYELET_FRICTION = 0.0
 GRASPS = ("firm", "sliding")
 
 
@@ -290,7 +293,9 @@ def _eyelet_xml(rho: float, dt: float) -> str:
     solimp as the cylinder's. Mocap bodies do not collide with the cylinder or the base."""
     ang = 2 * np.pi * np.arange(EYELET_SEGMENTS + 1) / EYELET_SEGMENTS
     yz = rho * np.stack([np.cos(ang), np.sin(ang)], 1)
-    attrs = (f'priority="1" condim="1" solref="{contact_timeconst(dt):.6g} 1" '
+    fr = (f'condim="3" friction="{EYELET_FRICTION:.6g} 0.005 0.0001"' if EYELET_FRICTION > 0
+          else 'condim="1"')
+    attrs = (f'priority="1" {fr} solref="{contact_timeconst(dt):.6g} 1" '
              f'solimp="0.95 0.99 0.001" margin="{MARGIN:.6g}"')
     caps = "".join(f'<geom type="capsule" size="{EYELET_CAPSULE:.6g}" fromto="0 '
                    f'{_f(yz[j])} 0 {_f(yz[j + 1])}" {attrs}/>' for j in range(EYELET_SEGMENTS))
@@ -429,13 +434,15 @@ def _quat_x_to(u: np.ndarray) -> np.ndarray:
 def _grip_poses_at(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
     """The grippers' mocap poses (..., M, 7) (position [m], quaternion) at grasp points
     (..., 3): the held vertices' targets (:func:`_hold_targets_at`) for a firm grasp, the
-    eyelets at the middle of each grasp segment, across it, for a sliding one."""
+    eyelets on each grasp segment (``ring_energy.EYELET_AT`` of the way out), across it,
+    for a sliding one."""
     if rm.grasp == "firm":
         pos = (_hold_targets_at(rm, gl_in, gl_out, gr_in, gr_out) if np.ndim(gl_in) == 2
                else _hold_targets(rm, gl_in, gl_out, gr_in, gr_out))
         quat = np.broadcast_to(np.array([1.0, 0.0, 0.0, 0.0]), pos.shape[:-1] + (4,))
     else:
-        pos = np.stack([0.5 * (gl_in + gl_out), 0.5 * (gr_in + gr_out)], -2)
+        a = re.EYELET_AT
+        pos = np.stack([gl_in + a * (gl_out - gl_in), gr_in + a * (gr_out - gr_in)], -2)
         quat = _quat_x_to(np.stack([gl_out - gl_in, gr_out - gr_in], -2))
     return np.concatenate([pos, quat], -1)
 

@@ -132,11 +132,18 @@ DEFAULT_GRIPPER_WIDTH = 0.02
 
 #: The deformation models: eq. 9 as printed, the firm grasp (each spring its own rest
 #: length; :func:`deformation_from_lengths`), and the sliding grasp (eq. 9 with the ring
-#: through one eyelet at the middle of each grasp segment: :func:`eyelet_points`)
+#: through one eyelet on each grasp segment: :func:`eyelet_points`)
 RING_MODELS = ("paper", "held", "sliding")
 #: half the length of the grasp segment left at an eyelet by the sliding model [m]: the
 #: loop runs through the eyelet's centre (:func:`eyelet_points`)
 EYELET_HALF = 1e-4
+#: where a sliding grasp's eyelet sits on the grasp segment g_in -> g_out (0: g_in, 1:
+#: g_out): three quarters of the way out, 5 mm inside the back edge at pr2-paper's start,
+#: whose cross-bars straddle the edge. Measured (pr2-paper's plan replayed with eyelets,
+#: docs/validation.md, "A sliding grasp"): at the middle, on the edge itself, the ring
+#: lost its catch with twice the vertices and with friction on the eyelets; at 0.75 it
+#: is inserted with 48 and 96 vertices and with friction 0.3
+EYELET_AT = 0.75
 
 #: Number of arc samples in a wrapped spring's polyline, and polyline length (arc + 2 ends).
 N_ARC = 16
@@ -650,10 +657,12 @@ def _state_flags(state: RingState | None, batch_shape):
 
 
 def eyelet_points(g_in, g_out) -> tuple[jax.Array, jax.Array]:
-    """The sliding model's grasp points [m]: the ring runs through an eyelet at the middle
-    of the grasp segment g_in -> g_out, so the segment shrinks onto its midpoint, keeping
-    2 :data:`EYELET_HALF` along its direction (eqs. 11-14 then add that, not g_w)."""
-    mid, e = 0.5 * (g_in + g_out), g_out - g_in
+    """The sliding model's grasp points [m]: the ring runs through an eyelet on the grasp
+    segment g_in -> g_out (:data:`EYELET_AT` of the way out), so the segment shrinks onto
+    the eyelet, keeping 2 :data:`EYELET_HALF` along its direction (eqs. 11-14 then add
+    that, not g_w)."""
+    e = g_out - g_in
+    mid = g_in + EYELET_AT * e
     u = e / _safe_norm(e)[..., None]
     return mid - EYELET_HALF * u, mid + EYELET_HALF * u
 

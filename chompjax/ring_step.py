@@ -67,8 +67,8 @@ class StepProblem:
       moving_is_left: the moving arm is the left one (bool; data, so that one
         compiled solver serves both arms).
       ring_model: the deformation model, ``"paper"`` (eq. 9), ``"held"`` (each spring
-        its own rest length) or ``"sliding"`` (eq. 9 through an eyelet at each grasp
-        segment's middle; :func:`chompjax.ring_energy.deformation_from_lengths`).
+        its own rest length) or ``"sliding"`` (eq. 9 through an eyelet on each grasp
+        segment; :func:`chompjax.ring_energy.deformation_from_lengths`).
     """
 
     chain: ArmChain

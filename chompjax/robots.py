@@ -81,9 +81,9 @@ class Holder:
 
     ``grasp`` is how the cross-bar carries the ring: ``"firm"`` (the paper's assumption 1:
     the ring pinched along the bar, its grasp points fixed on the ring) or ``"sliding"``
-    (the ring runs through an eyelet at each end of the bar and slides through them, so
-    the tension equalises round the whole ring, as eq. 9's springs in series assume;
-    :func:`chompjax.physics.build_model` models the eyelets).
+    (the ring runs through an eyelet on the bar, three quarters of the way out, and
+    slides, so the tension equalises round the whole ring, as eq. 9's springs in series
+    assume; :func:`chompjax.physics.build_model` models the eyelets).
 
     The holder is added to the URDF as a link (collision and visual cylinders) on a
     fixed joint, so the collision spheres, MuJoCo's checks and the viewer all see it.

@@ -93,8 +93,8 @@ class TaskParams:
       ring_model: the ring's deformation in F_energy, the key-pose choice and the report:
         ``"held"`` (the grippers hold the ring firmly, assumption 1, so each spring keeps
         its rest length L0/2; :func:`chompjax.ring_energy.deformation_from_lengths`),
-        ``"paper"`` (eq. 9 as printed) or ``"sliding"`` (eq. 9 through an eyelet at each
-        grasp segment's middle: the default with ``[holder] grasp = "sliding"``).
+        ``"paper"`` (eq. 9 as printed) or ``"sliding"`` (eq. 9 through an eyelet on each
+        grasp segment: the default with ``[holder] grasp = "sliding"``).
       catch_drape: in the catch phase a taut s_out below the top must have the drape over
         the top face as its shortest path in the ring model, not a wrap round the back
         (chompjax.task.Planner.catch_holds); false: only its chord must cross the top face.

@@ -100,3 +100,33 @@ def test_shape_and_deformation_agree():
     assert float(x) == pytest.approx(_x(float(l_in), float(l_out), "held"))
     # symmetric grippers at x = 0: both springs wrap half the cylinder, nearly equal
     assert abs(float(l_in) - float(l_out)) < 0.01 * math.pi * 0.05
+
+
+def test_sliding_model_is_the_taut_loop_through_the_eyelets():
+    """ring_model "sliding": eq. 9 with each grasp segment shrunk onto its eyelet. Eyelets
+    ahead of the cylinder, the loop round its back: x_d is the perimeter of the hull of
+    the disk (radius R) and the two eyelets (computed without the ring model) less L0,
+    within the 2 EYELET_HALF pieces left at them; its gradient matches finite
+    differences."""
+    from chompjax.replay_checks import convex_hull_perimeter
+
+    R, y, z = 0.05, 0.03, -0.02
+    gL_in, gL_out = jnp.array([0.06, y, z]), jnp.array([0.08, y, z])
+    pts = (gL_in, gL_out, gL_in * jnp.array([1.0, -1.0, 1.0]),
+           gL_out * jnp.array([1.0, -1.0, 1.0]))
+    state = re.RingState.enclosing()
+    a, b = (np.asarray(p) for p in re.eyelet_points(gL_in, gL_out))
+    eye = 0.5 * (a + b)
+    assert eye[0] == pytest.approx(0.06 + re.EYELET_AT * 0.02)
+    assert np.linalg.norm(b - a) == pytest.approx(2 * re.EYELET_HALF)
+    hull = convex_hull_perimeter(np.array([eye, eye * [1, -1, 1]]), R)
+    x = float(re.ring_deformation(*pts, RING, R, 0.25, state=state, model="sliding"))
+    assert x == pytest.approx(hull - float(re.rest_length(RING)), abs=8 * re.EYELET_HALF)
+    assert x > 0.0
+    # the firm grasp's pieces make the loop longer than the eyelets' loop
+    assert float(re.ring_deformation(*pts, RING, R, 0.25, state=state, model="paper")) > x
+
+    def u(g):
+        return re.ring_energy_from_grasp(g, *pts[1:], RING, R, 0.25, state, "sliding")
+
+    check_grads(u, (pts[0],), order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-4)

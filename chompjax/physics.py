@@ -288,9 +288,9 @@ def eyelet_radius(thickness: float) -> float:
 
 def _eyelet_xml(rho: float, dt: float) -> str:
     """Two mocap eyelets ``eye_l``, ``eye_r``: :data:`EYELET_SEGMENTS` capsules round a
-    circle of radius ``rho`` [m] in the body's yz plane (the ring runs along its x),
-    frictionless (condim 1, priority over the flex's friction), the contacts' solref and
-    solimp as the cylinder's. Mocap bodies do not collide with the cylinder or the base."""
+    circle of radius ``rho`` [m] in the body's yz plane (the ring runs along its x), with
+    :data:`EYELET_FRICTION` (0: frictionless, condim 1; priority over the flex's friction),
+    the contacts' solref and solimp as the cylinder's. Mocap bodies do not collide with the cylinder or the base."""
     ang = 2 * np.pi * np.arange(EYELET_SEGMENTS + 1) / EYELET_SEGMENTS
     yz = rho * np.stack([np.cos(ang), np.sin(ang)], 1)
     fr = (f'condim="3" friction="{EYELET_FRICTION:.6g} 0.005 0.0001"' if EYELET_FRICTION > 0
@@ -448,9 +448,12 @@ def _grip_poses_at(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
 
 
 def _set_grip(rm: RingModel, pose: np.ndarray) -> None:
-    """Put the grippers' mocap bodies at ``pose`` (M, 7)."""
+    """Put the grippers' mocap bodies at ``pose`` (M, 7) (a firm grasp's held-vertex
+    targets are points: their orientation is left alone)."""
     rm.data.mocap_pos[:] = pose[:, :3]
-    rm.data.mocap_quat[:] = pose[:, 3:] / np.linalg.norm(pose[:, 3:], axis=1, keepdims=True)
+    if rm.grasp == "sliding":
+        q = pose[:, 3:]
+        rm.data.mocap_quat[:] = q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 def _grip_error(rm: RingModel, pose: np.ndarray) -> float:
@@ -473,6 +476,23 @@ def grip_limit(rm: RingModel, g_w: float) -> float:
     return max(float(g_w), 0.01) if rm.grasp == "firm" else rm.eyelet_radius
 
 
+def start_segments(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> tuple:
+    """The grasp segments the ring's start shape lays its held pieces on [m]: the grasp
+    segments for a firm grasp; for a sliding one the same segments moved along themselves
+    to centre on the eyelets (at ``ring_energy.EYELET_AT`` of the way out), so that the
+    ring starts threaded through each eyelet's middle. Measured
+    (``replay_checks.sliding_loop_check``): with the pieces on the grasp segments and the
+    eyelets at 0.75 of them, the ring's edge ran through an eyelet 1.7 mm from a vertex
+    and the ring left the eyelet within 20 ms (24 mm off it)."""
+    if rm.grasp == "firm":
+        return gl_in, gl_out, gr_in, gr_out
+    out = []
+    for a, b in ((gl_in, gl_out), (gr_in, gr_out)):
+        shift = (re.EYELET_AT - 0.5) * (b - a)
+        out += [a + shift, b + shift]
+    return tuple(out)
+
+
 def initial_shape(rm: RingModel, gl_in, gl_out, gr_in, gr_out, gravity,
                   cylinder: tuple | None = None) -> np.ndarray:
     """Vertex positions (N, 3): held pieces on the grasp segments, the free strands as arcs
@@ -480,6 +500,7 @@ def initial_shape(rm: RingModel, gl_in, gl_out, gr_in, gr_out, gravity,
     across gravity (the shape of a ring held flat at two points: s_out ahead, s_in behind);
     gravity then lets them sag. With ``cylinder`` = (R, h, tube radius), free vertices
     that would start inside the cylinder are moved out of it."""
+    gl_in, gl_out, gr_in, gr_out = start_segments(rm, gl_in, gl_out, gr_in, gr_out)
     held = _hold_targets(rm, gl_in, gl_out, gr_in, gr_out)
     n = len(rm.hold_left)
     left, right = held[:n], held[n:]

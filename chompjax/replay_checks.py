@@ -89,11 +89,12 @@ def _hold_and_settle(rm: physics.RingModel, g: tuple, rw: float, z: float,
     strands started on the circle of radius ``rw`` [m] at height ``z`` [m] (s_out round the
     front, s_in round the back), and settle ``settle_s`` [s]. Returns the vertex
     positions (N, 3) [m] and the final largest vertex speed [m/s]."""
-    held = physics._hold_targets(rm, *g)
+    s = physics.start_segments(rm, *g)
+    held = physics._hold_targets(rm, *s)
     n = len(rm.hold_left)
     k = (rm.n_vert - 2 * n) // 2
-    s_out = _arc(g[1], g[3], rw, k, z, 0.0)             # gl_out -> front -> gr_out
-    s_in = _arc(g[2], g[0], rw, k, z, np.pi)            # gr_in -> back -> gl_in
+    s_out = _arc(s[1], s[3], rw, k, z, 0.0)             # gl_out -> front -> gr_out
+    s_in = _arc(s[2], s[0], rw, k, z, np.pi)            # gr_in -> back -> gl_in
     physics.set_ring_shape(rm, np.concatenate([held[:n], s_out, held[n:], s_in]))
     physics._set_grip(rm, physics._grip_poses_at(rm, *g))
     speed = _run(rm, settle_s)
@@ -140,7 +141,8 @@ def sliding_loop_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: fl
     ring = physics.resolve_ring(ring)
     t, g_w = float(ring.thickness), float(ring.g_w)
     rm = physics.build_model(ring, R, h, (0.0, 0.0, -9.81), grasp="sliding", **model_kw)
-    gl_in, gl_out = np.array([x - g_w / 2, y, z]), np.array([x + g_w / 2, y, z])
+    gl_in = np.array([x - re.EYELET_AT * g_w, y, z])        # the eyelet at (x, y, z)
+    gl_out = gl_in + [g_w, 0.0, 0.0]
     g = (gl_in, gl_out, gl_in * [1, -1, 1], gl_out * [1, -1, 1])
     p, speed = _hold_and_settle(rm, g, R + t / 2 + 0.015, z, settle_s)
     sim = physics._perimeter(p)

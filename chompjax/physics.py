@@ -290,7 +290,8 @@ def _eyelet_xml(rho: float, dt: float) -> str:
     """Two mocap eyelets ``eye_l``, ``eye_r``: :data:`EYELET_SEGMENTS` capsules round a
     circle of radius ``rho`` [m] in the body's yz plane (the ring runs along its x), with
     :data:`EYELET_FRICTION` (0: frictionless, condim 1; priority over the flex's friction),
-    the contacts' solref and solimp as the cylinder's. Mocap bodies do not collide with the cylinder or the base."""
+    the contacts' solref and solimp as the cylinder's. Mocap bodies do not collide with
+    the cylinder or the base."""
     ang = 2 * np.pi * np.arange(EYELET_SEGMENTS + 1) / EYELET_SEGMENTS
     yz = rho * np.stack([np.cos(ang), np.sin(ang)], 1)
     fr = (f'condim="3" friction="{EYELET_FRICTION:.6g} 0.005 0.0001"' if EYELET_FRICTION > 0

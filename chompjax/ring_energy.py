@@ -142,7 +142,8 @@ EYELET_HALF = 1e-4
 #: whose cross-bars straddle the edge. Measured (pr2-paper's plan replayed with eyelets,
 #: docs/validation.md, "A sliding grasp"): at the middle, on the edge itself, the ring
 #: lost its catch with twice the vertices and with friction on the eyelets; at 0.75 it
-#: is inserted with 48 and 96 vertices and with friction 0.3
+#: is inserted with 48 vertices, at half the step and with friction 0.3, and with 96
+#: from one start shape but not from another (the catch is still marginal)
 EYELET_AT = 0.75
 
 #: Number of arc samples in a wrapped spring's polyline, and polyline length (arc + 2 ends).

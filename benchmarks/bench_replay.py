@@ -24,6 +24,7 @@ numerics, and every plan's verdict at half the time step and twice the ring's ve
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
 import sys
@@ -86,7 +87,7 @@ def analytic_rows() -> tuple[list, list]:
 
 def plan_rows(plans, rings, grasps=("plan",)) -> tuple[list, bool, bool]:
     rows, verdicts, strains = [], True, True
-    for folder, ring, grasp in ((f, r, g) for f in plans for r in rings for g in grasps):
+    for folder, ring, grasp in itertools.product(plans, rings, grasps):
         t0 = time.perf_counter()
         r = physics.refinement_check(folder, None if ring == "plan" else ring,
                                      grasp=None if grasp == "plan" else grasp)

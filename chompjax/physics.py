@@ -386,8 +386,8 @@ def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int |
     k_b = _add_bending(spec, ring, pos0, s_e, dt) if bending else 0.0
     m = spec.compile()
     qadr, dadr = _vertex_addresses(m, N)
-    eyes = tuple(int(i) for i in np.flatnonzero(m.body_mocapid[m.geom_bodyid] >= 0)
-                 if m.geom_contype[i]) if grasp == "sliding" else ()
+    eyes = (tuple(int(i) for i in np.flatnonzero(m.body_mocapid[m.geom_bodyid] >= 0))
+            if grasp == "sliding" else ())                 # every mocap geom is an eyelet
     return RingModel(m, mujoco.MjData(m), N, hold_l, hold_r, L0c, k_e, m_v, dt, k_b,
                      mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cylinder"), qadr, dadr,
                      pos0, r_c, friction, grasp, eyes,
@@ -407,19 +407,14 @@ def _vertex_addresses(m, N: int, name: str = "ring"):
     return qadr, dadr
 
 
-def _hold_targets(rm: RingModel, gl_in, gl_out, gr_in, gr_out):
-    """Target positions (2 n_hold, 3) of the held vertices: left gl_in -> gl_out, right
-    gr_out -> gr_in (the ring's vertex order)."""
+def _hold_targets(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
+    """Target positions (..., 2 n_hold, 3) of the held vertices at grasp points (..., 3)
+    (one pose or a plan's tracks): left gl_in -> gl_out, right gr_out -> gr_in (the
+    ring's vertex order)."""
+    gl_in, gl_out, gr_in, gr_out = (np.asarray(p, float)[..., None, :]
+                                    for p in (gl_in, gl_out, gr_in, gr_out))
     u = np.linspace(0.0, 1.0, len(rm.hold_left))[:, None]
-    return np.concatenate([gl_in + u * (gl_out - gl_in), gr_out + u * (gr_in - gr_out)])
-
-
-def _hold_targets_at(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
-    """:func:`_hold_targets` at every sample of (T, 3) grasp point tracks: (T, 2 n_hold, 3)."""
-    u = np.linspace(0.0, 1.0, len(rm.hold_left))[None, :, None]
-    left = gl_in[:, None] + u * (gl_out - gl_in)[:, None]
-    right = gr_out[:, None] + u * (gr_in - gr_out)[:, None]
-    return np.concatenate([left, right], axis=1)
+    return np.concatenate([gl_in + u * (gl_out - gl_in), gr_out + u * (gr_in - gr_out)], -2)
 
 
 def _quat_x_to(u: np.ndarray) -> np.ndarray:
@@ -433,26 +428,23 @@ def _quat_x_to(u: np.ndarray) -> np.ndarray:
 
 
 def _grip_poses_at(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
-    """The grippers' mocap poses (..., M, 7) (position [m], quaternion) at grasp points
-    (..., 3): the held vertices' targets (:func:`_hold_targets_at`) for a firm grasp, the
-    eyelets on each grasp segment (``ring_energy.EYELET_AT`` of the way out), across it,
-    for a sliding one."""
+    """The grippers' mocap poses at grasp points (..., 3): for a firm grasp the held
+    vertices' target positions (..., 2 n_hold, 3) (:func:`_hold_targets`; points, no
+    orientation), for a sliding one the eyelets' position and quaternion (..., 2, 7), on
+    each grasp segment (``ring_energy.EYELET_AT`` of the way out), across it."""
     if rm.grasp == "firm":
-        pos = (_hold_targets_at(rm, gl_in, gl_out, gr_in, gr_out) if np.ndim(gl_in) == 2
-               else _hold_targets(rm, gl_in, gl_out, gr_in, gr_out))
-        quat = np.broadcast_to(np.array([1.0, 0.0, 0.0, 0.0]), pos.shape[:-1] + (4,))
-    else:
-        a = re.EYELET_AT
-        pos = np.stack([gl_in + a * (gl_out - gl_in), gr_in + a * (gr_out - gr_in)], -2)
-        quat = _quat_x_to(np.stack([gl_out - gl_in, gr_out - gr_in], -2))
+        return _hold_targets(rm, gl_in, gl_out, gr_in, gr_out)
+    a = re.EYELET_AT
+    pos = np.stack([gl_in + a * (gl_out - gl_in), gr_in + a * (gr_out - gr_in)], -2)
+    quat = _quat_x_to(np.stack([gl_out - gl_in, gr_out - gr_in], -2))
     return np.concatenate([pos, quat], -1)
 
 
 def _set_grip(rm: RingModel, pose: np.ndarray) -> None:
-    """Put the grippers' mocap bodies at ``pose`` (M, 7) (a firm grasp's held-vertex
-    targets are points: their orientation is left alone)."""
+    """Put the grippers' mocap bodies at ``pose`` (:func:`_grip_poses_at`, one sample):
+    (M, 3) positions, or (M, 7) with the quaternions (renormalised after interpolation)."""
     rm.data.mocap_pos[:] = pose[:, :3]
-    if rm.grasp == "sliding":
+    if pose.shape[1] == 7:
         q = pose[:, 3:]
         rm.data.mocap_quat[:] = q / np.linalg.norm(q, axis=1, keepdims=True)
 

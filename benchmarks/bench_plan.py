@@ -5,12 +5,16 @@ empty cache (a fresh machine).
 Breakdown of the warm plan (verification included): key-pose IK (``Planner.solve_ik``),
 CHOMP (``solve_step``, run as ``task._solve_program``), verification
 (``verify.verifier``), and the rest (task-level Python, kinematics and dispatch). Its
-output has a line ``warm plan: X s``. Targets (issue "Speed"): warm plan <= 3 s with
-verification <= 20 % of it, second ``chompjax plan`` <= 12 s wall, first run (empty cache)
-<= 60 s of planning.
+output has a line ``NAME: warm plan X s`` per scenario. Targets (issue "Speed"): warm
+plan <= 3 s with verification <= 20 % of it, second ``chompjax plan`` <= 12 s wall, first
+run (empty cache) <= 60 s of planning.
 
     python benchmarks/bench_plan.py                    # appends to RESULTS.md
     python benchmarks/bench_plan.py --no-append --no-cli
+    python benchmarks/bench_plan.py --no-cli --scenario pr2-paper examples/pr2-paper-firm.toml
+
+With several scenarios the warm plans run side by side in one process and a table gives
+each one's time over the first's (the targets are the first's).
 """
 
 from __future__ import annotations
@@ -100,25 +104,47 @@ def cli_plan(name: str, cache_dir: str) -> tuple[float, float]:
     return wall, float(m.group(1)) if m else float("nan")
 
 
+def _section(name: str, w: dict) -> str:
+    """RESULTS.md's section of one scenario's warm plan: its runs and the phases' times."""
+    print(f"{name}: warm plan {w['wall']:.2f} s ({w['steps']} steps, inserted "
+          f"{w['inserted']}; the motion lasts {w['motion']:.1f} s)", flush=True)
+    rows = [[k, f"{v:.3f}", f"{100 * v / sum(w['parts'].values()):.0f} %"]
+            for k, v in w["parts"].items()]
+    return (f"**{name}**, {w['steps']} steps, inserted {w['inserted']}; warm plan "
+            f"{w['wall']:.2f} s (runs: " + ", ".join(f"{x:.2f}" for x in w["walls"])
+            + f" s; first in process {w['first']:.1f} s); the motion lasts "
+            f"{w['motion']:.1f} s\n\n" + markdown_table(["phase", "s", "share"], rows))
+
+
+def _comparison(runs: dict) -> str:
+    """The scenarios' warm plans side by side, each over the first's (ratios)."""
+    ref = next(iter(runs.values()))
+    rows = [[name, str(w["steps"]), str(w["inserted"]), f"{w['wall']:.2f}",
+             f"{w['wall'] / ref['wall']:.2f}",
+             f"{w['parts'].get('CHOMP', 0.0) / max(ref['parts'].get('CHOMP', 0.0), 1e-9):.2f}"]
+            for name, w in runs.items()]
+    table = markdown_table(["scenario", "steps", "inserted", "warm plan s",
+                            "over the first", "CHOMP over the first's"], rows)
+    print(table, flush=True)
+    return "**Side by side** (one process, the same machine)\n\n" + table
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="pr2-paper")
+    ap.add_argument("--scenario", nargs="+", default=["pr2-paper"],
+                    help="built-in names or TOML files; the first is the one timed "
+                         "against the targets, the others are compared with it")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-cli", action="store_true", help="skip the subprocess runs")
     ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args(argv)
     t_all = time.perf_counter()
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
-    w = warm_plan(args.scenario, args.repeats)
-    print(f"warm plan: {w['wall']:.2f} s ({w['steps']} steps, inserted {w['inserted']}; "
-          f"the motion lasts {w['motion']:.1f} s)", flush=True)
-    rows = [[k, f"{v:.3f}", f"{100 * v / sum(w['parts'].values()):.0f} %"]
-            for k, v in w["parts"].items()]
-    sections = [f"**{args.scenario}**, {w['steps']} steps, inserted {w['inserted']}; "
-                f"warm plan {w['wall']:.2f} s (runs: "
-                + ", ".join(f"{x:.2f}" for x in w["walls"])
-                + f" s; first in process {w['first']:.1f} s); the motion lasts "
-                f"{w['motion']:.1f} s\n\n" + markdown_table(["phase", "s", "share"], rows)]
+    runs = {name: warm_plan(name, args.repeats) for name in args.scenario}
+    sections = [_section(name, w) for name, w in runs.items()]
+    if len(runs) > 1:
+        sections.append(_comparison(runs))
+    name, w = args.scenario[0], runs[args.scenario[0]]
     share = w["parts"].get("verification", 0.0) / sum(w["parts"].values())
     targets = [["warm in-process plan (verification included)", "<= 3 s",
                 f"{w['wall']:.2f} s", "yes" if w["wall"] <= 3 else "NO"],
@@ -127,8 +153,8 @@ def main(argv=None) -> int:
                ["motion time / warm plan time", "-", f"{w['motion'] / w['wall']:.1f}x", "-"]]
     if not args.no_cli:
         with tempfile.TemporaryDirectory() as cache:
-            cold, cold_plan = cli_plan(args.scenario, cache)
-            second, second_plan = cli_plan(args.scenario, cache)
+            cold, cold_plan = cli_plan(name, cache)
+            second, second_plan = cli_plan(name, cache)
         print(f"chompjax plan: first {cold:.1f} s wall ({cold_plan:.1f} s planning), "
               f"second {second:.1f} s wall", flush=True)
         targets += [["second `chompjax plan` (cache warm), wall", "<= 12 s",
@@ -136,7 +162,7 @@ def main(argv=None) -> int:
                     ["first `chompjax plan` (empty cache), planning", "<= 60 s",
                      f"{cold_plan:.1f} s ({cold:.1f} s wall)",
                      "yes" if cold_plan <= 60 else "NO"]]
-    publish(f"End-to-end plan: {args.scenario}", sections,
+    publish(f"End-to-end plan: {', '.join(args.scenario)}", sections,
             target_headers=["target", "goal", "measured", "met"], targets=targets,
             total_s=time.perf_counter() - t_all, load_at_start=load0,
             append=not args.no_append)

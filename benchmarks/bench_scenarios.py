@@ -60,6 +60,12 @@ from chompjax.scenario import builtin_scenarios, load_scenario, with_planner  # 
 from chompjax.task import RETRY_SAID, Planner  # noqa: E402
 
 PRESETS = ("pr2-paper", "nitrile", "silicone", "rubber-band")
+#: the draws' base scenario files: the PR2 draws start from pr2-paper with the paper's
+#: firm grasp (examples/pr2-paper-firm.toml; the shipped pr2-paper's eyelets need a start
+#: with the eyelets inside the back edge, which ``[start] auto`` does not derive, and the
+#: replay ending, which the sliding grasp does not have)
+BASES = {"pr2-paper": os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                   "examples", "pr2-paper-firm.toml")}
 
 
 def draw(rng: np.random.Generator, k: int) -> dict:
@@ -80,7 +86,7 @@ def _set(text: str, section: str, key: str, value: str) -> str:
 
 def scenario_text(d: dict, ending: str = "replay") -> str:
     """The draw's scenario TOML, from its base scenario's text, with ``task.ending``."""
-    with open(builtin_scenarios()[d["base"]], encoding="utf-8") as f:
+    with open(BASES.get(d["base"]) or builtin_scenarios()[d["base"]], encoding="utf-8") as f:
         text = f.read()
     ring = re.RINGS[d["preset"]]
     d_ring = d["ratio"] * 2 * d["R"]

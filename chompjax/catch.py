@@ -66,41 +66,22 @@ def strand_over_top(a_out, b_out, radius: float, margin: float):
     return d <= radius - margin
 
 
-def drape_holds(a_out, b_out, radius: float, mu: float):
+def drape_holds(a_out, b_out, radius: float, mu: float) -> np.ndarray:
     """Whether s_out, draped over the top face from ``a_out`` to ``b_out`` (cylinder frame,
-    (..., 3) [m], in the vertical plane through them: eq. 14's path), is held there by
-    Coulomb friction of coefficient ``mu`` at the two rim points: at each, the pull of the
-    strand along the rim's tangent (which slides the drape towards its shorter wrap round
-    the side) is at most ``mu`` times its pull across the rim edge. Both pulls are the
-    tension times a function of the geometry, so the test does not depend on the tension.
+    (..., 3) [m]), is held there by Coulomb friction ``mu`` at the two rim points
+    (:func:`chompjax.ring_energy.drape_held`; NumPy bool). Only the two rim points are
+    weighed (the straight chord on the face presses nothing); the replay
+    (bench_scenarios) is the check of the rule."""
+    return np.asarray(re.drape_held(jnp.asarray(a_out, float), jnp.asarray(b_out, float),
+                                    radius, mu))
 
-    The sideways pull grows with the chord's angle to the rim's radius (zero through the
-    centre, the whole pull at the edge of the disk) and with how steeply the ends hang: a
-    chord 1 mm inside the edge of a 50 mm disk with its ends straight below the rim
-    slides unless mu >= 0.96 (``tests/test_task.py``, the closed form); one through the
-    centre holds without friction. Broadcasts over leading axes; True where the chord
-    misses the disk in xy (nothing to slide off). Only the two rim points are weighed
-    (the straight chord on the face presses nothing); the replay (bench_scenarios) is the
-    check of the rule."""
-    a, b = np.asarray(a_out, float), np.asarray(b_out, float)
-    e = b[..., :2] - a[..., :2]
-    ee = np.maximum(np.sum(e * e, axis=-1), 1e-18)
-    s0 = -np.sum(a[..., :2] * e, axis=-1) / ee
-    foot = a[..., :2] + s0[..., None] * e
-    h2 = radius * radius - np.sum(foot * foot, axis=-1)
-    half = np.sqrt(np.maximum(h2, 0.0) / ee)
-    ok = np.ones(np.broadcast(a[..., 0], b[..., 0]).shape, bool)
-    rim = [a[..., :2] + (s0 + sgn * half)[..., None] * e for sgn in (-1.0, 1.0)]
-    rim = [np.concatenate([c, np.zeros(c.shape[:-1] + (1,))], axis=-1) for c in rim]
-    for c, prev, nxt in ((rim[0], a, rim[1]), (rim[1], rim[0], b)):
-        u = [(p - c) / np.maximum(np.linalg.norm(p - c, axis=-1, keepdims=True), 1e-12)
-             for p in (prev, nxt)]
-        f = u[0] + u[1]                                        # the strand's pull / T
-        t = np.stack([-c[..., 1], c[..., 0], np.zeros_like(c[..., 0])], -1) / radius
-        ft = np.sum(f * t, axis=-1)
-        fn = np.linalg.norm(f - ft[..., None] * t, axis=-1)
-        ok &= np.abs(ft) <= mu * fn + 1e-12
-    return ok | (h2 <= 0.0)
+
+def eyelet_point(g_in, g_out) -> np.ndarray:
+    """Where a sliding grasp's eyelet is on the grasp segment g_in -> g_out (..., 3) [m]:
+    :data:`chompjax.ring_energy.EYELET_AT` of the way out (the centre of
+    :func:`chompjax.ring_energy.eyelet_points`)."""
+    g_in = np.asarray(g_in, float)
+    return g_in + re.EYELET_AT * (np.asarray(g_out, float) - g_in)
 
 
 def ring_caught(pL, pR, task: TaskParams) -> bool:
@@ -134,6 +115,8 @@ class CatchRules:
         is a local minimum of the strand's length): pr2-horizontal, planned without it,
         inserted in physics; ``task.catch_drape = false`` turns it off."""
         o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_out.shape)
+        if self.sc.holder is not None and self.sc.holder.grasp == "sliding":
+            return self.eyelet_catch_holds(arm, m_in, m_out, o_in, o_out, margin)
         R = float(self.cyl.radius)
         behind = strand_behind(m_in, o_in, R, margin)
         below = np.minimum(m_out[:, 2], o_out[:, 2]) < 0.0
@@ -150,6 +133,33 @@ class CatchRules:
         held = drape_holds(m_out, o_out, R, task.catch_mu) if task.catch_mu > 0 else False
         draped = (mode <= 1) | slack | held | (not task.catch_drape)
         return behind & (~below | (over & draped))
+
+    def eyelet_catch_holds(self, arm: str, m_in, m_out, o_in, o_out,
+                           margin: float) -> np.ndarray:
+        """:meth:`catch_holds` for a sliding grasp (``[holder] grasp = "sliding"``): both
+        strands leave each gripper through its eyelet (:func:`eyelet_point`), so the rules
+        are on the eyelets' chord: behind the axis (s_in's way round the back is the
+        short one) and across the footprint disk by ``margin`` [m] (s_out over the top
+        face), with s_out's shortest path in the sliding model the drape, or the whole
+        ring slack (the material runs through the eyelets), wherever an eyelet is below
+        the top. The firm grasp's rules test its two chords instead, and refuse a start
+        whose inside chord is inside the footprint: pr2-paper's eyelets start 10 mm inside
+        the back edge (the catch then holds in the replay at half the step and twice the
+        vertices, docs/validation.md); 5 mm further in the firm rules refuse what these
+        keep (tests/test_task.py)."""
+        R, task = float(self.cyl.radius), self.sc.task
+        e_m, e_o = eyelet_point(m_in, m_out), eyelet_point(o_in, o_out)
+        d, x = chord_axis_distance(e_m, e_o)
+        keep = (x < 0.0) & (d <= R - margin)
+        below = np.minimum(e_m[:, 2], e_o[:, 2]) < 0.0
+        if not task.catch_drape:
+            return keep
+        g = (m_in, m_out, o_in, o_out) if arm == "left" else (o_in, o_out, m_in, m_out)
+        shape = re.ring_shape(*(jnp.asarray(a) for a in g), self.ring, R, self.cyl.height,
+                              model="sliding")
+        mode, slack = np.asarray(shape.out_mode), np.asarray(shape.x_d) <= 0.0
+        held = drape_holds(e_m, e_o, R, task.catch_mu) if task.catch_mu > 0 else False
+        return keep & (~below | (mode <= 1) | slack | held)
 
     def catch_ok(self, pts, other: str, q_other) -> np.ndarray:
         """:meth:`catch_holds` for candidate key poses ``pts`` (K, 3) of the moving gripper
@@ -194,7 +204,10 @@ class CatchRules:
         else:
             catch = below and pL[0] > 0.0 and pR[0] > 0.0
         shape = re.ring_shape(gl_in, gl_out, gr_in, gr_out, self.ring, self.cyl.radius,
-                              self.cyl.height, state=state)
+                              self.cyl.height, state=state,
+                              # the contact flags of "held" are the paper's (same program)
+                              model="sliding" if self.sc.task.ring_model == "sliding"
+                              else "paper")
         new = re.advance_ring_state(state, shape, gl_out, gr_out, catch)
         return re.RingState(in_caught=jnp.asarray(bool(new.in_caught)),
                             out_front=jnp.asarray(bool(new.out_front)))

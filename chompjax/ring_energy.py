@@ -146,6 +146,24 @@ EYELET_HALF = 1e-4
 #: from one start shape but not from another (the catch is still marginal)
 EYELET_AT = 0.75
 
+#: Coulomb friction coefficient of the sliding model's rim rule (:func:`drape_held`): a
+#: caught ring's s_out stays draped over the top face while friction at the two rim points
+#: holds it there, even where its wrap round the front is shorter. The replay's friction
+#: is 0.6 (``physics.FRICTION``); the rule's threshold that matches the replayed drape's
+#: release is lower (the two-point rule weighs only the rim, the replay's drape also rests
+#: on the face). Fitted on one plan, checked on three others. Fit: pr2-paper with the
+#: sliding holder (eyelets 10 mm inside the back edge, z_min -0.02), planned with the rule
+#: off, replayed at the paper's pace; taut samples over the tolerance of the replay's
+#: stretch (of 1149): 199 without the rule (steps 9-10, the drape held in the replay while
+#: the model wraps the front: up to 20 mm short), 199 at 0.2-0.3, 0 at 0.4, 191 at 0.5-0.6
+#: (the drape held until the chord clears the disk, up to 26 mm long). Checks, planned
+#: with the rule: z_min -0.012 (the shipped pr2-paper) within tolerance, largest error 8.3
+#: mm (7.6 at half the time step, 6.7 with twice the vertices); z_min -0.015 within, 12.1
+#: mm; z_min -0.02 over it in step 9 for 0.8 s (up to 23.5 mm long: the replayed drape
+#: crept off at a required friction of 0.35 after holding at it for 0.6 s). The replayed
+#: drapes let go at required frictions of 0.35-0.42 on these plans.
+DRAPE_MU = 0.4
+
 #: Number of arc samples in a wrapped spring's polyline, and polyline length (arc + 2 ends).
 N_ARC = 16
 N_POLY = N_ARC + 2
@@ -668,6 +686,41 @@ def eyelet_points(g_in, g_out) -> tuple[jax.Array, jax.Array]:
     return mid - EYELET_HALF * u, mid + EYELET_HALF * u
 
 
+def drape_held(a, b, R, mu) -> jax.Array:
+    """Whether a strand draped over the top face from ``a`` to ``b`` (cylinder frame,
+    (..., 3) [m], in the vertical plane through them: eq. 14's path) is held there by
+    Coulomb friction of coefficient ``mu`` at its two rim points: at each, the strand's
+    pull along the rim's tangent (which slides the drape towards its shorter wrap round
+    the side) is at most ``mu`` times its pull across the rim edge. Both pulls are the
+    tension times the sum of the unit vectors from the rim point to its neighbours on the
+    path, so the test does not depend on the tension. True where the chord misses the
+    disk in xy (nothing to slide off). Bool, broadcasts; no gradient (a contact state).
+
+    The sideways pull grows with the chord's angle to the rim's radius (zero through the
+    centre, the whole pull at the edge of the disk) and with how steeply the ends hang: a
+    chord 1 mm inside the edge of a 50 mm disk with its ends straight below the rim
+    slides unless mu >= 0.96 (tests/test_task.py, the closed form)."""
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    dtype = _float_dtype(a, b)
+    a, b = a.astype(dtype), b.astype(dtype)
+    e = b[..., :2] - a[..., :2]
+    ee = jnp.maximum(jnp.sum(e * e, axis=-1), 1e-18)
+    s0 = -jnp.sum(a[..., :2] * e, axis=-1) / ee
+    foot = a[..., :2] + s0[..., None] * e
+    h2 = R * R - jnp.sum(foot * foot, axis=-1)
+    half = jnp.sqrt(jnp.maximum(h2, 0.0) / ee)
+    rim = [a[..., :2] + (s0 + sgn * half)[..., None] * e for sgn in (-1.0, 1.0)]
+    rim = [jnp.concatenate([c, jnp.zeros_like(c[..., :1])], axis=-1) for c in rim]
+    ok = jnp.ones(jnp.broadcast_shapes(a.shape, b.shape)[:-1], bool)
+    for c, prev, nxt in ((rim[0], a, rim[1]), (rim[1], rim[0], b)):
+        f = sum((p - c) / jnp.maximum(_safe_norm(p - c), 1e-12)[..., None] for p in (prev, nxt))
+        t = jnp.stack([-c[..., 1], c[..., 0], jnp.zeros_like(c[..., 0])], -1) / R
+        ft = jnp.sum(f * t, axis=-1)
+        fn = _safe_norm(f - ft[..., None] * t)
+        ok = ok & (jnp.abs(ft) <= mu * fn + 1e-12)
+    return ok | (h2 <= 0.0)
+
+
 def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
            polylines: bool, model: str = "paper") -> RingShape:
     dtype = _float_dtype(gL_in, gL_out, gR_in, gR_out)
@@ -686,7 +739,10 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
     g_w = jnp.asarray(2 * EYELET_HALF if model == "sliding" else ring.g_w, dtype)
     wrap, drape = (_wrap, _drape) if polylines else (_wrap_fast, _drape_fast)
     l_in, in_wrapped, w_in = _s_in(gL_in, gR_in, R, h, g_w, caught, wrap, dtype)
-    o = _s_out(gL_out, gR_out, R, h, g_w, caught, front, wrap, drape, dtype)
+    # the sliding model keeps a caught ring's drape where friction at the rim holds it
+    held = (caught & ~front & drape_held(gL_out, gR_out, R, DRAPE_MU) if model == "sliding"
+            else jnp.zeros_like(caught))
+    o = _s_out(gL_out, gR_out, R, h, g_w, caught, front, wrap, drape, dtype, held)
     x_d = deformation_from_lengths(l_in, o["l_out"], ring, model)
     if not polylines:
         empty = jnp.zeros(shape[:-1] + (0, 3), dtype)
@@ -714,10 +770,11 @@ def _s_in(gL_in, gR_in, R, h, g_w, caught, wrap, dtype) -> tuple:
     return l_in, in_wrapped, w_in
 
 
-def _s_out(gL_out, gR_out, R, h, g_w, caught, front, wrap, drape, dtype) -> dict:
+def _s_out(gL_out, gR_out, R, h, g_w, caught, front, wrap, drape, dtype, held) -> dict:
     """s_out: straight (eq. 13) or the shortest of draped over the top (eq. 14), draped
     under the bottom (eq. 14 mirrored) and wrapped around the side (eq. 12; the shorter
-    way, or once s_in is caught round the front). Once s_out has slipped off to the front
+    way, or once s_in is caught round the front; not where ``held``: the drape held by
+    friction, :func:`drape_held`). Once s_out has slipped off to the front
     (state.out_front) only the front wrap remains (straight when the chord clears the
     disk). Returns its length [m] (with g_w), mode (0 straight, 1 top, 2 bottom, 3 wrap),
     rim contacts, and the paths (with the bottom's mirror and shift) for the polylines."""
@@ -729,7 +786,7 @@ def _s_out(gL_out, gR_out, R, h, g_w, caught, front, wrap, drape, dtype) -> dict
     w_out = wrap(gL_out, gR_out, R, jnp.where(caught, 1.0, 0.0).astype(dtype))
     outside = (_safe_norm(gL_out[..., :2]) >= R) & (_safe_norm(gR_out[..., :2]) >= R)
     out_spans = _spans(gL_out, gR_out, h)
-    wrap_ok = (outside | front) & out_spans & w_out["wrapped"]
+    wrap_ok = (outside | front) & out_spans & w_out["wrapped"] & ~(held & top["crossing"])
     inf = jnp.asarray(jnp.inf, dtype)
     not_front = ~front
     cand = jnp.stack(

@@ -130,3 +130,56 @@ def test_sliding_model_is_the_taut_loop_through_the_eyelets():
         return re.ring_energy_from_grasp(g, *pts[1:], RING, R, 0.25, state, "sliding")
 
     check_grads(u, (pts[0],), order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-4)
+
+
+def _drape_closed_form(d_over_r: float) -> float:
+    """The least friction that holds a drape whose chord is ``d_over_r`` R from the axis
+    with both ends hanging straight down from the rim: at each rim point the pull is the
+    chord's unit vector (d/R along the rim's tangent) plus the vertical one, so the pull
+    along the rim over the rest is (d/R) / sqrt(2 - (d/R)^2)."""
+    return d_over_r / math.sqrt(2.0 - d_over_r ** 2)
+
+
+@pytest.mark.parametrize("d_over_r", [0.0, 0.5, 0.9, 0.98])
+def test_drape_held_is_coulomb_at_the_two_rim_points(d_over_r):
+    R = 0.05
+    d = d_over_r * R
+    s = math.sqrt(R * R - d * d)
+    a, b = jnp.array([d, -s, -0.03]), jnp.array([d, s, -0.03])
+    mu = _drape_closed_form(d_over_r)
+    assert bool(re.drape_held(a, b, R, mu + 1e-6))
+    assert d_over_r == 0.0 or not bool(re.drape_held(a, b, R, mu - 1e-3))
+    # a chord that misses the disk has nothing to slide off
+    assert bool(re.drape_held(a + jnp.array([2 * R, 0, 0]), b + jnp.array([2 * R, 0, 0]),
+                              R, 0.0))
+
+
+def test_sliding_model_keeps_a_drape_friction_holds():
+    """ring_model "sliding" with the ring caught: s_out stays over the top face (out_mode
+    1) where drape_held (DRAPE_MU) holds it, though the wrap round the front is shorter
+    (the paper's model there: 3); with the grippers 5 cm below the top and closer
+    together the pull down the side slides it off and the front wrap takes over. x_d
+    stays continuous in the held state and its gradient matches finite differences."""
+    g_w = float(RING.g_w)
+    state = re.RingState(in_caught=jnp.asarray(True), out_front=jnp.asarray(False))
+
+    def pts(x, z, y=0.065):
+        return tuple(jnp.array([x + dx, s * y, z]) for s in (1.0, -1.0)
+                     for dx in (-0.5 * g_w, 0.5 * g_w))
+
+    def shape(g, model="sliding"):
+        gl_in, gl_out, gr_in, gr_out = g
+        return re.ring_shape(gl_in, gl_out, gr_in, gr_out, RING, 0.05, 0.25, state=state,
+                             model=model)
+
+    held = pts(0.03, -0.011)
+    assert int(shape(held).out_mode) == 1 and int(shape(held, "paper").out_mode) == 3
+    assert int(shape(pts(0.03, -0.05, 0.053)).out_mode) == 3
+    x = [float(shape(pts(0.03 + e, -0.011)).x_d) for e in (-1e-4, 0.0, 1e-4)]
+    assert abs(x[2] - 2 * x[1] + x[0]) < 1e-6
+
+    def u(gl_out):
+        return re.ring_energy_from_grasp(held[0], gl_out, held[2], held[3], RING, 0.05, 0.25,
+                                         state, "sliding")
+
+    check_grads(u, (held[1],), order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-4)

@@ -161,6 +161,6 @@ def test_resume_in_two_worker_processes_gives_the_rows_of_four_devices(tmp_path)
         for k in ("collision_cost", "energy_cost", "smoothness_cost", "path_left_m"):
             # one device runs the members mapped (sweep.mapped_solver) or one at a time,
             # four vmapped: in the float32 solve the programs round apart (3e-6 of a path
-            # length seen)
-            assert float(a[k]) == pytest.approx(float(b[k]), rel=2e-5, abs=1e-12), k
+            # length seen; 3.5e-12 of a collision cost of 8.1e-9 on pr2-paper's first step)
+            assert float(a[k]) == pytest.approx(float(b[k]), rel=2e-5, abs=1e-11), k
         assert a["inserted"] == b["inserted"] and a["steps"] == b["steps"]

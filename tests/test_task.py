@@ -285,8 +285,8 @@ def test_bad_inputs_give_clear_errors_and_no_files(tmp_path, capsys):
     assert "already larger than the cylinder" in err
     err = _bad(tmp_path, capsys, lambda s: s.replace("D_max = 1.3", "D_max = 0.5"))
     assert "D_max" in err
-    err = _bad(tmp_path, capsys, lambda s: s.replace("z_min = -0.02",
-                                             "z_min = -0.02\ncatch_depth = 0.03"))
+    err = _bad(tmp_path, capsys, lambda s: s.replace("z_min = -0.012",
+                                             "z_min = -0.012\ncatch_depth = 0.03"))
     assert "catch_depth" in err
     err = _bad(tmp_path, capsys, lambda s: s.replace("dX_max = 0.06", "dX_max = 0.01"))
     assert "dX_max" in err
@@ -496,8 +496,13 @@ def test_max_strain_refuses_key_poses_and_steps_that_stretch_the_ring_more(monke
 
 
 def test_a_sliding_holder_takes_eq_9_and_refuses_what_assumes_a_firm_grasp(tmp_path):
-    src = open(load_scenario("pr2-paper").source).read()
-    assert load_scenario("pr2-paper").holder.grasp == "firm"
+    firm = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        "examples", "pr2-paper-firm.toml")
+    src = open(firm).read()
+    assert load_scenario(firm).holder.grasp == "firm"
+    assert load_scenario(firm).task.ring_model == "held"
+    shipped = load_scenario("pr2-paper")
+    assert shipped.holder.grasp == "sliding" and shipped.task.ring_model == "sliding"
     slide = src.replace("radius = 0.004\n", "radius = 0.004\ngrasp = \"sliding\"\n", 1)
     f = tmp_path / "s.toml"
     f.write_text(slide)
@@ -511,3 +516,45 @@ def test_a_sliding_holder_takes_eq_9_and_refuses_what_assumes_a_firm_grasp(tmp_p
     f.write_text(src.replace("radius = 0.004\n", "radius = 0.004\ngrasp = \"glue\"\n", 1))
     with pytest.raises(ValueError, match="holder grasp must be one of .*got 'glue'"):
         load_scenario(str(f))
+
+
+def _eyelet_rules(grasp: str):
+    """CatchRules on pr2-paper's ring and cylinder with a holder of ``grasp``."""
+    import types
+
+    from chompjax.catch import CatchRules
+    from chompjax.robots import Holder
+
+    rules = CatchRules()
+    rules.sc = types.SimpleNamespace(task=TaskParams(), holder=Holder(0.05, grasp=grasp))
+    rules.cyl = types.SimpleNamespace(radius=0.05, height=0.25)
+    rules.ring = re.RINGS["pr2-paper"]
+    return rules
+
+
+def test_a_sliding_grasp_keeps_the_catch_rules_on_its_eyelets():
+    from chompjax.catch import eyelet_point
+
+    rules = _eyelet_rules("sliding")
+    h = 0.5 * rules.ring.g_w
+
+    def holds(x, y, z, rules=rules):
+        """Both grippers at x, +-y, z, the grasp segments along +x."""
+        m = [np.array([[x - h, y, z]]), np.array([[x + h, y, z]])]
+        o = [np.array([x - h, -y, z]), np.array([x + h, -y, z])]
+        return bool(rules.catch_holds("left", *m, *o, 0.003)[0])
+
+    e = eyelet_point([-0.055, 0.0, 0.0], [-0.035, 0.0, 0.0])
+    np.testing.assert_allclose(e, [-0.055 + re.EYELET_AT * 0.02, 0.0, 0.0])
+    # the eyelets 10 mm inside the back edge hold the catch above the top and below it
+    # (s_out draped or the ring slack); 5 mm further in the firm grasp's inside chord is
+    # inside the footprint, which its rules refuse, and the eyelets' rules still hold
+    x0 = -0.04 - (re.EYELET_AT - 0.5) * rules.ring.g_w
+    assert holds(x0, 0.065, 0.01) and holds(x0, 0.065, -0.02)
+    assert not holds(x0 + 0.005, 0.065, 0.01, _eyelet_rules("firm"))
+    assert holds(x0 + 0.005, 0.065, 0.01)
+    # the eyelets' chord behind the back edge (s_out not over the top) or ahead of the axis
+    assert not holds(-0.06, 0.065, 0.01) and not holds(0.01, 0.065, 0.01)
+    # the grippers 0.18 m apart deep below the top: the ring taut, s_out's shortest path
+    # round the back, not over the top face
+    assert not holds(x0, 0.09, -0.1)

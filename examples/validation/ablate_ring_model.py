@@ -1,13 +1,16 @@
 """Ablation of the ring model and the key-pose rule: pr2-paper planned with each of
-``task.ring_model`` ("paper": eq. 9 as printed; "held": the firm grasp) and
-``task.key_pose`` ("paper": Algorithm 1's first feasible candidate; "least_stretch": the
-feasible candidate with the least deformation), everything else as shipped, and each
-plan replayed in MuJoCo (``chompjax validate``, real time).
+``task.ring_model`` ("paper": eq. 9 as printed; "held": the firm grasp; "sliding": eq. 9
+through the eyelets with the drape held by friction) and ``task.key_pose`` ("paper":
+Algorithm 1's first feasible candidate; "least_stretch": the feasible candidate with the
+least deformation), everything else as shipped, and each plan replayed in MuJoCo
+(``chompjax validate``, real time). "paper" and "held" are planned on
+``examples/pr2-paper-firm.toml`` (the firm grasp they assume), "sliding" on pr2-paper
+(its eyelets).
 
 Run from the repository root (the table to stdout, the plan folders under OUT, default
-/tmp/ablate-ring-model):
+/tmp/ablate-ring-model; MODEL ...: only those ring models' rows):
 
-    python examples/validation/ablate_ring_model.py [OUT]
+    python examples/validation/ablate_ring_model.py [OUT] [MODEL ...]
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from ablate_catch import print_table  # noqa: E402
 
 VARIANTS = [("paper", "paper"), ("held", "paper"), ("paper", "least_stretch"),
-            ("held", "least_stretch")]
+            ("held", "least_stretch"), ("sliding", "paper"), ("sliding", "least_stretch")]
+FIRM = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "pr2-paper-firm.toml")
 
 
 def run(sc, out) -> list:
@@ -54,9 +58,10 @@ def run(sc, out) -> list:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     root = argv[0] if argv else "/tmp/ablate-ring-model"
-    sc0 = load_scenario("pr2-paper")
+    only = set(argv[1:]) or {m for m, _ in VARIANTS}
     rows = []
-    for model, rule in VARIANTS:
+    for model, rule in (v for v in VARIANTS if v[0] in only):
+        sc0 = load_scenario("pr2-paper" if model == "sliding" else FIRM)
         sc = dataclasses.replace(sc0, task=dataclasses.replace(sc0.task, ring_model=model,
                                                                key_pose=rule))
         print(f"ring_model {model}, key_pose {rule} ...", flush=True)

@@ -13,13 +13,18 @@ run (empty cache) <= 60 s of planning.
     python benchmarks/bench_plan.py --no-append --no-cli
     python benchmarks/bench_plan.py --no-cli --scenario pr2-paper examples/pr2-paper-firm.toml
 
-With several scenarios the warm plans run side by side in one process and a table gives
-each one's time over the first's (the targets are the first's).
+With several scenarios each warm plan runs in a process of its own, the scenarios in
+turn for ``--rounds`` rounds (each one's fastest round counts), and a table gives each
+one's time over the first's (the targets are the first's). The shared machine's speed
+drifts over minutes (every phase of one run 1.5-2x slower than the same plan's minutes
+before), and in one process the second scenario's warm plan was 1.5x slower in three of
+four orders tried (pr2-paper and pr2-paper-firm, 2026-12-24).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import subprocess
@@ -87,7 +92,19 @@ def warm_plan(name: str, repeats: int):
     parts["task Python, kinematics, dispatch"] = walls[-1] - sum(parts.values())
     motion = len(plan.steps) * (sc.planner.n + 1) * float(sc.planner.dt)
     return dict(first=first, wall=wall, walls=walls, parts=parts, motion=motion,
-                steps=len(plan.steps), inserted=plan.inserted)
+                steps=len(plan.steps), inserted=bool(plan.inserted))
+
+
+def warm_plan_apart(name: str, repeats: int) -> dict:
+    """:func:`warm_plan` in a fresh Python process (its result as JSON on stdout)."""
+    code = ("import json, sys; sys.path.insert(0, %r); import bench_plan; "
+            "print('RESULT ' + json.dumps(bench_plan.warm_plan(%r, %d)))"
+            % (os.path.dirname(os.path.abspath(__file__)), name, repeats))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
+    line = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
+    if p.returncode != 0 or not line:
+        raise RuntimeError(f"warm plan of {name} failed: {p.stderr[-2000:]}")
+    return json.loads(line[-1][len("RESULT "):])
 
 
 def cli_plan(name: str, cache_dir: str) -> tuple[float, float]:
@@ -120,13 +137,14 @@ def _comparison(runs: dict) -> str:
     """The scenarios' warm plans side by side, each over the first's (ratios)."""
     ref = next(iter(runs.values()))
     rows = [[name, str(w["steps"]), str(w["inserted"]), f"{w['wall']:.2f}",
+             ", ".join(f"{x:.2f}" for x in w.get("rounds", [w["wall"]])),
              f"{w['wall'] / ref['wall']:.2f}",
              f"{w['parts'].get('CHOMP', 0.0) / max(ref['parts'].get('CHOMP', 0.0), 1e-9):.2f}"]
             for name, w in runs.items()]
-    table = markdown_table(["scenario", "steps", "inserted", "warm plan s",
+    table = markdown_table(["scenario", "steps", "inserted", "warm plan s", "rounds s",
                             "over the first", "CHOMP over the first's"], rows)
     print(table, flush=True)
-    return "**Side by side** (one process, the same machine)\n\n" + table
+    return "**Side by side** (a process each, one after the other)\n\n" + table
 
 
 def main(argv=None) -> int:
@@ -135,12 +153,22 @@ def main(argv=None) -> int:
                     help="built-in names or TOML files; the first is the one timed "
                          "against the targets, the others are compared with it")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=2, help="with several scenarios: "
+                    "rounds of a process per scenario (default 2)")
     ap.add_argument("--no-cli", action="store_true", help="skip the subprocess runs")
     ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args(argv)
     t_all = time.perf_counter()
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
-    runs = {name: warm_plan(name, args.repeats) for name in args.scenario}
+    if len(args.scenario) == 1:
+        runs = {args.scenario[0]: warm_plan(args.scenario[0], args.repeats)}
+    else:
+        rounds = [{name: warm_plan_apart(name, args.repeats) for name in args.scenario}
+                  for _ in range(args.rounds)]
+        runs = {name: min((r[name] for r in rounds), key=lambda w: w["wall"])
+                for name in args.scenario}
+        for name in args.scenario:
+            runs[name]["rounds"] = [r[name]["wall"] for r in rounds]
     sections = [_section(name, w) for name, w in runs.items()]
     if len(runs) > 1:
         sections.append(_comparison(runs))

@@ -98,7 +98,9 @@ __all__ = [
     "DEFAULT_GRIPPER_WIDTH",
     "MATERIALS",
     "N_ARC",
+    "DRAPE_MU",
     "RING_MODELS",
+    "drape_held",
     "eyelet_points",
     "N_POLY",
     "RINGS",
@@ -138,12 +140,14 @@ RING_MODELS = ("paper", "held", "sliding")
 #: loop runs through the eyelet's centre (:func:`eyelet_points`)
 EYELET_HALF = 1e-4
 #: where a sliding grasp's eyelet sits on the grasp segment g_in -> g_out (0: g_in, 1:
-#: g_out): three quarters of the way out, 5 mm inside the back edge at pr2-paper's start,
-#: whose cross-bars straddle the edge. Measured (pr2-paper's plan replayed with eyelets,
+#: g_out): three quarters of the way out, 5 mm inside the back edge at pr2-paper-firm's
+#: start, whose cross-bars straddle the edge. Measured (that plan replayed with eyelets,
 #: docs/validation.md, "A sliding grasp"): at the middle, on the edge itself, the ring
 #: lost its catch with twice the vertices and with friction on the eyelets; at 0.75 it
 #: is inserted with 48 vertices, at half the step and with friction 0.3, and with 96
-#: from one start shape but not from another (the catch is still marginal)
+#: from one start shape but not from another (the catch marginal); with the start 5 mm
+#: further in (the eyelets 10 mm inside the edge, the shipped pr2-paper) it holds in all
+#: three numerics
 EYELET_AT = 0.75
 
 #: Coulomb friction coefficient of the sliding model's rim rule (:func:`drape_held`): a
@@ -157,11 +161,12 @@ EYELET_AT = 0.75
 #: stretch (of 1149): 199 without the rule (steps 9-10, the drape held in the replay while
 #: the model wraps the front: up to 20 mm short), 199 at 0.2-0.3, 0 at 0.4, 191 at 0.5-0.6
 #: (the drape held until the chord clears the disk, up to 26 mm long). Checks, planned
-#: with the rule: z_min -0.012 (the shipped pr2-paper) within tolerance, largest error 8.3
-#: mm (7.6 at half the time step, 6.7 with twice the vertices); z_min -0.015 within, 12.1
-#: mm; z_min -0.02 over it in step 9 for 0.8 s (up to 23.5 mm long: the replayed drape
-#: crept off at a required friction of 0.35 after holding at it for 0.6 s). The replayed
-#: drapes let go at required frictions of 0.35-0.42 on these plans.
+#: with the rule: z_min -0.012 (the shipped pr2-paper, either key-pose order) within
+#: tolerance, largest error 8.3 mm (7.6 at half the time step, 6.7 with twice the
+#: vertices); z_min -0.015 within, 12.1 mm; z_min -0.02 over it in step 9 for 0.8 s (up
+#: to 23.5 mm long: the replayed drape crept off at a required friction of 0.35 after
+#: holding at it for 0.6 s). The replayed drapes let go at required frictions of
+#: 0.35-0.42 on these plans.
 DRAPE_MU = 0.4
 
 #: Number of arc samples in a wrapped spring's polyline, and polyline length (arc + 2 ends).

@@ -10,8 +10,9 @@ the right mirrored in y):
 * after step 8, lower 40 mm; after step 8, lower 70 mm;
 * release at the end of step 7; at the end of step 8.
 
-Run from the repository root with a pr2-paper plan folder (``chompjax plan pr2-paper
---out DIR --no-html``); prints one row per variant:
+Run from the repository root with a plan folder of pr2-paper with the firm grasp
+(``chompjax plan examples/pr2-paper-firm.toml --out DIR --no-html``; the table in
+examples/validation/README.md); prints one row per variant:
 
     python examples/validation/ablate_ending.py DIR
 """

@@ -29,6 +29,13 @@ minimum.
     python benchmarks/bench_scenarios.py --draws 30 --seed 0
     python benchmarks/bench_scenarios.py --draws 4 --n 100 --no-append   # a quick look
     python benchmarks/bench_scenarios.py --floors      # the same draws' bounds, no planning
+    python benchmarks/bench_scenarios.py --draws 30 --seed 0 --n 100 --workers 2 --grasp sliding
+
+``--grasp sliding`` gives every draw the shipped pr2-paper's sliding grasp (the ring
+through an eyelet on each holder, :func:`sliding_text`: sec. 4.2's ending, Algorithm 1's
+key poses, z_min -0.24 R, the derived start 0.1 R ahead); its floor column is the taut
+loop's (the sliding ring's s_out takes the material it needs). The PR2 draws of the firm
+grasp start from ``examples/pr2-paper-firm.toml``.
 
 ``--floors`` plans nothing: per draw it states the taut-loop minimum, sec. 4.2's ending
 floor and their ratio, which bounds what the 2x target can reach with that ending (a plan
@@ -85,8 +92,12 @@ def _set(text: str, section: str, key: str, value: str) -> str:
 
 
 def scenario_text(d: dict, ending: str = "replay") -> str:
-    """The draw's scenario TOML, from its base scenario's text, with ``task.ending``."""
-    with open(BASES.get(d["base"]) or builtin_scenarios()[d["base"]], encoding="utf-8") as f:
+    """The draw's scenario TOML, from its base scenario's text, with ``task.ending`` (and
+    the holder's grasp ``d["grasp"]``, firm unless given: :func:`sliding_text`)."""
+    sliding = d.get("grasp", "firm") == "sliding"
+    base = builtin_scenarios()["pr2-paper"] if sliding and d["base"] == "pr2-paper" else (
+        BASES.get(d["base"]) or builtin_scenarios()[d["base"]])
+    with open(base, encoding="utf-8") as f:
         text = f.read()
     ring = re.RINGS[d["preset"]]
     d_ring = d["ratio"] * 2 * d["R"]
@@ -131,7 +142,23 @@ def scenario_text(d: dict, ending: str = "replay") -> str:
     off = f"[{d['dx']:.4f}, {max(0.0, d['dy']):.4f}, 0.0]"
     text = regex.sub(r"^\[start\]\n(?:(?!^\[).*\n)*", f"[start]\nauto = true\noffset = {off}\n\n",
                      text, count=1, flags=regex.M)
-    return text
+    return sliding_text(text, d) if sliding else text
+
+
+def sliding_text(text: str, d: dict) -> str:
+    """A draw's scenario with the sliding grasp, as the shipped pr2-paper has it: the
+    ring through an eyelet on each holder (``[holder] grasp``), sec. 4.2's ending (the
+    replay ending's probes assume the firm grasp), Algorithm 1's key-pose order, z_min in
+    proportion to R as pr2-paper's -12 mm at R = 50 mm (a deeper ending stretches the
+    loop round the front, docs/validation.md), and the derived start moved 5 mm ahead in
+    proportion to R, so that the eyelets start 10 mm inside the back edge at R = 50 mm
+    (at 5 mm the 96-vertex replay lost the catch)."""
+    text = _set(text, "holder", "grasp", '"sliding"')
+    text = _set(text, "task", "ending", '"paper"')
+    text = _set(text, "task", "key_pose", '"paper"')
+    text = _set(text, "task", "z_min", f"{-0.24 * d['R']:.4f}")
+    off = f"[{d['dx'] + 0.1 * d['R']:.4f}, {max(0.0, d['dy']):.4f}, 0.0]"
+    return regex.sub(r"^offset = .*$", f"offset = {off}", text, count=1, flags=regex.M)
 
 
 def taut_loop_minimum(ring: re.Ring, R: float) -> float:
@@ -296,7 +323,9 @@ def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None,
     row = {"planner": bool(plan.inserted), "steps": len(plan.steps), "moved": up,
            "window": f"{plan.start_window_at:g}",
            "plan_s": time.perf_counter() - t0, "minimum": taut_loop_minimum(sc.ring, d["R"]),
-           "floor": ending_floor(sc)}
+           # a sliding grasp's ring is the taut loop (s_out takes the material it needs)
+           "floor": ending_floor(sc, "perimeter" if d.get("grasp") == "sliding"
+                                 else "perimeter_held")}
     if not plan.steps:
         return {**row, "physics": None, "reason": "no step planned" + _why(said)}
     report.write_plan(plan, out)
@@ -372,6 +401,9 @@ def main(argv=None) -> int:
                     "(default: the scenario's)")
     ap.add_argument("--ending", choices=("replay", "paper"), default="replay",
                     help="task.ending of every draw (default replay)")
+    ap.add_argument("--grasp", choices=("firm", "sliding"), default="firm",
+                    help="the holders' grasp of every draw (default firm; sliding: "
+                         "sliding_text)")
     ap.add_argument("--only", default=None, help="comma-separated draw indices to run of "
                     "the --draws drawn (default all)")
     ap.add_argument("--refine", action="store_true", help="replay each planner-inserted "
@@ -401,7 +433,8 @@ def main(argv=None) -> int:
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
     t0 = time.perf_counter()
     rng = np.random.default_rng(a.seed)
-    todo = [(k, d) for k, d in ((k, draw(rng, k)) for k in range(a.draws))
+    todo = [(k, {**d, "grasp": a.grasp}) for k, d in ((k, draw(rng, k))
+                                                      for k in range(a.draws))
             if only is None or k in only]
     rows, res = [], []
     for k, d, r in _each_draw(todo, a):
@@ -434,7 +467,10 @@ def main(argv=None) -> int:
     which = "" if only is None else f", draws {','.join(map(str, sorted(only)))}"
     publish(f"Scenario draws planned and replayed (bench_scenarios, seed {a.seed}{which})",
             [f"{len(res)} draws, planner n = {a.n or 'scenario'}, max_iters = "
-             f"{a.max_iters or 'scenario'}, task.ending = {a.ending}", section],
+             f"{a.max_iters or 'scenario'}, "
+             + (f"task.ending = {a.ending}" if a.grasp == "firm" else
+                "the sliding grasp (bench_scenarios.sliding_text), task.ending = paper"),
+             section],
             target_headers=["target", "measured", "met"], targets=targets,
             total_s=time.perf_counter() - t0, load_at_start=load0, append=not a.no_append)
     return 0

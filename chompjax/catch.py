@@ -84,6 +84,15 @@ def eyelet_point(g_in, g_out) -> np.ndarray:
     return g_in + re.EYELET_AT * (np.asarray(g_out, float) - g_in)
 
 
+def eyelets_keep_catch(e_a, e_b, radius: float, margin: float) -> np.ndarray:
+    """The sliding grasp's catch rule on the eyelets' chord ``e_a``-``e_b`` (cylinder
+    frame, (..., 3) [m]): its point nearest the axis behind it (s_in's way round the back
+    is the short one) and inside the footprint disk of ``radius`` by ``margin`` [m] (s_out
+    leaves the eyelets over the top face). Bool, broadcasts."""
+    d, x = chord_axis_distance(e_a, e_b)
+    return (x < 0.0) & (d <= radius - margin)
+
+
 def ring_caught(pL, pR, task: TaskParams) -> bool:
     """Catch state (see the module docstring): both grasp points at least
     ``task.catch_depth`` below the top face, within ``Z_TOL`` (always True with the catch
@@ -149,8 +158,7 @@ class CatchRules:
         keep (tests/test_task.py)."""
         R, task = float(self.cyl.radius), self.sc.task
         e_m, e_o = eyelet_point(m_in, m_out), eyelet_point(o_in, o_out)
-        d, x = chord_axis_distance(e_m, e_o)
-        keep = (x < 0.0) & (d <= R - margin)
+        keep = eyelets_keep_catch(e_m, e_o, R, margin)
         below = np.minimum(e_m[:, 2], e_o[:, 2]) < 0.0
         if not task.catch_drape:
             return keep

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from chompjax import ring_energy as re
-from chompjax.catch import strand_behind
+from chompjax.catch import eyelet_point, eyelets_keep_catch, strand_behind
 
 #: the two arms of a ring assembly (chompjax.task.ARMS)
 ARMS = ("left", "right")
@@ -164,6 +164,19 @@ class StartPoses:
             self._derived = self._derived_start()
         return {k: v.copy() for k, v in self._derived[0].items()}
 
+    def _start_keeps_catch(self, left, right) -> np.ndarray:
+        """The key poses' catch rule at start candidates (K, 3) [m] (the grasp segments
+        along +x): the inside chord behind the cylinder (firm grasp), or the eyelets'
+        chord behind the axis over the top face (sliding grasp,
+        :func:`chompjax.catch.eyelets_keep_catch`), by the ring's thickness. An offset
+        that brings the chord onto the back edge drops those candidates."""
+        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
+        R, t = float(self.cyl.radius), float(self.ring.thickness)
+        if self.sc.holder is not None and self.sc.holder.grasp == "sliding":
+            return eyelets_keep_catch(eyelet_point(left - half, left + half),
+                                      eyelet_point(right - half, right + half), R, t)
+        return strand_behind(left - half, right - half, R, t)
+
     def _derived_start(self) -> tuple:
         """:meth:`start_points` for a scenario with ``[start] auto = true``, and the IK
         solutions there (arm -> (7,) [rad])."""
@@ -173,11 +186,7 @@ class StartPoses:
                                            offset=self.sc.start_offset,
                                            window_at=self._window_at)}
         pts["right"] = mirrored(pts["left"])
-        # the catch rule of the key poses: an offset that brings the inside chord onto the
-        # back edge drops those candidates
-        half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
-        ok = strand_behind(pts["left"] - half, pts["right"] - half, float(self.cyl.radius),
-                           float(self.ring.thickness))
+        ok = self._start_keeps_catch(pts["left"], pts["right"])
         qs = {}
         for arm in ARMS:
             qs[arm], ik = self.start_ik(arm, pts[arm])
@@ -190,8 +199,8 @@ class StartPoses:
             f"no start found for [start] auto = true: of {len(ok)} candidates "
             f"(chompjax.start_pose.start_candidates, first left = "
             f"{np.round(pts['left'][0], 4).tolist()} m, cylinder frame), {int(ok.sum())} keep "
-            f"the inside chord behind the cylinder and are reachable by both arms clear of "
-            f"it, and none keeps the arms "
+            f"the catch rule (the inside chord, or a sliding grasp's eyelets, behind the "
+            f"cylinder) and are reachable by both arms clear of it, and none keeps the arms "
             f"{task.clearance * 1e3:.0f} mm apart; give [start] left and right")
 
     def start_configuration(self) -> dict:

@@ -33,7 +33,8 @@ minimum.
 
 ``--grasp sliding`` gives every draw the shipped pr2-paper's sliding grasp (the ring
 through an eyelet on each holder, :func:`sliding_text`: sec. 4.2's ending, Algorithm 1's
-key poses, z_min -0.24 R, the derived start 0.1 R ahead); its floor column is the taut
+key poses, z_min -0.24 R, the derived start with the eyelets 0.2 R inside the back edge);
+its floor column is the taut
 loop's (the sliding ring's s_out takes the material it needs). The PR2 draws of the firm
 grasp start from ``examples/pr2-paper-firm.toml``.
 
@@ -150,15 +151,12 @@ def sliding_text(text: str, d: dict) -> str:
     ring through an eyelet on each holder (``[holder] grasp``), sec. 4.2's ending (the
     replay ending's probes assume the firm grasp), Algorithm 1's key-pose order, z_min in
     proportion to R as pr2-paper's -12 mm at R = 50 mm (a deeper ending stretches the
-    loop round the front, docs/validation.md), and the derived start moved 5 mm ahead in
-    proportion to R, so that the eyelets start 10 mm inside the back edge at R = 50 mm
-    (at 5 mm the 96-vertex replay lost the catch)."""
+    loop round the front, docs/validation.md); the derived start puts the eyelets 0.2 R
+    inside the back edge (``chompjax.start_pose.EYELET_INSIDE``), moved by the draw."""
     text = _set(text, "holder", "grasp", '"sliding"')
     text = _set(text, "task", "ending", '"paper"')
     text = _set(text, "task", "key_pose", '"paper"')
-    text = _set(text, "task", "z_min", f"{-0.24 * d['R']:.4f}")
-    off = f"[{d['dx'] + 0.1 * d['R']:.4f}, {max(0.0, d['dy']):.4f}, 0.0]"
-    return regex.sub(r"^offset = .*$", f"offset = {off}", text, count=1, flags=regex.M)
+    return _set(text, "task", "z_min", f"{-0.24 * d['R']:.4f}")
 
 
 def taut_loop_minimum(ring: re.Ring, R: float) -> float:

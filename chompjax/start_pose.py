@@ -43,6 +43,14 @@ D_FRACTIONS = (1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 1.05, 1.1, 1.15, 1.2, 1.3)
 #: the top face [m] (in this order)
 BACK_STEPS = (0.0, 0.003, -0.003)
 UP_STEPS = (0.0, 0.01)
+#: a sliding grasp's base point: the eyelets (:data:`chompjax.ring_energy.EYELET_AT`)
+#: this share of R inside the back edge (10 mm at R = 50 mm, pr2-paper's start: at 5 mm
+#: the 96-vertex replay lost the catch, docs/validation.md), then steps behind (> 0) and
+#: ahead [m]: an offset may leave the eyelets on the edge, which the eyelets' catch rule
+#: refuses (bench_scenarios --grasp sliding, seed 0: draws 0, 12 and 26 found no start
+#: with the firm grasp's steps)
+EYELET_INSIDE = 0.2
+SLIDING_STEPS = (0.0, 0.003, -0.003, -0.006, -0.01)
 #: the second derived start's place in the catch rules' window, from its middle (0, ``x =
 #: -R``, the first start) to its front edge (1: the inside chord behind the back edge by
 #: the margin alone), tried by :meth:`chompjax.task.Planner.plan` where the plan from the
@@ -81,7 +89,8 @@ def preferred_D(ring: re.Ring, D_max: float) -> float:
 
 
 def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float = 0.01,
-                     offset=(0.0, 0.0, 0.0), window_at: float = 0.0) -> np.ndarray:
+                     offset=(0.0, 0.0, 0.0), window_at: float = 0.0,
+                     grasp: str = "firm") -> np.ndarray:
     """The left gripper's start grasp points (K, 3) [m], cylinder frame, in preference
     order (the right one's is its mirror image, y -> -y): the preferred D first
     (:func:`preferred_D`), then D by :data:`D_FRACTIONS`, each at the base point and
@@ -89,7 +98,9 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
     every candidate (the right gripper's mirrored in y: dy > 0 moves both outward).
 
     ``window_at`` places the base point in the catch rules' window (0: its middle, 1: its
-    front edge; :data:`RETRY_WINDOW_AT`).
+    front edge; :data:`RETRY_WINDOW_AT`). With ``grasp = "sliding"`` the base point puts
+    the eyelets :data:`EYELET_INSIDE` R inside the back edge (``window_at`` moves it
+    ahead by as much again at 1), with :data:`SLIDING_STEPS` behind and ahead.
 
     Raises ValueError for a radius, height or D_max that is not positive and finite, or a
     ``window_at`` outside [0, 1]."""
@@ -109,9 +120,13 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
     # the steps ahead kept within the window (ahead of it the inside chord breaks the
     # catch rule); an empty window's front edge and steps as they were
     x0, top = (hi, np.inf) if lo > hi else (-radius + window_at * (hi + radius), hi)
+    backs = BACK_STEPS
+    if grasp == "sliding":
+        x0 = -radius + (1.0 + window_at) * EYELET_INSIDE * radius - (re.EYELET_AT - 0.5) * g
+        top, backs = np.inf, SLIDING_STEPS
     D0 = preferred_D(ring, D_max)
     pts = [(min(x0 - back, top), 0.5 * f * D0, height + up)
-           for up in UP_STEPS for f in D_FRACTIONS for back in BACK_STEPS]
+           for up in UP_STEPS for f in D_FRACTIONS for back in backs]
     return np.asarray(pts) + off
 
 
@@ -181,10 +196,11 @@ class StartPoses:
         """:meth:`start_points` for a scenario with ``[start] auto = true``, and the IK
         solutions there (arm -> (7,) [rad])."""
         task = self.sc.task
+        grasp = self.sc.holder.grasp if self.sc.holder is not None else "firm"
         pts = {"left": start_candidates(float(self.cyl.radius), self.ring,
                                            task.D_max * self.d_ring,
                                            offset=self.sc.start_offset,
-                                           window_at=self._window_at)}
+                                           window_at=self._window_at, grasp=grasp)}
         pts["right"] = mirrored(pts["left"])
         ok = self._start_keeps_catch(pts["left"], pts["right"])
         qs = {}

@@ -220,3 +220,28 @@ def test_a_derived_start_near_a_joint_limit_takes_the_solution_with_more_margin(
     cont = ~(np.isfinite(lo) & np.isfinite(hi))
     assert cont.any() and pl.limit_margin("right", np.where(cont, 1e3, mid)) == pytest.approx(
         np.min((0.5 * (hi - lo))[~cont]))
+
+
+@pytest.mark.parametrize("preset,R", [("nitrile", 0.025), ("pr2-paper", 0.05),
+                                      ("silicone", 0.06)])
+def test_a_sliding_grasp_starts_with_its_eyelets_inside_the_back_edge(preset, R):
+    """grasp = "sliding": the first candidate's eyelets EYELET_INSIDE R inside the back
+    edge (pr2-paper: x = -45 mm, its own [start]), the eyelets' catch rule kept there;
+    steps behind and ahead (an offset may leave the eyelets on the
+    edge); the second start further ahead."""
+    from chompjax.catch import eyelet_point, eyelets_keep_catch
+
+    ring = re.RINGS[preset]
+    d, t, g = float(ring.d_ring), float(ring.thickness), float(ring.g_w)
+    half = np.array([0.5 * g, 0.0, 0.0])
+    pts = sp.start_candidates(R, ring, 1.6 * d, grasp="sliding")
+    eye = eyelet_point(pts - half, pts + half)
+    assert eye[0, 0] == pytest.approx(-R + sp.EYELET_INSIDE * R)
+    if preset == "pr2-paper":
+        assert pts[0, 0] == pytest.approx(load_scenario("pr2-paper").start_left[0])
+    k = len(sp.SLIDING_STEPS)
+    np.testing.assert_allclose(pts[:k, 0], pts[0, 0] - np.array(sp.SLIDING_STEPS))
+    assert pts[:k, 0].max() > pts[0, 0] + 0.005
+    assert eyelets_keep_catch(eye, sp.mirrored(eye), R, t)[0]
+    ahead = sp.start_candidates(R, ring, 1.6 * d, grasp="sliding", window_at=0.5)
+    assert ahead[0, 0] == pytest.approx(pts[0, 0] + 0.5 * sp.EYELET_INSIDE * R)

@@ -92,8 +92,9 @@ def test_the_scenario_reads_auto_and_refuses_points_beside_it():
 
 def test_a_derived_start_is_clear_in_mujoco_on_a_small_cylinder():
     """pr2-paper's start in metres holds a 40 mm ring 70 mm apart beside a 20 mm cylinder
-    (tests/test_task.py: no key pose after two fall-backs); the derived one holds it
-    slack with the inside chord behind the back edge, and MuJoCo, on the URDF meshes,
+    (tests/test_task.py: no key pose after two fall-backs); the derived one (pr2-paper's
+    sliding grasp: the eyelets inside the back edge) holds it slack, and MuJoCo, on the
+    URDF meshes,
     finds neither arm touching the cylinder, the body or the other arm."""
     from chompjax import verify
     from chompjax.task import Planner
@@ -104,7 +105,9 @@ def test_a_derived_start_is_clear_in_mujoco_on_a_small_cylinder():
     d["start"] = {"auto": True}
     pl = Planner(scenario_from_dict(d))
     start = pl.start_points()
-    cands = sp.start_candidates(0.02, pl.ring, pl.sc.task.D_max * pl.d_ring)
+    cands = sp.start_candidates(0.02, pl.ring, pl.sc.task.D_max * pl.d_ring,
+                                grasp=pl.sc.holder.grasp)
+    assert pl.sc.holder.grasp == "sliding"           # pr2-paper's
     assert any(np.allclose(start["left"], c) for c in cands)
     np.testing.assert_allclose(start["right"], sp.mirrored(start["left"]))
     D = 2 * start["left"][1]

@@ -124,7 +124,7 @@ class CatchRules:
         is a local minimum of the strand's length): pr2-horizontal, planned without it,
         inserted in physics; ``task.catch_drape = false`` turns it off."""
         o_in, o_out = np.broadcast_to(o_in, m_in.shape), np.broadcast_to(o_out, m_out.shape)
-        if self.sc.holder is not None and self.sc.holder.grasp == "sliding":
+        if self.sc.grasp == "sliding":
             return self.eyelet_catch_holds(arm, m_in, m_out, o_in, o_out, margin)
         R = float(self.cyl.radius)
         behind = strand_behind(m_in, o_in, R, margin)

@@ -749,11 +749,6 @@ def _runs(mask: np.ndarray, t: np.ndarray) -> list:
     return out
 
 
-def plan_grasp(sc) -> str:
-    """The grasp of a scenario's grippers: its holder's (``[holder] grasp``), else firm."""
-    return "firm" if sc.holder is None else sc.holder.grasp
-
-
 def plan_ring_state(arr: dict) -> re.RingState:
     """The per-sample ring state (T,) a plan's x_d was computed with (trajectory.npz's
     ``ring_in_caught`` / ``ring_out_front``; nothing caught where a plan lacks them)."""
@@ -944,7 +939,7 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
     if not (np.isfinite(release_s) and release_s >= 0):
         raise ValueError(f"release_s must be >= 0, got {release_s!r}")
     rm = build_model(inp.ring, inp.R, inp.h, inp.gravity, n_elements=n_elements, dt=timestep,
-                     friction=friction, grasp=plan_grasp(inp.sc) if grasp is None else grasp)
+                     friction=friction, grasp=inp.sc.grasp if grasp is None else grasp)
     sim = simulate(rm, inp.arr, speed=inp.speed, settle_s=inp.settle_s, gravity=inp.gravity,
                    cylinder=(inp.R, inp.h, 0.5 * float(inp.ring.thickness)),
                    release_s=release_s)
@@ -961,7 +956,7 @@ def _write(inp: ReplayInputs, out: dict, plot: bool) -> None:
 
     suffix = "" if not inp.other_ring else "-" + "".join(
         c if c.isalnum() or c in "-_" else "_" for c in inp.ring.name)
-    if out["grip"]["grasp"] != plan_grasp(inp.sc):      # replayed with another grasp
+    if out["grip"]["grasp"] != inp.sc.grasp:      # replayed with another grasp
         suffix += "-" + out["grip"]["grasp"]
     atomic_write(os.path.join(inp.folder, f"validation{suffix}.json"),
                  json.dumps(out, indent=1).encode())

@@ -704,7 +704,7 @@ def drape_held(a, b, R, mu) -> jax.Array:
     The sideways pull grows with the chord's angle to the rim's radius (zero through the
     centre, the whole pull at the edge of the disk) and with how steeply the ends hang: a
     chord 1 mm inside the edge of a 50 mm disk with its ends straight below the rim
-    slides unless mu >= 0.96 (tests/test_task.py, the closed form)."""
+    slides unless mu >= 0.96 (tests/test_ring_held.py, the closed form)."""
     a, b = jnp.asarray(a), jnp.asarray(b)
     dtype = _float_dtype(a, b)
     a, b = a.astype(dtype), b.astype(dtype)

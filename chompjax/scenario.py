@@ -201,6 +201,12 @@ class Scenario:
     holder: object = None      # chompjax.robots.Holder on both grippers ([holder]), or None
     start_offset: tuple = (0.0, 0.0, 0.0)   # [m], moves a derived start (left's; y mirrored)
 
+    @property
+    def grasp(self) -> str:
+        """How the grippers hold the ring: the holder's ``grasp`` ("firm" or "sliding",
+        ``[holder] grasp``), firm without a holder (the paper's assumption 1)."""
+        return "firm" if self.holder is None else self.holder.grasp
+
 
 def _vec3(tbl: dict, key: str, where: str) -> tuple:
     if key not in tbl:

@@ -102,8 +102,8 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
     the eyelets :data:`EYELET_INSIDE` R inside the back edge (``window_at`` moves it
     ahead by as much again at 1), with :data:`SLIDING_STEPS` behind and ahead.
 
-    Raises ValueError for a radius, height or D_max that is not positive and finite, or a
-    ``window_at`` outside [0, 1]."""
+    Raises ValueError for a radius, height or D_max that is not positive and finite, a
+    ``window_at`` outside [0, 1], or a ``grasp`` other than "firm" and "sliding"."""
     for name, v in (("radius", radius), ("D_max", D_max)):
         if not (np.isfinite(v) and v > 0):
             raise ValueError(f"start_candidates: {name} must be > 0 [m], got {v!r}")
@@ -112,6 +112,8 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
     off = np.asarray(offset, float)
     if off.shape != (3,) or not np.all(np.isfinite(off)):
         raise ValueError(f"start_candidates: offset must be 3 finite numbers [m], got {offset!r}")
+    if grasp not in ("firm", "sliding"):
+        raise ValueError(f"start_candidates: grasp must be 'firm' or 'sliding', got {grasp!r}")
     if not 0.0 <= window_at <= 1.0:
         raise ValueError(f"start_candidates: window_at must be in [0, 1] (the catch window's "
                          f"middle to its front edge), got {window_at!r}")
@@ -187,7 +189,7 @@ class StartPoses:
         that brings the chord onto the back edge drops those candidates."""
         half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
         R, t = float(self.cyl.radius), float(self.ring.thickness)
-        if self.sc.holder is not None and self.sc.holder.grasp == "sliding":
+        if self.sc.grasp == "sliding":
             return eyelets_keep_catch(eyelet_point(left - half, left + half),
                                       eyelet_point(right - half, right + half), R, t)
         return strand_behind(left - half, right - half, R, t)
@@ -196,11 +198,10 @@ class StartPoses:
         """:meth:`start_points` for a scenario with ``[start] auto = true``, and the IK
         solutions there (arm -> (7,) [rad])."""
         task = self.sc.task
-        grasp = self.sc.holder.grasp if self.sc.holder is not None else "firm"
         pts = {"left": start_candidates(float(self.cyl.radius), self.ring,
                                            task.D_max * self.d_ring,
                                            offset=self.sc.start_offset,
-                                           window_at=self._window_at, grasp=grasp)}
+                                           window_at=self._window_at, grasp=self.sc.grasp)}
         pts["right"] = mirrored(pts["left"])
         ok = self._start_keeps_catch(pts["left"], pts["right"])
         qs = {}

@@ -61,7 +61,8 @@ def test_the_offset_moves_every_candidate_and_bad_values_are_refused():
                      ({"D_max": -1.0}, "D_max"), ({"offset": (0.0, 1.0)}, "offset"),
                      ({"height": float("inf")}, "height"),
                      ({"window_at": 1.5}, "window_at"), ({"window_at": float("nan")},
-                                                         "window_at")):
+                                                         "window_at"),
+                     ({"grasp": "glue"}, "grasp must be 'firm' or 'sliding', got 'glue'")):
         args = {"radius": 0.025, "ring": ring, "D_max": 0.08, **kw}
         with pytest.raises(ValueError, match=what):
             sp.start_candidates(**args)
@@ -106,8 +107,8 @@ def test_a_derived_start_is_clear_in_mujoco_on_a_small_cylinder():
     pl = Planner(scenario_from_dict(d))
     start = pl.start_points()
     cands = sp.start_candidates(0.02, pl.ring, pl.sc.task.D_max * pl.d_ring,
-                                grasp=pl.sc.holder.grasp)
-    assert pl.sc.holder.grasp == "sliding"           # pr2-paper's
+                                grasp=pl.sc.grasp)
+    assert pl.sc.grasp == "sliding"                  # pr2-paper's
     assert any(np.allclose(start["left"], c) for c in cands)
     np.testing.assert_allclose(start["right"], sp.mirrored(start["left"]))
     D = 2 * start["left"][1]

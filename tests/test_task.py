@@ -526,7 +526,8 @@ def _eyelet_rules(grasp: str):
     from chompjax.robots import Holder
 
     rules = CatchRules()
-    rules.sc = types.SimpleNamespace(task=TaskParams(), holder=Holder(0.05, grasp=grasp))
+    rules.sc = types.SimpleNamespace(task=TaskParams(), holder=Holder(0.05, grasp=grasp),
+                                     grasp=grasp)
     rules.cyl = types.SimpleNamespace(radius=0.05, height=0.25)
     rules.ring = re.RINGS["pr2-paper"]
     return rules

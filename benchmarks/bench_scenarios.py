@@ -63,7 +63,7 @@ import chompjax  # noqa: E402,F401
 from chompjax import physics, report, verify  # noqa: E402
 from chompjax import replay_checks as rc  # noqa: E402
 from chompjax import ring_energy as re  # noqa: E402
-from chompjax.ending_floor import ending_strain_floor  # noqa: E402
+from chompjax.ending_floor import ending_strain_floor, eyelet_ending_floor  # noqa: E402
 from chompjax.scenario import builtin_scenarios, load_scenario, with_planner  # noqa: E402
 from chompjax.task import RETRY_SAID, Planner  # noqa: E402
 
@@ -184,6 +184,17 @@ def ending_floor(sc, key: str = "perimeter_held", anywhere: bool = False):
     return f[key] if key else f
 
 
+def eyelet_floor(sc) -> float:
+    """Perimeter strain the sec. 4.2 ending forces on a ring through the scenario's
+    holders' eyelets (:func:`chompjax.ending_floor.eyelet_ending_floor`: each cross-bar
+    holder radius + clearance off the wall, the two bars side by side, the eyelets
+    ``EYELET_AT`` of the way out)."""
+    r, c = float(sc.holder.radius), float(sc.task.clearance)
+    return eyelet_ending_floor(float(sc.cylinder.radius), float(sc.ring.d_ring),
+                               float(sc.ring.thickness), float(sc.ring.g_w), r + c,
+                               float(re.EYELET_AT), r + 0.5 * c)["perimeter"]
+
+
 #: where the draws may move the cylinder's top centre [m] (x towards the robot first,
 #: then up), from the base scenario's: measured on draw 3 (seed 0, Baxter, R = 42 mm),
 #: Baxter's arms reach 96 and 55 of 126 points round the cylinder at the base scenario's
@@ -260,7 +271,7 @@ def floors(a) -> int:
     """``--floors``: the draws' taut-loop minima and ending floors, no planning."""
     t0, load0 = time.perf_counter(), "%.2f %.2f %.2f" % os.getloadavg()
     rng, rows, ratios = np.random.default_rng(a.seed), [], []
-    taut_ratios, any_ratios = [], []
+    taut_ratios, any_ratios, eye_ratios = [], [], []
     with tempfile.TemporaryDirectory(prefix="chompjax-floors-") as tmp:
         for k in range(a.draws):
             d = draw(rng, k)
@@ -268,6 +279,10 @@ def floors(a) -> int:
             with open(path, "w", encoding="utf-8") as f:
                 f.write(scenario_text(d, a.ending))
             sc = load_scenario(path)
+            with open(path, "w", encoding="utf-8") as f:
+                f.write(scenario_text({**d, "grasp": "sliding"}, a.ending))
+            eye = eyelet_floor(load_scenario(path))
+            eye_ratios.append(eye / taut_loop_minimum(sc.ring, d["R"]))
             lo, here = taut_loop_minimum(sc.ring, d["R"]), ending_floor(sc, None)
             fl, taut = here["perimeter_held"], here["perimeter"]
             anyy = ending_floor(sc, anywhere=True)
@@ -277,12 +292,14 @@ def floors(a) -> int:
             rows.append([k, d["base"].split("-")[0], f"{1e3 * d['R']:.0f}",
                          f"{d['ratio']:.3f}", d["preset"], f"{100 * lo:.1f}",
                          f"{100 * taut:.1f}", f"{100 * fl:.1f}", f"{100 * anyy:.1f}",
-                         f"{fl / lo:.1f}"])
+                         f"{fl / lo:.1f}", f"{100 * eye:.1f}", f"{eye / lo:.1f}"])
     med, below = float(np.median(ratios)), sum(r <= 2.0 for r in ratios)
     section = markdown_table(["draw", "robot", "R [mm]", "d_ring / 2R", "ring",
                               "taut-loop min [%]", "ending floor, taut loop [%]",
                               "ending floor, firm grasp [%]",
-                              "firm grasp, any y [%]", "firm floor / min"], rows)
+                              "firm grasp, any y [%]", "firm floor / min",
+                              "ending floor, sliding grasp's eyelets [%]",
+                              "eyelet floor / min"], rows)
     targets = [["median peak strain <= 2x taut-loop minimum, for a plan ending by sec. 4.2 "
                 "with the firm grasp", f"floor / min: median {med:.1f}x, least "
                 f"{min(ratios):.1f}x; {below} of {len(rows)} draws <= 2x", med <= 2.0],
@@ -291,11 +308,18 @@ def floors(a) -> int:
                 f"{min(any_ratios):.1f}x", float(np.median(any_ratios)) <= 2.0],
                ["the same with the pieces free to slide (the taut loop at the ending)",
                 f"median {float(np.median(taut_ratios)):.1f}x, least "
-                f"{min(taut_ratios):.1f}x", float(np.median(taut_ratios)) <= 2.0]]
+                f"{min(taut_ratios):.1f}x", float(np.median(taut_ratios)) <= 2.0],
+               ["the same through the sliding grasp's eyelets (the shipped holder: cross-bar "
+                "along x, eyelet 3/4 out; chompjax.ending_floor.eyelet_ending_floor)",
+                f"median {float(np.median(eye_ratios)):.1f}x, least {min(eye_ratios):.1f}x; "
+                f"{sum(r <= 2.0 for r in eye_ratios)} of {len(rows)} draws <= 2x",
+                float(np.median(eye_ratios)) <= 2.0]]
     publish(f"Ending floors of the scenario draws (bench_scenarios --floors, seed {a.seed})",
             [f"{len(rows)} draws, nothing planned: the least strain any plan ending by sec. "
              "4.2 with the scenario's firm grasp and holder reaches "
-             "(chompjax.ending_strain_floor), against the taut-loop minimum", section],
+             "(chompjax.ending_strain_floor), and with the sliding grasp's eyelets "
+             "(chompjax.ending_floor.eyelet_ending_floor), against the taut-loop minimum",
+             section],
             target_headers=["target", "bound", "reachable"], targets=targets,
             total_s=time.perf_counter() - t0, load_at_start=load0, append=not a.no_append)
     return 0
@@ -321,9 +345,9 @@ def run_draw(d: dict, folder: str, n: int | None, max_iters: int | None,
     row = {"planner": bool(plan.inserted), "steps": len(plan.steps), "moved": up,
            "window": f"{plan.start_window_at:g}",
            "plan_s": time.perf_counter() - t0, "minimum": taut_loop_minimum(sc.ring, d["R"]),
-           # a sliding grasp's ring is the taut loop (s_out takes the material it needs)
-           "floor": ending_floor(sc, "perimeter" if d.get("grasp") == "sliding"
-                                 else "perimeter_held")}
+           # a sliding grasp's ring is the taut loop through its eyelets
+           "floor": eyelet_floor(sc) if d.get("grasp") == "sliding"
+           else ending_floor(sc, "perimeter_held")}
     if not plan.steps:
         return {**row, "physics": None, "reason": "no step planned" + _why(said)}
     report.write_plan(plan, out)

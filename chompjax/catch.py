@@ -84,13 +84,27 @@ def eyelet_point(g_in, g_out) -> np.ndarray:
     return g_in + re.EYELET_AT * (np.asarray(g_out, float) - g_in)
 
 
+#: how far inside the back edge a sliding grasp's eyelets' chord must cross the top face
+#: while the ring is being caught, as a share of R, beyond the rule's ``margin``
+#: (:func:`eyelets_keep_catch`): s_out is slack through the catch steps and only the part
+#: of it over the face keeps it there. Measured (bench_scenarios --grasp sliding, seed 0,
+#: n = 100, with the margin alone): draws 10 and 20 (the rubber band, the draw's start 5
+#: and 10 mm behind the derived one) kept the chord 0.3-2.8 mm (0.01-0.11 R) inside the
+#: edge; in the replay the slack band's s_out slid off the back in steps 1-3 (draw 20:
+#: 46 of 48 vertices over the face at the start, none by step 4), both strands behind,
+#: and the stretched ring flew off at the release (69 / 105 %); pr2-paper's plan keeps
+#: the chord at least 6.6 mm (0.13 R) inside and is unchanged by the rule
+EYELET_CATCH_INSIDE = 0.1
+
+
 def eyelets_keep_catch(e_a, e_b, radius: float, margin: float) -> np.ndarray:
     """The sliding grasp's catch rule on the eyelets' chord ``e_a``-``e_b`` (cylinder
     frame, (..., 3) [m]): its point nearest the axis behind it (s_in's way round the back
-    is the short one) and inside the footprint disk of ``radius`` by ``margin`` [m] (s_out
-    leaves the eyelets over the top face). Bool, broadcasts."""
+    is the short one) and inside the footprint disk of ``radius`` by ``margin`` +
+    :data:`EYELET_CATCH_INSIDE` ``radius`` [m] (s_out leaves the eyelets over the top
+    face). Bool, broadcasts."""
     d, x = chord_axis_distance(e_a, e_b)
-    return (x < 0.0) & (d <= radius - margin)
+    return (x < 0.0) & (d <= (1.0 - EYELET_CATCH_INSIDE) * radius - margin)
 
 
 def ring_caught(pL, pR, task: TaskParams) -> bool:

@@ -1,4 +1,6 @@
-"""The least stretch that sec. 4.2's ending condition forces on a firmly held ring.
+"""The least stretch that sec. 4.2's ending condition forces on a held ring: firmly held
+(:func:`ending_strain_floor`) or through a sliding grasp's eyelets
+(:func:`eyelet_ending_floor`).
 
 The assembly ends (sec. 4.2, :func:`chompjax.task.ring_inserted`) when the chord between
 the outside grasp points gL_out-gR_out no longer crosses the cylinder. Each gripper holds
@@ -25,7 +27,7 @@ import math
 
 import numpy as np
 
-__all__ = ["belt_length", "ending_strain_floor"]
+__all__ = ["belt_length", "ending_strain_floor", "eyelet_ending_floor", "hull_perimeter_pair"]
 
 
 def belt_length(p1: np.ndarray, p2: np.ndarray, r: float) -> np.ndarray:
@@ -87,3 +89,59 @@ def ending_strain_floor(R: float, d_ring: float, thickness: float, g_w: float,
             "perimeter_held": float(np.nanmin(held) / L - 1), "y": float(y[i, 0]),
             "theta_deg": float(np.degrees(th[0, j])),
             "x_out": (float(x1[i, j]), float(x2[i, j]))}
+
+
+def hull_perimeter_pair(x, y, r: float) -> np.ndarray:
+    """Perimeter [m] of the convex hull of the circle of radius ``r`` about the origin and
+    the two points (x, +y), (x, -y) [m] outside it (broadcasts): the taut loop of a
+    sliding ring through two eyelets. Each point adds two tangents in place of the arc
+    between their contact points; where the points' segment clears the circle (x >= r)
+    it replaces the front arc between them."""
+    x, y = np.asarray(x, float), np.abs(np.asarray(y, float))
+    rho = np.hypot(x, y)
+    with np.errstate(invalid="ignore"):
+        beta = np.arccos(np.minimum(r / rho, 1.0))
+        tan = np.sqrt(np.maximum(rho * rho - r * r, 0.0))
+        phi = np.arctan2(y, x)
+        joined = 2 * tan + 2 * y + r * np.maximum(2 * np.pi - 2 * (phi + beta), 0.0)
+        apart = 2 * np.pi * r + 2 * (2 * tan - 2 * r * beta)
+    return np.where(x >= r, joined, apart)
+
+
+def eyelet_ending_floor(R: float, d_ring: float, thickness: float, g_w: float,
+                        bar_clear: float, eyelet_at: float, y_min: float,
+                        n: int = 401) -> dict:
+    """The least perimeter strain [-] of a ring through a sliding grasp's eyelets at the
+    ending of sec. 4.2, the end poses mirror images in y.
+
+    Each gripper's cross-bar (the grasp segment g_in -> g_out, ``g_w`` [m] along x, at
+    |y| >= ``y_min`` [m]: the two bars side by side) stays ``bar_clear`` [m] (holder
+    radius + clearance) off the cylinder wall, both grasp points below the top face and
+    ahead of the axis, and the outside chord gL_out-gR_out clear of the cylinder (sec.
+    4.2: in front of it, g_out's x >= R). The ring runs through the eyelets ``eyelet_at``
+    of the way out along the bars, so it is the taut loop through them round the circle
+    of its centre line (R + t/2, :func:`hull_perimeter_pair`), over its rest length pi
+    (d_ring + t). Searched on an ``n`` x ``n`` grid of grasp points (x from 0 to R + g_w
+    + bar_clear + 2 cm, |y| from ``y_min`` to R + bar_clear + 3 cm).
+
+    Returns ``perimeter`` (the floor) and the best eyelet ``x``, ``y`` [m]."""
+    for name, v in (("R", R), ("d_ring", d_ring), ("thickness", thickness), ("g_w", g_w),
+                    ("bar_clear", bar_clear), ("y_min", y_min)):
+        positive = name in ("R", "d_ring")
+        if not (math.isfinite(v) and v >= 0) or (positive and v == 0):
+            raise ValueError(f"{name} must be a {'positive' if positive else 'non-negative'} "
+                             f"number [m], got {v!r}")
+    if not 0.0 <= eyelet_at <= 1.0:
+        raise ValueError(f"eyelet_at must be in [0, 1] (of the way along the bar), "
+                         f"got {eyelet_at!r}")
+    xp = np.linspace(0.0, R + g_w + bar_clear + 0.02, n)[:, None]
+    y = np.linspace(y_min, R + bar_clear + 0.03, n)[None, :]
+    lo, hi = xp - 0.5 * g_w, xp + 0.5 * g_w
+    # the bar's nearest point to the axis, and the rules
+    bar_d = np.hypot(np.clip(0.0, lo, hi), y)
+    ok = (bar_d >= R + bar_clear) & (hi >= R)
+    xe = lo + eyelet_at * g_w + 0.0 * y
+    per = np.where(ok, hull_perimeter_pair(xe, y + 0.0 * xp, R + 0.5 * thickness), np.inf)
+    i, j = np.unravel_index(int(np.argmin(per)), per.shape)
+    return {"perimeter": float(per[i, j] / (math.pi * (d_ring + thickness)) - 1),
+            "x": float(xe[i, j]), "y": float(y[0, j])}

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from chompjax import ring_energy as re
-from chompjax.catch import eyelet_point, eyelets_keep_catch, strand_behind
+from chompjax.catch import EYELET_CATCH_INSIDE, eyelet_point, eyelets_keep_catch, strand_behind
 
 #: the two arms of a ring assembly (chompjax.task.ARMS)
 ARMS = ("left", "right")
@@ -99,8 +99,10 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
 
     ``window_at`` places the base point in the catch rules' window (0: its middle, 1: its
     front edge; :data:`RETRY_WINDOW_AT`). With ``grasp = "sliding"`` the base point puts
-    the eyelets :data:`EYELET_INSIDE` R inside the back edge (``window_at`` moves it
-    ahead by as much again at 1), with :data:`SLIDING_STEPS` behind and ahead.
+    the eyelets :data:`EYELET_INSIDE` R inside the back edge, and at least the eyelets'
+    catch rule's margin (:data:`chompjax.catch.EYELET_CATCH_INSIDE` R + t) and
+    :data:`IK_MARGIN` (``window_at`` moves it ahead by as much again at 1), with
+    :data:`SLIDING_STEPS` behind and ahead.
 
     Raises ValueError for a radius, height or D_max that is not positive and finite, a
     ``window_at`` outside [0, 1], or a ``grasp`` other than "firm" and "sliding"."""
@@ -124,7 +126,9 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
     x0, top = (hi, np.inf) if lo > hi else (-radius + window_at * (hi + radius), hi)
     backs = BACK_STEPS
     if grasp == "sliding":
-        x0 = -radius + (1.0 + window_at) * EYELET_INSIDE * radius - (re.EYELET_AT - 0.5) * g
+        # inside by the eyelets' catch rule's margin too (a small cylinder, a thick ring)
+        inside = max(EYELET_INSIDE * radius, EYELET_CATCH_INSIDE * radius + t + IK_MARGIN)
+        x0 = -radius + (1.0 + window_at) * inside - (re.EYELET_AT - 0.5) * g
         top, backs = np.inf, SLIDING_STEPS
     D0 = preferred_D(ring, D_max)
     pts = [(min(x0 - back, top), 0.5 * f * D0, height + up)

@@ -63,3 +63,50 @@ def test_floor_rejects_bad_input(kw, match):
     args = dict(R=0.05, d_ring=0.0998, thickness=0.003, g_w=0.02, y_min=0.057) | kw
     with pytest.raises(ValueError, match=match):
         ending_strain_floor(**args)
+
+
+@pytest.mark.parametrize("x,y", [(0.07, 0.005), (0.0515, 0.02), (0.06, 0.03), (0.03, 0.06),
+                                 (-0.02, 0.07), (0.0, 0.052)])
+def test_the_taut_loop_through_two_eyelets_is_the_convex_hull(x, y):
+    from chompjax.ending_floor import hull_perimeter_pair
+
+    r = 0.0515
+    hull = convex_hull_perimeter(np.array([[x, y], [x, -y]]), r, n_circle=20000)
+    assert hull_perimeter_pair(x, y, r) == pytest.approx(hull, abs=2e-5)
+
+
+def test_the_eyelet_floor_keeps_its_rules_and_no_pose_on_a_grid_is_below_it():
+    """pr2-paper's holder (bar 20 mm, radius 4 mm, clearance 3 mm, eyelet 3/4 out): the
+    floor's pose keeps the rules, and no pair of poses of a coarse search that keeps them,
+    mirror images or not, loops the ring through its eyelets less."""
+    from chompjax.catch import chord_axis_distance
+    from chompjax.ending_floor import eyelet_ending_floor
+
+    R, d, t, g, bc, at, y0 = 0.05, 0.0998, 0.003, 0.02, 0.007, 0.75, 0.0055
+    f = eyelet_ending_floor(R, d, t, g, bc, at, y0)
+    L = np.pi * (d + t)
+    xp = f["x"] - (at - 0.5) * g                        # the bar's centre
+    assert xp + 0.5 * g >= R - 1e-9                     # g_out in front: sec. 4.2
+    assert np.hypot(max(xp - 0.5 * g, 0.0), f["y"]) >= R + bc - 1e-9
+    assert 0.0 < f["perimeter"] < 0.2
+    xs, ys = np.linspace(0.0, 0.1, 14), np.linspace(y0, 0.09, 10)
+    P = np.array([(x, y) for x in xs for y in ys
+                  if np.hypot(np.clip(0.0, x - g / 2, x + g / 2), y) >= R + bc])
+    best = np.inf
+    for xl, yl in P[::2]:
+        for xr, yr in P[1::2]:
+            dd, _ = chord_axis_distance(np.array([xl + g / 2, yl]), np.array([xr + g / 2, -yr]))
+            if dd < R:
+                continue
+            e = np.array([[xl + (at - 0.5) * g, yl], [xr + (at - 0.5) * g, -yr]])
+            best = min(best, convex_hull_perimeter(e, R + t / 2, n_circle=512) / L - 1)
+    assert np.isfinite(best) and best >= f["perimeter"] - 1e-4
+
+
+def test_the_eyelet_floor_refuses_bad_input():
+    from chompjax.ending_floor import eyelet_ending_floor
+
+    with pytest.raises(ValueError, match="eyelet_at must be in"):
+        eyelet_ending_floor(0.05, 0.1, 0.003, 0.02, 0.007, 1.5, 0.005)
+    with pytest.raises(ValueError, match="R must be a positive"):
+        eyelet_ending_floor(-0.05, 0.1, 0.003, 0.02, 0.007, 0.75, 0.005)

@@ -230,7 +230,8 @@ def test_a_derived_start_near_a_joint_limit_takes_the_solution_with_more_margin(
                                       ("silicone", 0.06)])
 def test_a_sliding_grasp_starts_with_its_eyelets_inside_the_back_edge(preset, R):
     """grasp = "sliding": the first candidate's eyelets EYELET_INSIDE R inside the back
-    edge (pr2-paper: x = -45 mm, its own [start]), the eyelets' catch rule kept there;
+    edge, or the catch rule's margin where that is more (pr2-paper: x = -45 mm, its own
+    [start]), the eyelets' catch rule kept there;
     steps behind and ahead (an offset may leave the eyelets on the
     edge); the second start further ahead."""
     from chompjax.catch import eyelet_point, eyelets_keep_catch
@@ -240,7 +241,12 @@ def test_a_sliding_grasp_starts_with_its_eyelets_inside_the_back_edge(preset, R)
     half = np.array([0.5 * g, 0.0, 0.0])
     pts = sp.start_candidates(R, ring, 1.6 * d, grasp="sliding")
     eye = eyelet_point(pts - half, pts + half)
-    assert eye[0, 0] == pytest.approx(-R + sp.EYELET_INSIDE * R)
+    from chompjax.catch import EYELET_CATCH_INSIDE
+
+    inside = max(sp.EYELET_INSIDE * R, EYELET_CATCH_INSIDE * R + t + sp.IK_MARGIN)
+    assert eye[0, 0] == pytest.approx(-R + inside)
+    # the nitrile ring on the 25 mm cylinder: the catch rule's margin, not 0.2 R
+    assert (inside > sp.EYELET_INSIDE * R) == (preset == "nitrile")
     if preset == "pr2-paper":
         assert pts[0, 0] == pytest.approx(load_scenario("pr2-paper").start_left[0])
     k = len(sp.SLIDING_STEPS)
@@ -248,4 +254,4 @@ def test_a_sliding_grasp_starts_with_its_eyelets_inside_the_back_edge(preset, R)
     assert pts[:k, 0].max() > pts[0, 0] + 0.005
     assert eyelets_keep_catch(eye, sp.mirrored(eye), R, t)[0]
     ahead = sp.start_candidates(R, ring, 1.6 * d, grasp="sliding", window_at=0.5)
-    assert ahead[0, 0] == pytest.approx(pts[0, 0] + 0.5 * sp.EYELET_INSIDE * R)
+    assert ahead[0, 0] == pytest.approx(pts[0, 0] + 0.5 * inside)

@@ -562,16 +562,17 @@ def test_a_sliding_grasp_keeps_the_catch_rules_on_its_eyelets():
 
 
 def test_the_eyelets_catch_rule_is_behind_the_axis_over_the_top_face():
-    from chompjax.catch import eyelets_keep_catch
+    from chompjax.catch import EYELET_CATCH_INSIDE, eyelets_keep_catch
 
     R, t = 0.05, 0.003
+    inside = EYELET_CATCH_INSIDE * R + t                # 8 mm
     y = np.array([0.0, 0.07, 0.0])
-    xs = np.array([-0.049, -0.046, -0.01, 0.001, -0.06])
+    xs = np.array([-0.049, -R + inside - 5e-4, -R + inside + 5e-4, -0.01, 0.001, -0.06])
     a = np.stack([[x, 0.0, 0.01] for x in xs]) + y
     b = a - 2 * y
-    # inside the back edge by more than t and behind the axis: kept; on the edge (within
-    # t), ahead of the axis or behind the disk: not
+    # inside the back edge by more than t + EYELET_CATCH_INSIDE R and behind the axis:
+    # kept; on the edge, within that margin of it, ahead of the axis or behind the disk: not
     np.testing.assert_array_equal(eyelets_keep_catch(a, b, R, t),
-                                  [False, True, True, False, False])
+                                  [False, False, True, True, False, False])
     # a chord at an angle: its point nearest the axis decides (here 2 cm behind it)
     assert bool(eyelets_keep_catch([-0.04, 0.07, 0.0], [0.0, -0.07, 0.0], R, t))

@@ -34,13 +34,14 @@ minimum.
 ``--grasp sliding`` gives every draw the shipped pr2-paper's sliding grasp (the ring
 through an eyelet on each holder, :func:`sliding_text`: sec. 4.2's ending, Algorithm 1's
 key poses, z_min -0.24 R, the derived start with the eyelets 0.2 R inside the back edge);
-its floor column is the taut
-loop's (the sliding ring's s_out takes the material it needs). The PR2 draws of the firm
-grasp start from ``examples/pr2-paper-firm.toml``.
+its floor column is the least loop through the holders' eyelets at that ending
+(:func:`eyelet_floor`; the sliding ring's s_out takes the material it needs). The PR2
+draws of the firm grasp start from ``examples/pr2-paper-firm.toml``.
 
 ``--floors`` plans nothing: per draw it states the taut-loop minimum, sec. 4.2's ending
-floor and their ratio, which bounds what the 2x target can reach with that ending (a plan
-that ends by sec. 4.2 with a firmly held ring stretches it at least to the floor).
+floors (the firm grasp's, and the sliding grasp's through the eyelets) and their ratios,
+which bound what the 2x target can reach with that ending (a plan that ends by sec. 4.2
+stretches the ring at least to the floor of its grasp).
 """
 
 from __future__ import annotations
@@ -310,7 +311,8 @@ def floors(a) -> int:
                 f"median {float(np.median(taut_ratios)):.1f}x, least "
                 f"{min(taut_ratios):.1f}x", float(np.median(taut_ratios)) <= 2.0],
                ["the same through the sliding grasp's eyelets (the shipped holder: cross-bar "
-                "along x, eyelet 3/4 out; chompjax.ending_floor.eyelet_ending_floor)",
+                "along x, the eyelet at ring_energy.EYELET_AT of it; "
+                "chompjax.ending_floor.eyelet_ending_floor)",
                 f"median {float(np.median(eye_ratios)):.1f}x, least {min(eye_ratios):.1f}x; "
                 f"{sum(r <= 2.0 for r in eye_ratios)} of {len(rows)} draws <= 2x",
                 float(np.median(eye_ratios)) <= 2.0]]

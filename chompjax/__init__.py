@@ -82,6 +82,7 @@ _EXPORTS = {
     "validate": "chompjax.physics",
     "refinement_check": "chompjax.physics",
     "ending_strain_floor": "chompjax.ending_floor",
+    "eyelet_ending_floor": "chompjax.ending_floor",
     "start_candidates": "chompjax.start_pose",
     "load_scenario": "chompjax.scenario",
     "Planner": "chompjax.task",

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from chompjax import ring_energy as re
+from chompjax.ring_energy import eyelet_point
 from chompjax.scenario import TaskParams
 
 #: heights within this of ``task.z_min`` count as there [m]: the IK's position tolerance
@@ -74,14 +75,6 @@ def drape_holds(a_out, b_out, radius: float, mu: float) -> np.ndarray:
     (bench_scenarios) is the check of the rule."""
     return np.asarray(re.drape_held(jnp.asarray(a_out, float), jnp.asarray(b_out, float),
                                     radius, mu))
-
-
-def eyelet_point(g_in, g_out) -> np.ndarray:
-    """Where a sliding grasp's eyelet is on the grasp segment g_in -> g_out (..., 3) [m]:
-    :data:`chompjax.ring_energy.EYELET_AT` of the way out (the centre of
-    :func:`chompjax.ring_energy.eyelet_points`)."""
-    g_in = np.asarray(g_in, float)
-    return g_in + re.EYELET_AT * (np.asarray(g_out, float) - g_in)
 
 
 #: how far inside the back edge a sliding grasp's eyelets' chord must cross the top face
@@ -241,7 +234,16 @@ class CatchRules:
         drape over the top): measured (pr2-paper, held model), a plan ended that way at
         grippers beside the cylinder (x = +9 mm) was not inserted in physics: a taut
         strand over the top edge is at a local minimum of its length and stays there
-        until its chord clears the top face, which is sec. 4.2's test."""
+        until its chord clears the top face, which is sec. 4.2's test.
+
+        The chord is g_out's, as printed, with a sliding grasp too, though its ring leaves
+        each holder through the eyelet 5 mm behind g_out. Measured with the test on the
+        eyelets' chord instead: pr2-paper took a tenth step at the same 13.3 % in physics
+        (its ninth clears g_out's chord and misses the eyelets' by 1.1 mm, and the ring
+        was inserted there), and two candidates of that step ran CHOMP to max_iters in
+        collision: the warm plan 7.17 s against pr2-paper-firm's 2.58 s
+        (bench_plan.py); bench_scenarios --grasp sliding: 29 of 29 inserted in physics
+        against 28, the median peak 5.7x against 5.5x the taut-loop minimum."""
         _, gl_out = self.grasp_points_cyl("left", q["left"])
         _, gr_out = self.grasp_points_cyl("right", q["right"])
         return self.caught(q) and ring_inserted(

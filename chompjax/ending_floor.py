@@ -118,9 +118,10 @@ def eyelet_ending_floor(R: float, d_ring: float, thickness: float, g_w: float,
     |y| >= ``y_min`` [m]: the two bars side by side) stays ``bar_clear`` [m] (holder
     radius + clearance) off the cylinder wall, both grasp points below the top face and
     ahead of the axis, and the outside chord gL_out-gR_out clear of the cylinder (sec.
-    4.2: in front of it, g_out's x >= R). The ring runs through the eyelets ``eyelet_at``
-    of the way out along the bars, so it is the taut loop through them round the circle
-    of its centre line (R + t/2, :func:`hull_perimeter_pair`), over its rest length pi
+    4.2, :meth:`chompjax.task.Planner.inserted`: in front of it, g_out's x >= R). The
+    ring runs through the eyelets, ``eyelet_at`` of the way out along the bars, so it is
+    the taut loop through them round the circle of its centre line (R + t/2,
+    :func:`hull_perimeter_pair`), over its rest length pi
     (d_ring + t). Searched on an ``n`` x ``n`` grid of grasp points (x from 0 to R + g_w
     + bar_clear + 2 cm, |y| from ``y_min`` to R + bar_clear + 3 cm).
 
@@ -139,8 +140,8 @@ def eyelet_ending_floor(R: float, d_ring: float, thickness: float, g_w: float,
     lo, hi = xp - 0.5 * g_w, xp + 0.5 * g_w
     # the bar's nearest point to the axis, and the rules
     bar_d = np.hypot(np.clip(0.0, lo, hi), y)
-    ok = (bar_d >= R + bar_clear) & (hi >= R)
     xe = lo + eyelet_at * g_w + 0.0 * y
+    ok = (bar_d >= R + bar_clear) & (hi >= R)
     per = np.where(ok, hull_perimeter_pair(xe, y + 0.0 * xp, R + 0.5 * thickness), np.inf)
     i, j = np.unravel_index(int(np.argmin(per)), per.shape)
     return {"perimeter": float(per[i, j] / (math.pi * (d_ring + thickness)) - 1),

@@ -434,8 +434,7 @@ def _grip_poses_at(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
     each grasp segment (``ring_energy.EYELET_AT`` of the way out), across it."""
     if rm.grasp == "firm":
         return _hold_targets(rm, gl_in, gl_out, gr_in, gr_out)
-    a = re.EYELET_AT
-    pos = np.stack([gl_in + a * (gl_out - gl_in), gr_in + a * (gr_out - gr_in)], -2)
+    pos = np.stack([re.eyelet_point(gl_in, gl_out), re.eyelet_point(gr_in, gr_out)], -2)
     quat = _quat_x_to(np.stack([gl_out - gl_in, gr_out - gr_in], -2))
     return np.concatenate([pos, quat], -1)
 

@@ -101,6 +101,7 @@ __all__ = [
     "DRAPE_MU",
     "RING_MODELS",
     "drape_held",
+    "eyelet_point",
     "eyelet_points",
     "N_POLY",
     "RINGS",
@@ -147,7 +148,12 @@ EYELET_HALF = 1e-4
 #: is inserted with 48 vertices, at half the step and with friction 0.3, and with 96
 #: from one start shape but not from another (the catch marginal); with the start 5 mm
 #: further in (the eyelets 10 mm inside the edge, the shipped pr2-paper) it holds in all
-#: three numerics
+#: three numerics. At the bar's inner end (0) the least loop sec. 4.2's ending allows
+#: through the eyelets is lower (:func:`chompjax.ending_floor.eyelet_ending_floor` over the
+#: 30 bench_scenarios draws: median 1.35x the taut-loop minimum against 3.4x at 0.75: the
+#: bar behind a 0.75 eyelet keeps it 22 mm off the front wall), but the planner does not
+#: reach it: pr2-paper with its start moved 15 mm ahead (the eyelets again 10 mm inside
+#: the back edge) was inserted in physics at 17.0 % in 9 steps against 13.3 % at 0.75
 EYELET_AT = 0.75
 
 #: Coulomb friction coefficient of the sliding model's rim rule (:func:`drape_held`): a
@@ -678,6 +684,14 @@ def _state_flags(state: RingState | None, batch_shape):
     batch_shape = jnp.broadcast_shapes(batch_shape, caught.shape, front.shape)
     caught = jnp.broadcast_to(caught, batch_shape)
     return caught, jnp.broadcast_to(front, batch_shape) & caught
+
+
+def eyelet_point(g_in, g_out) -> np.ndarray:
+    """Where a sliding grasp's eyelet is on the grasp segment g_in -> g_out (..., 3) [m],
+    NumPy: :data:`EYELET_AT` of the way out (the centre of :func:`eyelet_points`; the
+    catch rules' and the replay's eyelet)."""
+    g_in = np.asarray(g_in, float)
+    return g_in + EYELET_AT * (np.asarray(g_out, float) - g_in)
 
 
 def eyelet_points(g_in, g_out) -> tuple[jax.Array, jax.Array]:

@@ -50,9 +50,13 @@ def test_pr2_paper_is_inserted(pr2_plan):
 
 def test_pr2_plan_catches_the_ring_before_advancing(pr2_plan):
     """The catch phase: until both grippers are catch_depth below the top face, every key
-    pose keeps s_in behind the cylinder and, below the top, s_out over it, and no gripper
+    pose keeps s_in behind the cylinder and, below the top, s_out over it (a sliding
+    grasp: the eyelets' chord behind the axis across the top face), and no gripper
     advances past the back of the cylinder; once caught it stays caught."""
+    from chompjax.catch import eyelet_point, eyelets_keep_catch
+
     task, R = pr2_plan.scenario.task, pr2_plan.scenario.cylinder.radius
+    sliding = pr2_plan.scenario.grasp == "sliding"
     t = float(pr2_plan.scenario.ring.thickness) - 0.001    # IK reaches a pose to 1 mm
     half = np.array([0.5 * float(pr2_plan.scenario.ring.g_w), 0.0, 0.0])
     pos = {"left": np.asarray(pr2_plan.scenario.start_left, float),
@@ -64,9 +68,13 @@ def test_pr2_plan_catches_the_ring_before_advancing(pr2_plan):
     for s in pr2_plan.steps[:first + 1]:              # the catch phase and its last step
         pos[s.arm] = np.asarray(s.key_pose)
         pL, pR = pos["left"], pos["right"]
-        assert strand_behind(pL - half, pR - half, R, t)
-        if min(pL[2], pR[2]) < 0:
-            assert strand_over_top(pL + half, pR + half, R, t)
+        if sliding:
+            assert eyelets_keep_catch(eyelet_point(pL - half, pL + half),
+                                      eyelet_point(pR - half, pR + half), R, t)
+        else:
+            assert strand_behind(pL - half, pR - half, R, t)
+            if min(pL[2], pR[2]) < 0:
+                assert strand_over_top(pL + half, pR + half, R, t)
         assert max(pL[0], pR[0]) < 0.0
     assert ring_caught(pos["left"], pos["right"], task)
 

@@ -519,22 +519,31 @@ def spring_length_wrapped(a: jax.Array, b: jax.Array, R, g_w) -> jax.Array:
     return _wrap(a, b, R)["length"] + jnp.asarray(g_w, _float_dtype(a, b))
 
 
-def _drape(a: jax.Array, b: jax.Array, R) -> dict:
-    """Upper-hull path from a to b over the rim points of the top face z = 0 (eq. 14)."""
-    dtype = _float_dtype(a, b)
-    R = jnp.asarray(R, dtype)
-    a2, b2 = a[..., :2], b[..., :2]
-    za, zb = a[..., 2], b[..., 2]
-    unit_x = jnp.array([1.0, 0.0], dtype)
+def _rim_crossing(a2, b2, R) -> tuple:
+    """Where the xy line a2 -> b2 (..., 2) [m] crosses the rim circle of radius R: its
+    unit direction e, the length L of a2 -> b2, the distances u1 <= u2 along e from a2 to
+    the two crossings, and the squared distance dp2 of the line from the axis (no
+    crossing where dp2 >= R^2; NaN-safe, differentiable). Eq. 14's drape and
+    :func:`drape_held` share it."""
+    unit_x = jnp.array([1.0, 0.0], a2.dtype)
     d2 = b2 - a2
     L = _safe_norm(d2)
     lpos = L > 0
     e = jnp.where(lpos[..., None], d2 / jnp.where(lpos, L, 1.0)[..., None], unit_x)
     u_mid = -_dot(a2, e)
     perp = a2 + u_mid[..., None] * e
-    dp2 = _dot(perp, perp)
     half = _safe_sqrt((R - _safe_norm(perp)) * (R + _safe_norm(perp)))
-    u1, u2 = u_mid - half, u_mid + half
+    return e, L, u_mid - half, u_mid + half, _dot(perp, perp)
+
+
+def _drape(a: jax.Array, b: jax.Array, R) -> dict:
+    """Upper-hull path from a to b over the rim points of the top face z = 0 (eq. 14)."""
+    dtype = _float_dtype(a, b)
+    R = jnp.asarray(R, dtype)
+    a2, b2 = a[..., :2], b[..., :2]
+    za, zb = a[..., 2], b[..., 2]
+    e, L, u1, u2, dp2 = _rim_crossing(a2, b2, R)
+    lpos = L > 0
     crossing = (dp2 < R * R) & (u2 > 0) & (u1 < L)
     c1 = jnp.clip(u1, 0.0, L)
     c2 = jnp.clip(u2, 0.0, L)
@@ -722,13 +731,9 @@ def drape_held(a, b, R, mu) -> jax.Array:
     a, b = jnp.asarray(a), jnp.asarray(b)
     dtype = _float_dtype(a, b)
     a, b = a.astype(dtype), b.astype(dtype)
-    e = b[..., :2] - a[..., :2]
-    ee = jnp.maximum(jnp.sum(e * e, axis=-1), 1e-18)
-    s0 = -jnp.sum(a[..., :2] * e, axis=-1) / ee
-    foot = a[..., :2] + s0[..., None] * e
-    h2 = R * R - jnp.sum(foot * foot, axis=-1)
-    half = jnp.sqrt(jnp.maximum(h2, 0.0) / ee)
-    rim = [a[..., :2] + (s0 + sgn * half)[..., None] * e for sgn in (-1.0, 1.0)]
+    e, _, u1, u2, dp2 = _rim_crossing(a[..., :2], b[..., :2], jnp.asarray(R, dtype))
+    h2 = R * R - dp2
+    rim = [a[..., :2] + u[..., None] * e for u in (u1, u2)]
     rim = [jnp.concatenate([c, jnp.zeros_like(c[..., :1])], axis=-1) for c in rim]
     ok = jnp.ones(jnp.broadcast_shapes(a.shape, b.shape)[:-1], bool)
     for c, prev, nxt in ((rim[0], a, rim[1]), (rim[1], rim[0], b)):

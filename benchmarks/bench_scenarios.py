@@ -280,11 +280,11 @@ def floors(a) -> int:
             with open(path, "w", encoding="utf-8") as f:
                 f.write(scenario_text(d, a.ending))
             sc = load_scenario(path)
+            lo, here = taut_loop_minimum(sc.ring, d["R"]), ending_floor(sc, None)
             with open(path, "w", encoding="utf-8") as f:
                 f.write(scenario_text({**d, "grasp": "sliding"}, a.ending))
             eye = eyelet_floor(load_scenario(path))
-            eye_ratios.append(eye / taut_loop_minimum(sc.ring, d["R"]))
-            lo, here = taut_loop_minimum(sc.ring, d["R"]), ending_floor(sc, None)
+            eye_ratios.append(eye / lo)
             fl, taut = here["perimeter_held"], here["perimeter"]
             anyy = ending_floor(sc, anywhere=True)
             ratios.append(fl / lo)

@@ -135,14 +135,13 @@ def eyelet_ending_floor(R: float, d_ring: float, thickness: float, g_w: float,
     if not 0.0 <= eyelet_at <= 1.0:
         raise ValueError(f"eyelet_at must be in [0, 1] (of the way along the bar), "
                          f"got {eyelet_at!r}")
-    xp = np.linspace(0.0, R + g_w + bar_clear + 0.02, n)[:, None]
-    y = np.linspace(y_min, R + bar_clear + 0.03, n)[None, :]
+    xp, y = np.meshgrid(np.linspace(0.0, R + g_w + bar_clear + 0.02, n),
+                        np.linspace(y_min, R + bar_clear + 0.03, n), indexing="ij")
     lo, hi = xp - 0.5 * g_w, xp + 0.5 * g_w
-    # the bar's nearest point to the axis, and the rules
-    bar_d = np.hypot(np.clip(0.0, lo, hi), y)
-    xe = lo + eyelet_at * g_w + 0.0 * y
-    ok = (bar_d >= R + bar_clear) & (hi >= R)
-    per = np.where(ok, hull_perimeter_pair(xe, y + 0.0 * xp, R + 0.5 * thickness), np.inf)
-    i, j = np.unravel_index(int(np.argmin(per)), per.shape)
-    return {"perimeter": float(per[i, j] / (math.pi * (d_ring + thickness)) - 1),
-            "x": float(xe[i, j]), "y": float(y[0, j])}
+    # the bar's nearest point to the axis off the wall, g_out's chord in front
+    ok = (np.hypot(np.clip(0.0, lo, hi), y) >= R + bar_clear) & (hi >= R)
+    xe = lo + eyelet_at * g_w
+    per = np.where(ok, hull_perimeter_pair(xe, y, R + 0.5 * thickness), np.inf)
+    k = np.unravel_index(int(np.argmin(per)), per.shape)
+    return {"perimeter": float(per[k] / (math.pi * (d_ring + thickness)) - 1),
+            "x": float(xe[k]), "y": float(y[k])}

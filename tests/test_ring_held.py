@@ -174,8 +174,7 @@ def test_sliding_model_keeps_a_drape_friction_holds():
 
     held = pts(0.03, -0.011)
     assert int(shape(held).out_mode) == 1 and int(shape(held, "paper").out_mode) == 3
-    # (the eyelets 35 mm ahead of the axis)
-    assert int(shape(pts(0.035 - (re.EYELET_AT - 0.5) * g_w, -0.05, 0.053)).out_mode) == 3
+    assert int(shape(pts(0.03, -0.05, 0.053)).out_mode) == 3
     x = [float(shape(pts(0.03 + e, -0.011)).x_d) for e in (-1e-4, 0.0, 1e-4)]
     assert abs(x[2] - 2 * x[1] + x[0]) < 1e-6
 

@@ -111,9 +111,8 @@ def test_a_derived_start_is_clear_in_mujoco_on_a_small_cylinder():
     assert pl.sc.grasp == "sliding"                  # pr2-paper's
     assert any(np.allclose(start["left"], c) for c in cands)
     np.testing.assert_allclose(start["right"], sp.mirrored(start["left"]))
-    # slack: the loop through the two eyelets is shorter than the ring
     D = 2 * start["left"][1]
-    assert 2 * D <= float(re.rest_length(pl.ring)) + 1e-12
+    assert 2 * (D + float(pl.ring.g_w)) <= float(re.rest_length(pl.ring)) + 1e-12
     q = pl.start_configuration()
     for arm in ("left", "right"):                      # the IK reaches the point
         np.testing.assert_allclose(pl.grasp_cyl(arm, q[arm]), start[arm], atol=1.5e-3)

@@ -68,13 +68,12 @@ def test_pr2_plan_catches_the_ring_before_advancing(pr2_plan):
     for s in pr2_plan.steps[:first + 1]:              # the catch phase and its last step
         pos[s.arm] = np.asarray(s.key_pose)
         pL, pR = pos["left"], pos["right"]
+        assert strand_behind(pL - half, pR - half, R, t)
+        if min(pL[2], pR[2]) < 0:
+            assert strand_over_top(pL + half, pR + half, R, t)
         if sliding:
             assert eyelets_keep_catch(eyelet_point(pL - half, pL + half),
                                       eyelet_point(pR - half, pR + half), R, t)
-        else:
-            assert strand_behind(pL - half, pR - half, R, t)
-            if min(pL[2], pR[2]) < 0:
-                assert strand_over_top(pL + half, pR + half, R, t)
         assert max(pL[0], pR[0]) < 0.0
     assert ring_caught(pos["left"], pos["right"], task)
 

@@ -32,11 +32,15 @@ minimum.
     python benchmarks/bench_scenarios.py --draws 30 --seed 0 --n 100 --workers 2 --grasp sliding
 
 ``--grasp sliding`` gives every draw the shipped pr2-paper's sliding grasp (the ring
-through an eyelet on each holder, :func:`sliding_text`: sec. 4.2's ending, Algorithm 1's
-key poses, z_min -0.24 R, the derived start with the eyelets 0.2 R inside the back edge);
-its floor column is the least loop through the holders' eyelets at that ending
-(:func:`eyelet_floor`; the sliding ring's s_out takes the material it needs). The PR2
-draws of the firm grasp start from ``examples/pr2-paper-firm.toml``.
+through an eyelet at the inside end of each holder's cross-bar, :func:`sliding_text`:
+sec. 4.2's test on the eyelets' chord, key poses along the wall once caught, z_min -0.1 R,
+caught 0.08 R below the top, the derived start with the eyelets 0.2 R inside the back
+edge); ``--eyelet-at``, ``--ending paper``, ``--key-pose``, ``--z-min-R`` and
+``--catch-depth-R`` change one of these (the ablations in docs/validation.md; the
+earlier holder: ``--eyelet-at 0.75 --ending paper --key-pose paper --z-min-R 0.24
+--catch-depth-R 0.2``). Its floor column is the least loop through the holders' eyelets
+at that ending (:func:`eyelet_floor`; the sliding ring's s_out takes the material it
+needs). The PR2 draws of the firm grasp start from ``examples/pr2-paper-firm.toml``.
 
 ``--floors`` plans nothing: per draw it states the taut-loop minimum, sec. 4.2's ending
 floors (the firm grasp's, and the sliding grasp's through the eyelets) and their ratios,
@@ -147,17 +151,32 @@ def scenario_text(d: dict, ending: str = "replay") -> str:
     return sliding_text(text, d) if sliding else text
 
 
+#: the sliding grasp of :func:`sliding_text` as the shipped pr2-paper has it: the eyelet
+#: at the cross-bar's inside end, sec. 4.2 on the eyelets' chord, key poses along the
+#: wall once caught, z_min and the catch depth in proportion to R as pr2-paper's -5 and 4
+#: mm at R = 50 mm (each overridden by its command-line option)
+SLIDING = {"eyelet_at": 0.0, "sliding_ending": "eyelets", "key_pose": "wall",
+           "z_min_R": 0.1, "catch_depth_R": 0.08}
+
+
 def sliding_text(text: str, d: dict) -> str:
-    """A draw's scenario with the sliding grasp, as the shipped pr2-paper has it: the
-    ring through an eyelet on each holder (``[holder] grasp``), sec. 4.2's ending (the
-    replay ending's probes assume the firm grasp), Algorithm 1's key-pose order, z_min in
-    proportion to R as pr2-paper's -12 mm at R = 50 mm (a deeper ending stretches the
-    loop round the front, docs/validation.md); the derived start puts the eyelets 0.2 R
-    inside the back edge (``chompjax.start_pose.EYELET_INSIDE``), moved by the draw."""
+    """A draw's scenario with the sliding grasp, as the shipped pr2-paper has it
+    (:data:`SLIDING`, each field overridden by ``d``'s where not None): the ring through
+    an eyelet on each holder (``[holder] grasp``, ``eyelet_at``), the ending, the key
+    poses and the depths; the derived start puts the eyelets 0.2 R inside the back edge
+    (``chompjax.start_pose.EYELET_INSIDE``), moved by the draw."""
+    o = {**SLIDING, **{k: v for k, v in d.items() if k in SLIDING and v is not None}}
     text = _set(text, "holder", "grasp", '"sliding"')
-    text = _set(text, "task", "ending", '"paper"')
-    text = _set(text, "task", "key_pose", '"paper"')
-    return _set(text, "task", "z_min", f"{-0.24 * d['R']:.4f}")
+    text = _set(text, "holder", "eyelet_at", f"{o['eyelet_at']:g}")
+    text = _set(text, "task", "ending", f'"{o["sliding_ending"]}"')
+    text = _set(text, "task", "key_pose", f'"{o["key_pose"]}"')
+    # the catch at least the ring's thickness + 1.5 mm deep (at 0.08 R alone, 2.0-2.3 mm
+    # on 25-29 mm cylinders, draws 16 and 23 ended round no cylinder: the tube on the
+    # rim), z_min at least 1 mm below it
+    t = float(re.RINGS[d["preset"]].thickness)
+    catch = max(o["catch_depth_R"] * d["R"], t + 0.0015)
+    text = _set(text, "task", "catch_depth", f"{catch:.4f}")
+    return _set(text, "task", "z_min", f"{-max(o['z_min_R'] * d['R'], catch + 0.001):.4f}")
 
 
 def taut_loop_minimum(ring: re.Ring, R: float) -> float:
@@ -189,11 +208,14 @@ def eyelet_floor(sc) -> float:
     """Perimeter strain the sec. 4.2 ending forces on a ring through the scenario's
     holders' eyelets (:func:`chompjax.ending_floor.eyelet_ending_floor`: each cross-bar
     holder radius + clearance off the wall, the two bars side by side, the eyelets
-    ``EYELET_AT`` of the way out)."""
+    ``eyelet_at`` of the way out; sec. 4.2's test on g_out's chord, or on the eyelets'
+    with ``task.ending = "eyelets"``)."""
     r, c = float(sc.holder.radius), float(sc.task.clearance)
+    chord = "eyelets" if sc.task.ending == "eyelets" else "g_out"
     return eyelet_ending_floor(float(sc.cylinder.radius), float(sc.ring.d_ring),
                                float(sc.ring.thickness), float(sc.ring.g_w), r + c,
-                               float(re.EYELET_AT), r + 0.5 * c)["perimeter"]
+                               float(sc.holder.eyelet_at), r + 0.5 * c,
+                               chord=chord)["perimeter"]
 
 
 #: where the draws may move the cylinder's top centre [m] (x towards the robot first,
@@ -268,6 +290,14 @@ def _why(said: list) -> str:
     return ": max_steps"
 
 
+def sliding_options(a) -> dict:
+    """The draw fields of :func:`sliding_text` from the command line (``--eyelet-at``,
+    ``--key-pose``, ``--ending eyelets``)."""
+    return {"grasp": "sliding", "eyelet_at": a.eyelet_at, "key_pose": a.key_pose,
+            "sliding_ending": a.ending if a.ending in ("paper", "eyelets") else None,
+            "z_min_R": a.z_min_R, "catch_depth_R": a.catch_depth_R}
+
+
 def floors(a) -> int:
     """``--floors``: the draws' taut-loop minima and ending floors, no planning."""
     t0, load0 = time.perf_counter(), "%.2f %.2f %.2f" % os.getloadavg()
@@ -278,12 +308,14 @@ def floors(a) -> int:
             d = draw(rng, k)
             path = os.path.join(tmp, f"draw{k:02d}.toml")
             with open(path, "w", encoding="utf-8") as f:
-                f.write(scenario_text(d, a.ending))
+                f.write(scenario_text(d, "paper" if a.ending == "eyelets" else a.ending))
             sc = load_scenario(path)
             lo, here = taut_loop_minimum(sc.ring, d["R"]), ending_floor(sc, None)
             with open(path, "w", encoding="utf-8") as f:
-                f.write(scenario_text({**d, "grasp": "sliding"}, a.ending))
-            eye = eyelet_floor(load_scenario(path))
+                f.write(scenario_text({**d, **sliding_options(a)}, a.ending))
+            sc_eye = load_scenario(path)
+            eye, eye_at = eyelet_floor(sc_eye), float(sc_eye.holder.eyelet_at)
+            eye_end = sc_eye.task.ending
             eye_ratios.append(eye / lo)
             fl, taut = here["perimeter_held"], here["perimeter"]
             anyy = ending_floor(sc, anywhere=True)
@@ -301,6 +333,7 @@ def floors(a) -> int:
                               "firm grasp, any y [%]", "firm floor / min",
                               "ending floor, sliding grasp's eyelets [%]",
                               "eyelet floor / min"], rows)
+    on = "the eyelets'" if eye_end == "eyelets" else "g_out's"
     targets = [["median peak strain <= 2x taut-loop minimum, for a plan ending by sec. 4.2 "
                 "with the firm grasp", f"floor / min: median {med:.1f}x, least "
                 f"{min(ratios):.1f}x; {below} of {len(rows)} draws <= 2x", med <= 2.0],
@@ -310,8 +343,9 @@ def floors(a) -> int:
                ["the same with the pieces free to slide (the taut loop at the ending)",
                 f"median {float(np.median(taut_ratios)):.1f}x, least "
                 f"{min(taut_ratios):.1f}x", float(np.median(taut_ratios)) <= 2.0],
-               ["the same through the sliding grasp's eyelets (the shipped holder: cross-bar "
-                "along x, the eyelet at ring_energy.EYELET_AT of it; "
+               ["the same through the sliding grasp's eyelets (the holder's cross-bar "
+                f"along x, the eyelet {eye_at:g} of the way out, sec. 4.2 on "
+                f"{on} chord; "
                 "chompjax.ending_floor.eyelet_ending_floor)",
                 f"median {float(np.median(eye_ratios)):.1f}x, least {min(eye_ratios):.1f}x; "
                 f"{sum(r <= 2.0 for r in eye_ratios)} of {len(rows)} draws <= 2x",
@@ -423,8 +457,18 @@ def main(argv=None) -> int:
                     "scenario's)")
     ap.add_argument("--max-iters", type=int, default=None, help="CHOMP iterations per step "
                     "(default: the scenario's)")
-    ap.add_argument("--ending", choices=("replay", "paper"), default="replay",
-                    help="task.ending of every draw (default replay)")
+    ap.add_argument("--ending", choices=("replay", "paper", "eyelets"), default="replay",
+                    help="task.ending of every draw (default replay; with --grasp "
+                         "sliding: paper unless eyelets)")
+    ap.add_argument("--eyelet-at", type=float, default=None, help="with --grasp sliding: "
+                    "[holder] eyelet_at of every draw (default the scenario's)")
+    ap.add_argument("--z-min-R", type=float, default=None, help="with --grasp sliding: "
+                    "task.z_min = -this x R (default 0.24)")
+    ap.add_argument("--catch-depth-R", type=float, default=None, help="with --grasp "
+                    "sliding: task.catch_depth = this x R (default 0.2)")
+    ap.add_argument("--key-pose", choices=("paper", "least_stretch", "wall"), default=None,
+                    help="with --grasp sliding: task.key_pose of every draw (default "
+                         "paper)")
     ap.add_argument("--grasp", choices=("firm", "sliding"), default="firm",
                     help="the holders' grasp of every draw (default firm; sliding: "
                          "sliding_text)")
@@ -443,6 +487,8 @@ def main(argv=None) -> int:
         ap.error(f"--draws must be >= 1, got {a.draws}")
     if a.workers < 1:
         ap.error(f"--workers must be >= 1, got {a.workers}")
+    if a.ending == "eyelets" and a.grasp != "sliding":
+        ap.error("--ending eyelets needs --grasp sliding (the chord through the eyelets)")
     if a.floors:
         return floors(a)
     only = None
@@ -457,7 +503,8 @@ def main(argv=None) -> int:
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
     t0 = time.perf_counter()
     rng = np.random.default_rng(a.seed)
-    todo = [(k, {**d, "grasp": a.grasp}) for k, d in ((k, draw(rng, k))
+    extra = {**sliding_options(a), "grasp": a.grasp}
+    todo = [(k, {**d, **extra}) for k, d in ((k, draw(rng, k))
                                                       for k in range(a.draws))
             if only is None or k in only]
     rows, res = [], []

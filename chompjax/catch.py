@@ -164,7 +164,8 @@ class CatchRules:
         vertices, docs/validation.md); 5 mm further in the firm rules refuse what these
         keep (tests/test_task.py)."""
         R, task = float(self.cyl.radius), self.sc.task
-        e_m, e_o = eyelet_point(m_in, m_out), eyelet_point(o_in, o_out)
+        at = float(self.ring.eyelet_at)
+        e_m, e_o = eyelet_point(m_in, m_out, at), eyelet_point(o_in, o_out, at)
         keep = eyelets_keep_catch(e_m, e_o, R, margin)
         below = np.minimum(e_m[:, 2], e_o[:, 2]) < 0.0
         if not task.catch_drape:
@@ -236,16 +237,27 @@ class CatchRules:
         strand over the top edge is at a local minimum of its length and stays there
         until its chord clears the top face, which is sec. 4.2's test.
 
-        The chord is g_out's, as printed, with a sliding grasp too, though its ring leaves
-        each holder through the eyelet 5 mm behind g_out. Measured with the test on the
-        eyelets' chord instead: pr2-paper took a tenth step at the same 13.3 % in physics
+        ``task.ending = "paper"``: the chord is g_out's, as printed, with a sliding grasp
+        too. With the eyelet 3/4 out (examples/pr2-paper-eyelet-out.toml) its ring leaves
+        each holder 5 mm behind g_out; measured with the test on the eyelets' chord
+        instead: that plan took a tenth step at the same 13.3 % in physics
         (its ninth clears g_out's chord and misses the eyelets' by 1.1 mm, and the ring
         was inserted there), and two candidates of that step ran CHOMP to max_iters in
         collision: the warm plan 7.17 s against pr2-paper-firm's 2.58 s
         (bench_plan.py); bench_scenarios --grasp sliding: 29 of 29 inserted in physics
-        against 28, the median peak 5.7x against 5.5x the taut-loop minimum."""
-        _, gl_out = self.grasp_points_cyl("left", q["left"])
-        _, gr_out = self.grasp_points_cyl("right", q["right"])
+        against 28, the median peak 5.7x against 5.5x the taut-loop minimum.
+
+        ``task.ending = "eyelets"`` (pr2-paper): the same test on the eyelets' chord, for a
+        holder whose eyelet is far behind g_out (``[holder] eyelet_at`` 0): there g_out's
+        chord clears the disk 20 mm before the eyelets' does, s_out still draped over the
+        top face between them (bench_scenarios --grasp sliding, the eyelet at 0,
+        Algorithm 1's key poses: 16 of 30 inserted in physics on g_out's chord, 28 of 29
+        on the eyelets')."""
+        gl_in, gl_out = self.grasp_points_cyl("left", q["left"])
+        gr_in, gr_out = self.grasp_points_cyl("right", q["right"])
+        if self.sc.task.ending == "eyelets":      # the chord s_out leaves the holders on
+            at = float(self.ring.eyelet_at)
+            gl_out, gr_out = eyelet_point(gl_in, gl_out, at), eyelet_point(gr_in, gr_out, at)
         return self.caught(q) and ring_inserted(
             gl_out, gr_out, self.grasp_cyl("left", q["left"]),
             self.grasp_cyl("right", q["right"]), self.cyl.radius, self.cyl.height)

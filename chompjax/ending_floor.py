@@ -110,7 +110,7 @@ def hull_perimeter_pair(x, y, r: float) -> np.ndarray:
 
 def eyelet_ending_floor(R: float, d_ring: float, thickness: float, g_w: float,
                         bar_clear: float, eyelet_at: float, y_min: float,
-                        n: int = 401) -> dict:
+                        n: int = 401, chord: str = "g_out") -> dict:
     """The least perimeter strain [-] of a ring through a sliding grasp's eyelets at the
     ending of sec. 4.2, the end poses mirror images in y.
 
@@ -118,7 +118,8 @@ def eyelet_ending_floor(R: float, d_ring: float, thickness: float, g_w: float,
     |y| >= ``y_min`` [m]: the two bars side by side) stays ``bar_clear`` [m] (holder
     radius + clearance) off the cylinder wall, both grasp points below the top face and
     ahead of the axis, and the outside chord gL_out-gR_out clear of the cylinder (sec.
-    4.2, :meth:`chompjax.task.Planner.inserted`: in front of it, g_out's x >= R). The
+    4.2, :meth:`chompjax.task.Planner.inserted`: in front of it, g_out's x >= R; with
+    ``chord = "eyelets"``, ``task.ending = "eyelets"``, the eyelets' x >= R). The
     ring runs through the eyelets, ``eyelet_at`` of the way out along the bars, so it is
     the taut loop through them round the circle of its centre line (R + t/2,
     :func:`hull_perimeter_pair`), over its rest length pi
@@ -132,6 +133,8 @@ def eyelet_ending_floor(R: float, d_ring: float, thickness: float, g_w: float,
         if not (math.isfinite(v) and v >= 0) or (positive and v == 0):
             raise ValueError(f"{name} must be a {'positive' if positive else 'non-negative'} "
                              f"number [m], got {v!r}")
+    if chord not in ("g_out", "eyelets"):
+        raise ValueError(f"chord must be 'g_out' or 'eyelets', got {chord!r}")
     if not 0.0 <= eyelet_at <= 1.0:
         raise ValueError(f"eyelet_at must be in [0, 1] (of the way along the bar), "
                          f"got {eyelet_at!r}")
@@ -139,8 +142,9 @@ def eyelet_ending_floor(R: float, d_ring: float, thickness: float, g_w: float,
                         np.linspace(y_min, R + bar_clear + 0.03, n), indexing="ij")
     lo, hi = xp - 0.5 * g_w, xp + 0.5 * g_w
     # the bar's nearest point to the axis off the wall, g_out's chord in front
-    ok = (np.hypot(np.clip(0.0, lo, hi), y) >= R + bar_clear) & (hi >= R)
     xe = lo + eyelet_at * g_w
+    ok = (np.hypot(np.clip(0.0, lo, hi), y) >= R + bar_clear) & (
+        (hi if chord == "g_out" else xe) >= R)
     per = np.where(ok, hull_perimeter_pair(xe, y, R + 0.5 * thickness), np.inf)
     k = np.unravel_index(int(np.argmin(per)), per.shape)
     return {"perimeter": float(per[k] / (math.pi * (d_ring + thickness)) - 1),

@@ -86,6 +86,49 @@ def _search_grids(d_ring: float, task: TaskParams, caught: bool) -> list:
     return grids
 
 
+#: ``task.key_pose = "wall"``: the advances [fraction of dX to dX_max] and the gaps [m]
+#: beyond the least distance off the wall of its key poses (:func:`wall_candidates`)
+WALL_ADVANCES = np.linspace(0.0, 1.0, 5)
+WALL_GAPS = np.array([0.001, 0.003, 0.006, 0.010, 0.015])
+
+
+def wall_y(x, R: float, bar_clear: float, g_w: float, y_min: float):
+    """The least |y| [m] of a grasp point at ``x`` [m] whose cross-bar (``g_w`` [m] along
+    x, centred on it) stays ``R + bar_clear`` [m] from the cylinder axis, and at least
+    ``y_min`` [m] (the two bars side by side): the bar tangent to that circle beside the
+    cylinder, its nearer end on it ahead of (or behind) it."""
+    x = np.asarray(x, float)
+    near = np.clip(0.0, x - 0.5 * g_w, x + 0.5 * g_w)
+    rho = R + bar_clear
+    return np.maximum(np.sqrt(np.maximum(rho * rho - near * near, 0.0)), y_min)
+
+
+def wall_candidates(p_move, p_other, R: float, bar_clear: float, g_w: float,
+                    y_min: float, task: TaskParams):
+    """Key poses along the cylinder wall once the ring is caught (``task.key_pose =
+    "wall"``, not in the paper): the moving grasp point advanced by dX to dX_max
+    (:data:`WALL_ADVANCES`) and put :data:`WALL_GAPS` beyond :func:`wall_y` on its own
+    side, dz below the other grasp point but not below z_min (Algorithm 1 steps past
+    z_min by up to dz; the eyelets' depth adds to s_out's drape over the top face before
+    it slips off the front). (K, 3) points [m] and their D [m] (the distance to the other
+    grasp point) and alpha [rad] (its direction off the y axis), as
+    :func:`key_pose_candidates`.
+
+    Algorithm 1 keeps the grippers D >= d_ring apart beside the cylinder, so a sliding
+    grasp's eyelets pass the sides well off the wall, and the taut loop through them
+    (the ring's stretch) grows with that distance."""
+    z = max(p_other[2] - task.dz, task.z_min)
+    sgn = np.sign(p_move[1]) or 1.0
+    hi = task.dX_max if np.isfinite(task.dX_max) else 3.0 * task.dX
+    x = p_move[0] + task.dX + WALL_ADVANCES * (hi - task.dX)
+    X, G = np.meshgrid(x, WALL_GAPS, indexing="ij")
+    X, G = X.ravel(), G.ravel()
+    y = sgn * (wall_y(X, R, bar_clear, g_w, y_min) + G)
+    pts = np.column_stack([X, y, np.full_like(X, z)])
+    d = pts - np.asarray(p_other, float)
+    return pts, np.linalg.norm(d, axis=1), np.arctan2(d[:, 0], np.abs(d[:, 1]))
+
+
 def _bucket(k: int, least: int = 8) -> int:
     """The power of two >= ``k`` (and >= ``least``): batches padded to it share programs."""
     return max(least, 1 << max(int(k) - 1, 0).bit_length())
@@ -144,7 +187,9 @@ class KeyPoseSearch:
         group = np.concatenate([np.full(len(g[0]), j) for j, g in enumerate(grids)])
         order = np.flatnonzero(ok[:-1])               # the fall-back stays last
         x_d = np.zeros(0)
-        if task.key_pose == "least_stretch" and len(order) > 1:
+        # "wall": Algorithm 1's order until caught, then the wall grid's least stretched
+        by_stretch = task.key_pose == "least_stretch" or (task.key_pose == "wall" and caught)
+        if by_stretch and len(order) > 1:
             # by deformation within each grid, the grids in search order (behind last)
             x_d = self.candidate_deformation(arm, pts[order], q, state)
             rank = np.lexsort((x_d, group[order]))
@@ -173,6 +218,11 @@ class KeyPoseSearch:
         ([(pts (K, 3), D (K,), alpha (K,), ok (K,), IK (K, 7)) per grid searched], the
         fall-back's ok, its IK solution)."""
         task = self.sc.task
+        if caught and task.key_pose == "wall":
+            pts, Ds, als = self.wall_grid(p_move, p_other)
+            ok, qs = self._filter(arm, q, np.vstack([pts, fb]), np.ones(len(pts), bool),
+                                  p_move, caught)
+            return [(pts, Ds, als, ok[:-1], qs[:-1])], bool(ok[-1]), qs[-1]
         grids, found = _search_grids(self.d_ring, task, caught), []
         for k, (Dg, back) in enumerate(grids):
             pts, Ds, als = key_pose_candidates(p_move, p_other, self.d_ring, task, D0, Dg,
@@ -185,6 +235,14 @@ class KeyPoseSearch:
             if n >= (task.retries if behind_next else 1):
                 break
         return found, bool(ok[-1]), qs[-1]
+
+    def wall_grid(self, p_move, p_other):
+        """:func:`wall_candidates` for this scenario: each cross-bar the holder's radius
+        + ``task.clearance`` off the wall, the two bars that far apart."""
+        task, h = self.sc.task, self.sc.holder
+        r, w = (float(h.radius), float(h.width)) if h is not None else (0.0, float(self.ring.g_w))
+        return wall_candidates(p_move, p_other, float(self.cyl.radius), r + task.clearance,
+                               w, r + 0.5 * task.clearance, task)
 
     def strain_limit(self) -> float:
         """The most x_d may be [m]: ``task.max_strain`` x L0 (eq. 1; inf: no limit)."""

@@ -18,7 +18,7 @@ the top, x the assembly direction; gravity is the world's -z expressed in that f
   the planned grasp segment ``g_in -> g_out`` (linear interpolation in time between the plan
   samples), released at the end (``eq_active = 0``), then the ring settles. With a
   sliding grasp (``[holder] grasp = "sliding"``) each gripper is instead one mocap eyelet
-  on its grasp segment (``ring_energy.EYELET_AT`` of the way out), across it, that the
+  on its grasp segment (the holder's ``eyelet_at`` of the way out), across it, that the
   ring runs through (frictionless; its contacts switched off at the release).
 
 The ring starts with its held pieces on the start grasp segments and the two free strands
@@ -165,6 +165,7 @@ class RingModel:
     grasp: str = "firm"  # "firm" (held vertices) or "sliding" (the ring through eyelets)
     eyelet_geoms: tuple = ()  # the eyelets' capsule geoms (sliding grasp)
     eyelet_radius: float = 0.0  # an eyelet's centre-line radius [m] (sliding grasp)
+    eyelet_at: float = re.EYELET_AT  # where on each grasp segment (sliding grasp) [-]
 
 
 def _f(x) -> str:
@@ -391,7 +392,8 @@ def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int |
     return RingModel(m, mujoco.MjData(m), N, hold_l, hold_r, L0c, k_e, m_v, dt, k_b,
                      mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cylinder"), qadr, dadr,
                      pos0, r_c, friction, grasp, eyes,
-                     eyelet_radius(t) if grasp == "sliding" else 0.0)
+                     eyelet_radius(t) if grasp == "sliding" else 0.0,
+                     float(ring.eyelet_at))
 
 
 def _vertex_addresses(m, N: int, name: str = "ring"):
@@ -431,10 +433,11 @@ def _grip_poses_at(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
     """The grippers' mocap poses at grasp points (..., 3): for a firm grasp the held
     vertices' target positions (..., 2 n_hold, 3) (:func:`_hold_targets`; points, no
     orientation), for a sliding one the eyelets' position and quaternion (..., 2, 7), on
-    each grasp segment (``ring_energy.EYELET_AT`` of the way out), across it."""
+    each grasp segment (``rm.eyelet_at`` of the way out), across it."""
     if rm.grasp == "firm":
         return _hold_targets(rm, gl_in, gl_out, gr_in, gr_out)
-    pos = np.stack([re.eyelet_point(gl_in, gl_out), re.eyelet_point(gr_in, gr_out)], -2)
+    pos = np.stack([re.eyelet_point(gl_in, gl_out, rm.eyelet_at),
+                    re.eyelet_point(gr_in, gr_out, rm.eyelet_at)], -2)
     quat = _quat_x_to(np.stack([gl_out - gl_in, gr_out - gr_in], -2))
     return np.concatenate([pos, quat], -1)
 
@@ -471,7 +474,7 @@ def grip_limit(rm: RingModel, g_w: float) -> float:
 def start_segments(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> tuple:
     """The grasp segments the ring's start shape lays its held pieces on [m]: the grasp
     segments for a firm grasp; for a sliding one the same segments moved along themselves
-    to centre on the eyelets (at ``ring_energy.EYELET_AT`` of the way out), so that the
+    to centre on the eyelets (at ``rm.eyelet_at`` of the way out), so that the
     ring starts threaded through each eyelet's middle. Measured
     (``replay_checks.sliding_loop_check``): with the pieces on the grasp segments and the
     eyelets at 0.75 of them, the ring's edge ran through an eyelet 1.7 mm from a vertex
@@ -480,7 +483,7 @@ def start_segments(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> tuple:
         return gl_in, gl_out, gr_in, gr_out
     out = []
     for a, b in ((gl_in, gl_out), (gr_in, gr_out)):
-        shift = (re.EYELET_AT - 0.5) * (b - a)
+        shift = (rm.eyelet_at - 0.5) * (b - a)
         out += [a + shift, b + shift]
     return tuple(out)
 
@@ -791,6 +794,8 @@ def replay_inputs(folder, ring=None, realtime_factor=None, max_sim_seconds=None,
         "gl_in", "gl_out", "gr_in", "gr_out", "cylinder_frame", "cylinder_radius",
         "cylinder_height", "step", "x_d"))
     rg = resolve_ring(ring, sc.ring)
+    if sc.holder is not None:           # the eyelets are the plan's holder's, any ring
+        rg = dataclasses.replace(rg, eyelet_at=sc.holder.eyelet_at)
     R, h = float(arr["cylinder_radius"]), float(arr["cylinder_height"])
     if not (R > 0 and h > 0):
         raise ValueError(f"{folder!r}: cylinder radius/height must be positive ({R}, {h})")

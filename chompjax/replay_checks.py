@@ -141,7 +141,7 @@ def sliding_loop_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: fl
     ring = physics.resolve_ring(ring)
     t, g_w = float(ring.thickness), float(ring.g_w)
     rm = physics.build_model(ring, R, h, (0.0, 0.0, -9.81), grasp="sliding", **model_kw)
-    gl_in = np.array([x - re.EYELET_AT * g_w, y, z])        # the eyelet at (x, y, z)
+    gl_in = np.array([x - float(ring.eyelet_at) * g_w, y, z])   # the eyelet at (x, y, z)
     gl_out = gl_in + [g_w, 0.0, 0.0]
     g = (gl_in, gl_out, gl_in * [1, -1, 1], gl_out * [1, -1, 1])
     p, speed = _hold_and_settle(rm, g, R + t / 2 + 0.015, z, settle_s)

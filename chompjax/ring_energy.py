@@ -140,20 +140,24 @@ RING_MODELS = ("paper", "held", "sliding")
 #: half the length of the grasp segment left at an eyelet by the sliding model [m]: the
 #: loop runs through the eyelet's centre (:func:`eyelet_points`)
 EYELET_HALF = 1e-4
-#: where a sliding grasp's eyelet sits on the grasp segment g_in -> g_out (0: g_in, 1:
-#: g_out): three quarters of the way out, 5 mm inside the back edge at pr2-paper-firm's
-#: start, whose cross-bars straddle the edge. Measured (that plan replayed with eyelets,
+#: where a sliding grasp's eyelet sits on the grasp segment g_in -> g_out by default (0:
+#: g_in, 1: g_out; a holder sets its own, ``[holder] eyelet_at``, :attr:`Ring.eyelet_at`):
+#: three quarters of the way out, 5 mm inside the back edge at pr2-paper-firm's start,
+#: whose cross-bars straddle the edge. Measured (that plan replayed with eyelets,
 #: docs/validation.md, "A sliding grasp"): at the middle, on the edge itself, the ring
 #: lost its catch with twice the vertices and with friction on the eyelets; at 0.75 it
 #: is inserted with 48 vertices, at half the step and with friction 0.3, and with 96
 #: from one start shape but not from another (the catch marginal); with the start 5 mm
-#: further in (the eyelets 10 mm inside the edge, the shipped pr2-paper) it holds in all
-#: three numerics. At the bar's inner end (0) the least loop sec. 4.2's ending allows
-#: through the eyelets is lower (:func:`chompjax.ending_floor.eyelet_ending_floor` over the
-#: 30 bench_scenarios draws: median 1.35x the taut-loop minimum against 3.4x at 0.75: the
-#: bar behind a 0.75 eyelet keeps it 22 mm off the front wall), but the planner does not
-#: reach it: pr2-paper with its start moved 15 mm ahead (the eyelets again 10 mm inside
-#: the back edge) was inserted in physics at 17.0 % in 9 steps against 13.3 % at 0.75
+#: further in (the eyelets 10 mm inside the edge, examples/pr2-paper-eyelet-out.toml) it
+#: holds in all three numerics. pr2-paper's holder puts it at the bar's inside end (0):
+#: the least loop sec. 4.2's ending allows through the eyelets is then lower
+#: (:func:`chompjax.ending_floor.eyelet_ending_floor` over the 30 bench_scenarios draws:
+#: median 1.4x the taut-loop minimum against 3.4x at 0.75: the bar behind a 0.75 eyelet
+#: keeps it 22 mm off the front wall), and with key poses along the wall and the ending
+#: on the eyelets' chord pr2-paper is inserted at 5.0 % against 13.3 % (its scenario
+#: file). Measure a change of it by the scenario's ``eyelet_at``, not by patching this
+#: constant at runtime: the exported step programs are keyed on the source files
+#: (:mod:`chompjax.exported`)
 EYELET_AT = 0.75
 
 #: Coulomb friction coefficient of the sliding model's rim rule (:func:`drape_held`): a
@@ -226,6 +230,9 @@ class Ring:
         density: density [kg/m^3].
         elongation_at_break: strain at break [-] (e.g. 3.5 = 350 %).
         g_w: gripper width [m], length of ring held by each gripper (eqs. 10-14); may be 0.
+        eyelet_at: where a sliding grasp's eyelet sits on each grasp segment g_in -> g_out
+            [-] (0: g_in, 1: g_out; the holder's, ``[holder] eyelet_at``; default
+            :data:`EYELET_AT`); unused by the firm grasp's models.
         name: label (static pytree metadata).
 
     Python / NumPy values are validated (ValueError naming the field and value: non-finite,
@@ -239,6 +246,7 @@ class Ring:
     density: jax.Array
     elongation_at_break: jax.Array
     g_w: jax.Array
+    eyelet_at: jax.Array = EYELET_AT
     name: str = dataclasses.field(default="ring", metadata=dict(static=True))
 
     def __post_init__(self):
@@ -248,6 +256,13 @@ class Ring:
             object.__setattr__(self, field, _as_leaf(value))
         _check_value("g_w", self.g_w, allow_zero=True)
         object.__setattr__(self, "g_w", _as_leaf(self.g_w))
+        e = self.eyelet_at
+        numeric = isinstance(e, (int, float, np.integer, np.floating, np.ndarray))
+        if isinstance(e, (bool, np.bool_, str, bytes)) or (numeric and not np.all(
+                (np.asarray(e, float) >= 0.0) & (np.asarray(e, float) <= 1.0))):  # NaN too
+            raise ValueError(f"eyelet_at must be in [0, 1] (of the way along the grasp "
+                             f"segment), got {e!r}")
+        object.__setattr__(self, "eyelet_at", _as_leaf(self.eyelet_at))
 
     @property
     def rest_length(self) -> jax.Array:
@@ -265,7 +280,8 @@ class Ring:
         return ring_stiffness(self)
 
 
-_RING_LEAVES = ("d_ring", "thickness", "youngs_modulus", "density", "elongation_at_break", "g_w")
+_RING_LEAVES = ("d_ring", "thickness", "youngs_modulus", "density", "elongation_at_break", "g_w",
+                "eyelet_at")
 
 
 def _ring_flatten_with_keys(r: Ring):
@@ -695,21 +711,21 @@ def _state_flags(state: RingState | None, batch_shape):
     return caught, jnp.broadcast_to(front, batch_shape) & caught
 
 
-def eyelet_point(g_in, g_out) -> np.ndarray:
+def eyelet_point(g_in, g_out, at=EYELET_AT) -> np.ndarray:
     """Where a sliding grasp's eyelet is on the grasp segment g_in -> g_out (..., 3) [m],
-    NumPy: :data:`EYELET_AT` of the way out (the centre of :func:`eyelet_points`; the
-    catch rules' and the replay's eyelet)."""
+    NumPy: ``at`` of the way out (:attr:`Ring.eyelet_at`; the centre of
+    :func:`eyelet_points`; the catch rules' and the replay's eyelet)."""
     g_in = np.asarray(g_in, float)
-    return g_in + EYELET_AT * (np.asarray(g_out, float) - g_in)
+    return g_in + float(at) * (np.asarray(g_out, float) - g_in)
 
 
-def eyelet_points(g_in, g_out) -> tuple[jax.Array, jax.Array]:
+def eyelet_points(g_in, g_out, at=EYELET_AT) -> tuple[jax.Array, jax.Array]:
     """The sliding model's grasp points [m]: the ring runs through an eyelet on the grasp
-    segment g_in -> g_out (:data:`EYELET_AT` of the way out), so the segment shrinks onto
-    the eyelet, keeping 2 :data:`EYELET_HALF` along its direction (eqs. 11-14 then add
-    that, not g_w)."""
+    segment g_in -> g_out (``at`` of the way out, :attr:`Ring.eyelet_at`), so the segment
+    shrinks onto the eyelet, keeping 2 :data:`EYELET_HALF` along its direction (eqs. 11-14
+    then add that, not g_w)."""
     e = g_out - g_in
-    mid = g_in + EYELET_AT * e
+    mid = g_in + jnp.asarray(at, e.dtype) * e
     u = e / _safe_norm(e)[..., None]
     return mid - EYELET_HALF * u, mid + EYELET_HALF * u
 
@@ -750,8 +766,8 @@ def _shape(gL_in, gL_out, gR_in, gR_out, ring: Ring, R, h, state=None, *,
     dtype = _float_dtype(gL_in, gL_out, gR_in, gR_out)
     gL_in, gL_out, gR_in, gR_out = (jnp.asarray(p, dtype) for p in (gL_in, gL_out, gR_in, gR_out))
     if model == "sliding":
-        gL_in, gL_out = eyelet_points(gL_in, gL_out)
-        gR_in, gR_out = eyelet_points(gR_in, gR_out)
+        gL_in, gL_out = eyelet_points(gL_in, gL_out, ring.eyelet_at)
+        gR_in, gR_out = eyelet_points(gR_in, gR_out, ring.eyelet_at)
     shape = jnp.broadcast_shapes(gL_in.shape, gL_out.shape, gR_in.shape, gR_out.shape)
     caught, front = _state_flags(state, shape[:-1])
     shape = caught.shape + (3,)

@@ -81,9 +81,13 @@ class Holder:
 
     ``grasp`` is how the cross-bar carries the ring: ``"firm"`` (the paper's assumption 1:
     the ring pinched along the bar, its grasp points fixed on the ring) or ``"sliding"``
-    (the ring runs through an eyelet on the bar, three quarters of the way out, and
-    slides, so the tension equalises round the whole ring, as eq. 9's springs in series
-    assume; :func:`chompjax.physics.build_model` models the eyelets).
+    (the ring runs through an eyelet on the bar, ``eyelet_at`` of the way out from its
+    inside end, and slides, so the tension equalises round the whole ring, as eq. 9's
+    springs in series assume; :func:`chompjax.physics.build_model` models the eyelets).
+    ``eyelet_at`` (default ``ring_energy.EYELET_AT``, three quarters) sets where: at 0
+    (the bar's inside end, the bar reaching ahead of the eyelet) the eyelets can come to
+    the cylinder's front wall at the end, where a bar behind them would keep them off it
+    (:func:`chompjax.ending_floor.eyelet_ending_floor`).
 
     The holder is added to the URDF as a link (collision and visual cylinders) on a
     fixed joint, so the collision spheres, MuJoCo's checks and the viewer all see it.
@@ -93,10 +97,15 @@ class Holder:
     radius: float = 0.004
     width: float = 0.02
     grasp: str = "firm"
+    eyelet_at: float = 0.75
 
     def __post_init__(self):
         if self.grasp not in GRASPS:
             raise ValueError(f"holder grasp must be one of {GRASPS}, got {self.grasp!r}")
+        e = self.eyelet_at
+        if not isinstance(e, (int, float)) or isinstance(e, bool) or not 0.0 <= e <= 1.0:
+            raise ValueError(f"holder eyelet_at must be a number in [0, 1] (of the way along "
+                             f"the cross-bar from its inside end), got {e!r}")
         for name, lo, hi in (("length", 0.0, 0.3), ("radius", 0.0, 0.02),
                              ("width", 0.0, 0.1)):
             v = getattr(self, name)

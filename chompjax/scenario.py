@@ -108,12 +108,17 @@ class TaskParams:
         the measurement); false: Algorithm 1's grid only.
       key_pose: ``"paper"`` (Algorithm 1: the first feasible candidate in its search
         order) or ``"least_stretch"`` (of the feasible candidates, the one with the least
-        deformation under ``ring_model``; ties keep Algorithm 1's order).
-      ending: ``"paper"`` (sec. 4.2 from the grippers' positions, with the catch) or
-        ``"replay"`` (after each step that leaves the ring caught, the physics replay of
-        the plan so far lets go of the ring, and it is inserted when the released ring
-        stays on the cylinder: :mod:`chompjax.release_probe`; not in the paper, measured
-        in docs/validation.md).
+        deformation under ``ring_model``; ties keep Algorithm 1's order) or ``"wall"``
+        (Algorithm 1's until the ring is caught, then key poses along the cylinder wall
+        instead of its grid, each cross-bar the holder's radius + ``clearance`` off it,
+        least stretched first: :func:`chompjax.key_poses.wall_candidates`; not in the
+        paper).
+      ending: ``"paper"`` (sec. 4.2 from the grippers' positions, with the catch),
+        ``"eyelets"`` (the same on the chord through a sliding grasp's eyelets, not the
+        outside grasp points) or ``"replay"`` (after each step that leaves the ring
+        caught, the physics replay of the plan so far lets go of the ring, and it is
+        inserted when the released ring stays on the cylinder:
+        :mod:`chompjax.release_probe`; not in the paper, measured in docs/validation.md).
     """
 
     dX: float = 0.02
@@ -144,8 +149,8 @@ class TaskParams:
 
 
 #: the allowed values of TaskParams' string fields
-TASK_CHOICES = {"ring_model": re.RING_MODELS, "key_pose": ("paper", "least_stretch"),
-                "ending": ("paper", "replay")}
+TASK_CHOICES = {"ring_model": re.RING_MODELS, "key_pose": ("paper", "least_stretch", "wall"),
+                "ending": ("paper", "replay", "eyelets")}
 
 
 @dataclass(frozen=True)
@@ -288,6 +293,8 @@ def scenario_from_dict(d: dict, source: str = "") -> Scenario:
     if torso is not None:
         torso = _num(d, "torso_height", "", positive=False, minimum=0.0)
     holder = _holder(d["holder"], ring) if "holder" in d else None
+    if holder is not None:
+        ring = dataclasses.replace(ring, eyelet_at=holder.eyelet_at)
     return Scenario(
         name=str(d.get("name", "scenario")), robot=d["robot"], ring=ring, cylinder=cyl,
         start_left=start_left, start_right=start_right,
@@ -301,16 +308,20 @@ def _task_for_grasp(task: TaskParams, holder, tbl: dict) -> TaskParams:
     the ring). The firm grasp's "held" model and the ending by replay (its probes hold the
     ring's vertices) are refused with it."""
     if holder is None or holder.grasp != "sliding":
+        if task.ending == "eyelets":
+            raise ValueError("scenario field task.ending = 'eyelets' tests sec. 4.2's chord "
+                             "through a sliding grasp's eyelets: it needs [holder] grasp = "
+                             "'sliding'; use ending = 'paper' or 'replay'")
         return task
     if tbl.get("ring_model") == "held":
         raise ValueError("scenario field task.ring_model = 'held' assumes the firm grasp (each "
                          "strand keeps its own rest length); with [holder] grasp = 'sliding' "
                          "the ring slides through the eyelets: use ring_model = 'sliding' "
                          "(eq. 9 through them) or 'paper' (eq. 9 as printed)")
-    if task.ending != "paper":
+    if task.ending == "replay":
         raise ValueError(f"scenario field task.ending = {task.ending!r} is not available with "
                          "[holder] grasp = 'sliding' (the replay probes hold the ring's "
-                         "vertices): use ending = 'paper'")
+                         "vertices): use ending = 'paper' or 'eyelets'")
     return task if "ring_model" in tbl else dataclasses.replace(task, ring_model="sliding")
 
 
@@ -421,17 +432,20 @@ def _start(s) -> tuple:
 
 
 def _holder(tbl, ring: re.Ring):
-    """[holder]: length, radius [m], width [m] (default: the ring's grasp width g_w) and
-    grasp (``"firm"``, the default, or ``"sliding"``: :class:`chompjax.robots.Holder`)."""
+    """[holder]: length, radius [m], width [m] (default: the ring's grasp width g_w),
+    grasp (``"firm"``, the default, or ``"sliding"``) and eyelet_at [-] (where a sliding
+    grasp's eyelet is on the cross-bar: :class:`chompjax.robots.Holder`)."""
     from chompjax.robots import Holder
 
     if not isinstance(tbl, dict):
         raise ValueError("scenario section [holder] must be a table (length, radius, width)")
-    _check_keys(tbl, ("length", "radius", "width", "grasp"), "holder")
+    _check_keys(tbl, ("length", "radius", "width", "grasp", "eyelet_at"), "holder")
     kw = {"length": _num(tbl, "length", "holder", positive=True)}
     kw["radius"] = _num(tbl, "radius", "holder", default=0.004, positive=True)
     kw["width"] = _num(tbl, "width", "holder", default=float(ring.g_w), positive=True)
     kw["grasp"] = tbl.get("grasp", "firm")
+    if "eyelet_at" in tbl:
+        kw["eyelet_at"] = _num(tbl, "eyelet_at", "holder", minimum=0.0)
     try:
         return Holder(**kw)
     except ValueError as err:

@@ -128,7 +128,7 @@ def start_candidates(radius: float, ring: re.Ring, D_max: float, height: float =
     if grasp == "sliding":
         # inside by the eyelets' catch rule's margin too (a small cylinder, a thick ring)
         inside = max(EYELET_INSIDE * radius, EYELET_CATCH_INSIDE * radius + t + IK_MARGIN)
-        x0 = -radius + (1.0 + window_at) * inside - (re.EYELET_AT - 0.5) * g
+        x0 = -radius + (1.0 + window_at) * inside - (float(ring.eyelet_at) - 0.5) * g
         top, backs = np.inf, SLIDING_STEPS
     D0 = preferred_D(ring, D_max)
     pts = [(min(x0 - back, top), 0.5 * f * D0, height + up)
@@ -194,8 +194,9 @@ class StartPoses:
         half = np.array([0.5 * float(self.ring.g_w), 0.0, 0.0])
         R, t = float(self.cyl.radius), float(self.ring.thickness)
         if self.sc.grasp == "sliding":
-            return eyelets_keep_catch(eyelet_point(left - half, left + half),
-                                      eyelet_point(right - half, right + half), R, t)
+            at = float(self.ring.eyelet_at)
+            return eyelets_keep_catch(eyelet_point(left - half, left + half, at),
+                                      eyelet_point(right - half, right + half, at), R, t)
         return strand_behind(left - half, right - half, R, t)
 
     def _derived_start(self) -> tuple:

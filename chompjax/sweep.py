@@ -479,9 +479,10 @@ def run_sweep(sc: Scenario, grid: SweepGrid, out_dir: str, *, mode: str = "membe
         raise ValueError(f"sweep mode must be one of {SWEEP_MODES}, got {mode!r}")
     if workers < 0 or chunk_size < 0:
         raise ValueError(f"workers and chunk_size must be >= 0, got {workers}, {chunk_size}")
-    if mode == "batched" and sc.task.ending != "paper":
-        raise ValueError(f"the batched sweep ends members by sec. 4.2's test only; scenario "
-                         f"task.ending = {sc.task.ending!r} needs mode 'members'")
+    if mode == "batched" and sc.task.ending == "replay":
+        raise ValueError(f"the batched sweep ends members by sec. 4.2's test only ('paper' "
+                         f"or 'eyelets'); scenario task.ending = {sc.task.ending!r} needs "
+                         "mode 'members'")
     os.makedirs(out_dir, exist_ok=True)
     csv_path = os.path.join(out_dir, "sweep.csv")
     if not resume and os.path.exists(csv_path):

@@ -103,6 +103,24 @@ def test_the_eyelet_floor_keeps_its_rules_and_no_pose_on_a_grid_is_below_it():
     assert np.isfinite(best) and best >= f["perimeter"] - 1e-4
 
 
+def test_an_eyelet_at_the_bars_inside_end_reaches_the_front_wall():
+    """The eyelet at the cross-bar's inside end (eyelet_at 0): the bar ahead of it, the
+    eyelets come to the front wall and the floor falls (pr2-paper: 7.7 % -> 1.6 %); on the
+    eyelets' chord (task.ending = "eyelets") the eyelets themselves are in front, the
+    bar clear of the wall, and the floor is no lower than on g_out's."""
+    from chompjax.ending_floor import eyelet_ending_floor
+
+    R, d, t, g, bc, y0 = 0.05, 0.0998, 0.003, 0.02, 0.007, 0.0055
+    out = eyelet_ending_floor(R, d, t, g, bc, 0.75, y0)["perimeter"]
+    f = eyelet_ending_floor(R, d, t, g, bc, 0.0, y0)
+    e = eyelet_ending_floor(R, d, t, g, bc, 0.0, y0, chord="eyelets")
+    assert f["perimeter"] < 0.5 * out
+    assert e["x"] >= R - 1e-9 and np.hypot(e["x"], e["y"]) >= R + bc - 1e-9
+    assert e["perimeter"] >= f["perimeter"] - 1e-12 and e["perimeter"] < 0.5 * out
+    with pytest.raises(ValueError, match="chord must be 'g_out' or 'eyelets'"):
+        eyelet_ending_floor(R, d, t, g, bc, 0.0, y0, chord="g_in")
+
+
 def test_the_eyelet_floor_refuses_bad_input():
     from chompjax.ending_floor import eyelet_ending_floor
 

@@ -20,8 +20,9 @@ SPEED = 3.0       # replay speed of the step-by-step probe and the whole replay 
 @pytest.mark.xdist_group("pr2_plan")
 def test_probe_driven_step_by_step_gives_the_replays_verdict(pr2_plan_dir):
     """Driven one step at a time along the CI pr2-paper plan, the probe's release test
-    after the last step is the whole replay's verdict (physics.validate at the same pace),
-    and after step 2 (the ring still above and behind the cylinder) not inserted.
+    after the last step is the whole replay's verdict (physics.validate at the same pace,
+    with the probe's firm grasp), and after step 2 (the ring still above and behind the
+    cylinder) not inserted.
 
     Both played 3x as fast as planned (``SPEED``), for the suite's time: measured on the
     CI plan, inserted both ways at 1x, 3x and 5x (winding -1, final strain 0.35-0.49 %),
@@ -53,7 +54,10 @@ def test_probe_driven_step_by_step_gives_the_replays_verdict(pr2_plan_dir):
     print(over)
     assert min(over[s] for s in range(1, 5)) >= rp.CATCH_OVER_TOP
     assert over[int(steps.max())] == 0.0
-    whole = physics.validate(pr2_plan_dir, realtime_factor=SPEED, settle_s=1.0, write=False)
+    # the probe holds the ring's vertices (the firm grasp, physics.build_model's default):
+    # the whole replay beside it with the same grasp, not pr2-paper's eyelets
+    whole = physics.validate(pr2_plan_dir, realtime_factor=SPEED, settle_s=1.0, write=False,
+                             grasp="firm")
     last = verdicts[int(steps.max())]
     print(last, whole["criteria"])
     assert last["inserted"] == whole["inserted_physics"]
@@ -158,9 +162,9 @@ def test_replay_ending_drops_a_catch_step_that_loses_s_out(monkeypatch):
 def test_ending_choice_is_checked(tmp_path):
     src = open(load_scenario("pr2-paper").source).read()
     path = tmp_path / "bad.toml"
-    path.write_text(src.replace("[task]\n", '[task]\nending = "physics"\n', 1))
+    path.write_text(src.replace('\nending = "eyelets"\n', '\nending = "physics"\n', 1))
     with pytest.raises(ValueError, match=r"task.ending = 'physics' is not one of "
-                                         r"\['paper', 'replay'\]"):
+                                         r"\['paper', 'replay', 'eyelets'\]"):
         load_scenario(str(path))
 
 

@@ -113,7 +113,7 @@ def test_ring_from_material_bad():
 
 def test_ring_is_pytree():
     leaves, treedef = jax.tree_util.tree_flatten(RING)
-    assert len(leaves) == 6
+    assert len(leaves) == 7          # with the sliding grasp's eyelet_at
     assert jax.tree_util.tree_unflatten(treedef, leaves).name == "nitrile"
     k = jax.jit(ring_stiffness)(RING)
     assert float(k) == pytest.approx(float(ring_stiffness(RING)))

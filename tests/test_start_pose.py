@@ -104,6 +104,10 @@ def test_a_derived_start_is_clear_in_mujoco_on_a_small_cylinder():
     d["cylinder"]["radius"] = 0.02
     d["ring"]["d_ring"] = 0.0396
     d["start"] = {"auto": True}
+    # the eyelet 3/4 out: at pr2-paper's inside end the bar behind the eyelets spans the
+    # 20 mm cylinder's side, and no y clear of it leaves this ring slack (the derived start
+    # 93 mm apart, 2 (D + g_w) = 226 mm against L0 = 124 mm)
+    d["holder"]["eyelet_at"] = 0.75
     pl = Planner(scenario_from_dict(d))
     start = pl.start_points()
     cands = sp.start_candidates(0.02, pl.ring, pl.sc.task.D_max * pl.d_ring,
@@ -230,17 +234,20 @@ def test_a_derived_start_near_a_joint_limit_takes_the_solution_with_more_margin(
                                       ("silicone", 0.06)])
 def test_a_sliding_grasp_starts_with_its_eyelets_inside_the_back_edge(preset, R):
     """grasp = "sliding": the first candidate's eyelets EYELET_INSIDE R inside the back
-    edge, or the catch rule's margin where that is more (pr2-paper: x = -45 mm, its own
-    [start]), the eyelets' catch rule kept there;
+    edge, or the catch rule's margin where that is more (pr2-paper: x = -30 mm, its own
+    [start], the eyelets at the bar's inside end), the eyelets' catch rule kept there;
     steps behind and ahead (an offset may leave the eyelets on the
     edge); the second start further ahead."""
+    import dataclasses
+
     from chompjax.catch import eyelet_point, eyelets_keep_catch
 
-    ring = re.RINGS[preset]
+    at = float(load_scenario("pr2-paper").ring.eyelet_at)
+    ring = dataclasses.replace(re.RINGS[preset], eyelet_at=at)
     d, t, g = float(ring.d_ring), float(ring.thickness), float(ring.g_w)
     half = np.array([0.5 * g, 0.0, 0.0])
     pts = sp.start_candidates(R, ring, 1.6 * d, grasp="sliding")
-    eye = eyelet_point(pts - half, pts + half)
+    eye = eyelet_point(pts - half, pts + half, at)
     from chompjax.catch import EYELET_CATCH_INSIDE
 
     inside = max(sp.EYELET_INSIDE * R, EYELET_CATCH_INSIDE * R + t + sp.IK_MARGIN)

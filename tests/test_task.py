@@ -1,8 +1,10 @@
 """The assembly task planner end to end (sec. 4): real robots, real MuJoCo checks."""
 
+import dataclasses
 import json
 import os
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -30,10 +32,10 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def test_pr2_paper_is_inserted(pr2_plan):
     steps = pr2_plan.steps
     assert pr2_plan.inserted
-    # the paper: 6 steps; the catch phase (4 descent steps behind the cylinder) adds some.
-    # The CI-sized planner (n = 100) takes 10 steps on one x86 CPU and 11 on another (the
-    # float32 step solve rounds differently with the vector width XLA compiles for)
-    assert 4 <= len(steps) <= 12
+    # the paper: 6 steps; the catch phase (3-4 descent steps behind the cylinder) and the
+    # walk along the wall (advances of dX to dX_max, task.key_pose = "wall") add some: the
+    # n = 300 plan takes 12
+    assert 4 <= len(steps) <= 14
     assert [s.arm for s in steps] == ["left", "right"] * (len(steps) // 2) + \
         ["left"] * (len(steps) % 2)
     for s in steps:
@@ -68,12 +70,14 @@ def test_pr2_plan_catches_the_ring_before_advancing(pr2_plan):
     for s in pr2_plan.steps[:first + 1]:              # the catch phase and its last step
         pos[s.arm] = np.asarray(s.key_pose)
         pL, pR = pos["left"], pos["right"]
-        assert strand_behind(pL - half, pR - half, R, t)
-        if min(pL[2], pR[2]) < 0:
-            assert strand_over_top(pL + half, pR + half, R, t)
-        if sliding:
-            assert eyelets_keep_catch(eyelet_point(pL - half, pL + half),
-                                      eyelet_point(pR - half, pR + half), R, t)
+        if sliding:    # both strands leave through the eyelets: the rule is on their chord
+            at = float(pr2_plan.scenario.ring.eyelet_at)
+            assert eyelets_keep_catch(eyelet_point(pL - half, pL + half, at),
+                                      eyelet_point(pR - half, pR + half, at), R, t)
+        else:
+            assert strand_behind(pL - half, pR - half, R, t)
+            if min(pL[2], pR[2]) < 0:
+                assert strand_over_top(pL + half, pR + half, R, t)
         assert max(pL[0], pR[0]) < 0.0
     assert ring_caught(pos["left"], pos["right"], task)
 
@@ -292,8 +296,8 @@ def test_bad_inputs_give_clear_errors_and_no_files(tmp_path, capsys):
     assert "already larger than the cylinder" in err
     err = _bad(tmp_path, capsys, lambda s: s.replace("D_max = 1.3", "D_max = 0.5"))
     assert "D_max" in err
-    err = _bad(tmp_path, capsys, lambda s: s.replace("z_min = -0.012",
-                                             "z_min = -0.012\ncatch_depth = 0.03"))
+    err = _bad(tmp_path, capsys, lambda s: s.replace("catch_depth = 0.004",
+                                             "catch_depth = 0.03"))
     assert "catch_depth" in err
     err = _bad(tmp_path, capsys, lambda s: s.replace("dX_max = 0.06", "dX_max = 0.01"))
     assert "dX_max" in err
@@ -317,7 +321,8 @@ def test_bad_inputs_give_clear_errors_and_no_files(tmp_path, capsys):
         assert "task.grasp_tilt_deg" in err
     for old, new, what in (("length = 0.05", "length = -0.05", "holder.length"),
                            ("length = 0.05", "length = 0.5", "holder length"),
-                           ("radius = 0.004", "colour = 1", "holder.colour")):
+                           ("radius = 0.004", "colour = 1", "holder.colour"),
+                           ("eyelet_at = 0.0", "eyelet_at = 2.0", "holder eyelet_at")):
         err = _bad(tmp_path, capsys, lambda s: s.replace(old, new))
         assert what in err, err
 
@@ -525,6 +530,62 @@ def test_a_sliding_holder_takes_eq_9_and_refuses_what_assumes_a_firm_grasp(tmp_p
         load_scenario(str(f))
 
 
+def test_the_holders_eyelet_reaches_the_ring_model_and_the_eyelets_ending(tmp_path):
+    """[holder] eyelet_at sets the ring's eyelet (Ring.eyelet_at, the sliding model's
+    grasp points); a value off the bar, and the eyelets' ending without a sliding grasp,
+    are refused by name."""
+    firm = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        "examples", "pr2-paper-firm.toml")
+    src = open(firm).read()
+    f = tmp_path / "s.toml"
+    slide = src.replace("radius = 0.004\n", "radius = 0.004\ngrasp = \"sliding\"\n"
+                        "eyelet_at = 0.0\n", 1)
+    f.write_text(slide.replace("[task]\n", "[task]\nending = \"eyelets\"\n", 1))
+    sc = load_scenario(str(f))
+    assert float(sc.ring.eyelet_at) == 0.0 and sc.task.ending == "eyelets"
+    assert float(load_scenario(firm).ring.eyelet_at) == re.EYELET_AT       # the default
+    assert float(load_scenario("pr2-paper").ring.eyelet_at) == 0.0
+    g_in, g_out = jnp.array([0.0, 0.05, 0.0]), jnp.array([0.02, 0.05, 0.0])
+    a, b = re.eyelet_points(g_in, g_out, sc.ring.eyelet_at)
+    np.testing.assert_allclose(0.5 * (np.asarray(a) + np.asarray(b)), g_in, atol=1e-12)
+    f.write_text(slide.replace("eyelet_at = 0.0", "eyelet_at = 1.5"))
+    with pytest.raises(ValueError, match="holder eyelet_at must be a number in \\[0, 1\\].*1.5"):
+        load_scenario(str(f))
+    f.write_text(src.replace("[task]\n", "[task]\nending = \"eyelets\"\n", 1))
+    with pytest.raises(ValueError, match="ending = 'eyelets' .* needs \\[holder\\] grasp"):
+        load_scenario(str(f))
+    with pytest.raises(ValueError, match="eyelet_at must be in \\[0, 1\\]"):
+        dataclasses.replace(sc.ring, eyelet_at=-0.5)
+
+
+def test_wall_key_poses_keep_the_bar_off_the_wall_and_advance_dX_to_dX_max():
+    """task.key_pose = "wall": each candidate's cross-bar is at least R + bar_clear from
+    the axis (the least |y| on it: tangent beside the cylinder, its end on the circle
+    ahead of it), on the mover's own side, dX to dX_max ahead, not below z_min."""
+    from chompjax.key_poses import WALL_GAPS, wall_candidates, wall_y
+
+    R, bc, g, y0 = 0.05, 0.007, 0.02, 0.0055
+    x = np.linspace(-0.08, 0.1, 37)
+    y = wall_y(x, R, bc, g, y0)
+    near = np.clip(0.0, x - g / 2, x + g / 2)
+    free = y > y0 + 1e-12                     # on the circle where y_min does not bind
+    np.testing.assert_allclose(np.hypot(near[free], y[free]), R + bc, atol=1e-12)
+    assert np.all(np.hypot(near[~free], y0) >= R + bc - 1e-12) and (~free).any()
+    assert np.all(y >= y0) and y[np.abs(x) <= g / 2].min() == pytest.approx(R + bc)
+    task = TaskParams(dX=0.02, dX_max=0.06, z_min=-0.012, dz=0.007)
+    pm, po = np.array([0.0, 0.06, -0.011]), np.array([0.01, -0.06, -0.011])
+    pts, D, al = wall_candidates(pm, po, R, bc, g, y0, task)
+    assert len(pts) == 5 * len(WALL_GAPS)
+    adv = pts[:, 0] - pm[0]
+    assert adv.min() == pytest.approx(0.02) and adv.max() == pytest.approx(0.06)
+    assert np.all(pts[:, 1] > 0) and np.all(pts[:, 2] == pytest.approx(-0.012))
+    gap = np.hypot(np.clip(0.0, pts[:, 0] - g / 2, pts[:, 0] + g / 2), pts[:, 1]) - (R + bc)
+    assert gap.min() > 0.0 and gap.max() <= WALL_GAPS.max() + 1e-12
+    np.testing.assert_allclose(D, np.linalg.norm(pts - po, axis=1))
+    right = wall_candidates(po, pm, R, bc, g, y0, task)[0]
+    assert np.all(right[:, 1] < 0)
+
+
 def _eyelet_rules(grasp: str):
     """CatchRules on pr2-paper's ring and cylinder with a holder of ``grasp``."""
     import types
@@ -583,3 +644,24 @@ def test_the_eyelets_catch_rule_is_behind_the_axis_over_the_top_face():
                                   [False, False, True, True, False, False])
     # a chord at an angle: its point nearest the axis decides (here 2 cm behind it)
     assert bool(eyelets_keep_catch([-0.04, 0.07, 0.0], [0.0, -0.07, 0.0], R, t))
+
+
+@pytest.mark.parametrize("ending, inserted", [("paper", True), ("eyelets", False)])
+def test_the_eyelets_ending_waits_for_their_chord_to_clear_the_disk(ending, inserted):
+    """Grippers beside the cylinder's front, each g_out 2 mm in front of the wall (x = R +
+    2 mm) and its eyelet at the bar's inside end 20 mm behind: g_out's chord clears the
+    disk (sec. 4.2 as printed says inserted), the eyelets' chord crosses it, s_out still
+    draped over the top face between them (task.ending = "eyelets" says not yet)."""
+    import dataclasses as dc
+    import types
+
+    rules = _eyelet_rules("sliding")
+    rules.ring = dc.replace(re.RINGS["pr2-paper"], eyelet_at=0.0)
+    rules.sc.task = TaskParams(ending=ending, catch_depth=0.004, z_min=-0.005)
+    pts = {"left": (np.array([0.032, 0.03, -0.005]), np.array([0.052, 0.03, -0.005])),
+           "right": (np.array([0.032, -0.03, -0.005]), np.array([0.052, -0.03, -0.005]))}
+    rules.grasp_points_cyl = lambda arm, q: q
+    rules.grasp_cyl = lambda arm, q: 0.5 * (q[0] + q[1])
+    assert rules.inserted(types.MappingProxyType(pts)) is inserted
+    far = {k: (a + [0.025, 0, 0], b + [0.025, 0, 0]) for k, (a, b) in pts.items()}
+    assert rules.inserted(far) is True               # both chords clear: inserted either way

@@ -108,7 +108,8 @@ def wall_candidates(p_move, p_other, R: float, bar_clear: float, g_w: float,
     """Key poses along the cylinder wall once the ring is caught (``task.key_pose =
     "wall"``, not in the paper): the moving grasp point advanced by dX to dX_max
     (:data:`WALL_ADVANCES`) and put :data:`WALL_GAPS` beyond :func:`wall_y` on its own
-    side, dz below the other grasp point but not below z_min (Algorithm 1 steps past
+    side (dX to 3 dX where dX_max is unlimited), dz below the other grasp point but not
+    below z_min (Algorithm 1 steps past
     z_min by up to dz; the eyelets' depth adds to s_out's drape over the top face before
     it slips off the front). (K, 3) points [m] and their D [m] (the distance to the other
     grasp point) and alpha [rad] (its direction off the y axis), as

@@ -97,7 +97,7 @@ class Holder:
     radius: float = 0.004
     width: float = 0.02
     grasp: str = "firm"
-    eyelet_at: float = 0.75
+    eyelet_at: float = 0.75          # ring_energy.EYELET_AT (tests/test_task.py checks it)
 
     def __post_init__(self):
         if self.grasp not in GRASPS:

@@ -544,6 +544,8 @@ def test_the_holders_eyelet_reaches_the_ring_model_and_the_eyelets_ending(tmp_pa
     sc = load_scenario(str(f))
     assert float(sc.ring.eyelet_at) == 0.0 and sc.task.ending == "eyelets"
     assert float(load_scenario(firm).ring.eyelet_at) == re.EYELET_AT       # the default
+    from chompjax.robots import Holder  # (robots keeps its own copy: no jax import)
+    assert Holder(0.05).eyelet_at == re.EYELET_AT
     assert float(load_scenario("pr2-paper").ring.eyelet_at) == 0.0
     g_in, g_out = jnp.array([0.0, 0.05, 0.0]), jnp.array([0.02, 0.05, 0.0])
     a, b = re.eyelet_points(g_in, g_out, sc.ring.eyelet_at)

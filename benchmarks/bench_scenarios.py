@@ -153,10 +153,11 @@ def scenario_text(d: dict, ending: str = "replay") -> str:
 
 #: the sliding grasp of :func:`sliding_text` as the shipped pr2-paper has it: the eyelet
 #: at the cross-bar's inside end, sec. 4.2 on the eyelets' chord, key poses along the
-#: wall once caught, z_min and the catch depth in proportion to R as pr2-paper's -5 and 4
-#: mm at R = 50 mm (each overridden by its command-line option)
+#: wall once caught, z_min, the catch depth and the wall key poses' lift in proportion to
+#: R as pr2-paper's -5, 4 and 4 mm at R = 50 mm (each overridden by its command-line
+#: option)
 SLIDING = {"eyelet_at": 0.0, "sliding_ending": "eyelets", "key_pose": "wall",
-           "z_min_R": 0.1, "catch_depth_R": 0.08}
+           "z_min_R": 0.1, "catch_depth_R": 0.08, "wall_lift_R": 0.08}
 
 
 def sliding_text(text: str, d: dict) -> str:
@@ -176,6 +177,7 @@ def sliding_text(text: str, d: dict) -> str:
     t = float(re.RINGS[d["preset"]].thickness)
     catch = max(o["catch_depth_R"] * d["R"], t + 0.0015)
     text = _set(text, "task", "catch_depth", f"{catch:.4f}")
+    text = _set(text, "task", "wall_lift", f"{o['wall_lift_R'] * d['R']:.4f}")
     return _set(text, "task", "z_min", f"{-max(o['z_min_R'] * d['R'], catch + 0.001):.4f}")
 
 
@@ -295,7 +297,8 @@ def sliding_options(a) -> dict:
     ``--key-pose``, ``--ending eyelets``)."""
     return {"grasp": "sliding", "eyelet_at": a.eyelet_at, "key_pose": a.key_pose,
             "sliding_ending": a.ending if a.ending in ("paper", "eyelets") else None,
-            "z_min_R": a.z_min_R, "catch_depth_R": a.catch_depth_R}
+            "z_min_R": a.z_min_R, "catch_depth_R": a.catch_depth_R,
+            "wall_lift_R": a.wall_lift_R}
 
 
 def floors(a) -> int:
@@ -463,12 +466,14 @@ def main(argv=None) -> int:
     ap.add_argument("--eyelet-at", type=float, default=None, help="with --grasp sliding: "
                     "[holder] eyelet_at of every draw (default the scenario's)")
     ap.add_argument("--z-min-R", type=float, default=None, help="with --grasp sliding: "
-                    "task.z_min = -this x R (default 0.24)")
+                    "task.z_min = -this x R (default 0.1)")
     ap.add_argument("--catch-depth-R", type=float, default=None, help="with --grasp "
-                    "sliding: task.catch_depth = this x R (default 0.2)")
+                    "sliding: task.catch_depth = this x R (default 0.08)")
+    ap.add_argument("--wall-lift-R", type=float, default=None, help="with --grasp sliding: "
+                    "task.wall_lift = this x R (default 0.08; 0: off)")
     ap.add_argument("--key-pose", choices=("paper", "least_stretch", "wall"), default=None,
                     help="with --grasp sliding: task.key_pose of every draw (default "
-                         "paper)")
+                         "wall)")
     ap.add_argument("--grasp", choices=("firm", "sliding"), default="firm",
                     help="the holders' grasp of every draw (default firm; sliding: "
                          "sliding_text)")
@@ -540,7 +545,10 @@ def main(argv=None) -> int:
             [f"{len(res)} draws, planner n = {a.n or 'scenario'}, max_iters = "
              f"{a.max_iters or 'scenario'}, "
              + (f"task.ending = {a.ending}" if a.grasp == "firm" else
-                "the sliding grasp (bench_scenarios.sliding_text), task.ending = paper"),
+                "the sliding grasp (bench_scenarios.sliding_text: "
+                + ", ".join(f"{k} {v}" for k, v in {**SLIDING, **{
+                    k: v for k, v in sliding_options(a).items()
+                    if k in SLIDING and v is not None}}.items()) + ")"),
              section],
             target_headers=["target", "measured", "met"], targets=targets,
             total_s=time.perf_counter() - t0, load_at_start=load0, append=not a.no_append)

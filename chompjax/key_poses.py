@@ -117,17 +117,92 @@ def wall_candidates(p_move, p_other, R: float, bar_clear: float, g_w: float,
 
     Algorithm 1 keeps the grippers D >= d_ring apart beside the cylinder, so a sliding
     grasp's eyelets pass the sides well off the wall, and the taut loop through them
-    (the ring's stretch) grows with that distance."""
-    z = max(p_other[2] - task.dz, task.z_min)
+    (the ring's stretch) grows with that distance.
+
+    With ``task.wall_lift`` > 0 the key poses behind x = ``task.wall_lift_x`` R are that
+    far above the top face and those ahead of it at z_min (:func:`wall_heights`)."""
     sgn = np.sign(p_move[1]) or 1.0
     hi = task.dX_max if np.isfinite(task.dX_max) else 3.0 * task.dX
     x = p_move[0] + task.dX + WALL_ADVANCES * (hi - task.dX)
     X, G = np.meshgrid(x, WALL_GAPS, indexing="ij")
     X, G = X.ravel(), G.ravel()
     y = sgn * (wall_y(X, R, bar_clear, g_w, y_min) + G)
-    pts = np.column_stack([X, y, np.full_like(X, z)])
+    pts = np.column_stack([X, y, wall_heights(X, p_other[2], R, task)])
     d = pts - np.asarray(p_other, float)
     return pts, np.linalg.norm(d, axis=1), np.arctan2(d[:, 0], np.abs(d[:, 1]))
+
+
+#: ``task.key_pose = "wall"``: how many key poses that end the assembly
+#: (:func:`ending_candidates`) join each wall grid
+N_ENDING = 8
+
+
+def loop_through(a, b, r: float) -> np.ndarray:
+    """Perimeter [m] of the convex hull of the circle of radius ``r`` about the origin and
+    the points ``a`` (y > 0 side) and ``b`` (..., 2) [m] whose segment clears the circle
+    in front of it: the segment, the tangent from each point and the arc behind (the taut
+    loop through two eyelets at the ending of sec. 4.2)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ra, rb = np.hypot(a[..., 0], a[..., 1]), np.hypot(b[..., 0], b[..., 1])
+    fa = np.arctan2(a[..., 1], a[..., 0]) + np.arccos(np.minimum(r / ra, 1.0))
+    fb = np.arctan2(b[..., 1], b[..., 0]) - np.arccos(np.minimum(r / rb, 1.0))
+    arc = r * np.mod(fb - fa, 2 * np.pi)
+    tan = np.sqrt(np.maximum(ra * ra - r * r, 0.0)) + np.sqrt(np.maximum(rb * rb - r * r, 0.0))
+    return tan + arc + np.linalg.norm(a - b, axis=-1)
+
+
+def ending_candidates(p_move, e_other, R: float, r_loop: float, bar_clear: float,
+                      g_w: float, at: float, y_min: float, z: float, adv_max: float,
+                      n: int = N_ENDING, grid: int = 41):
+    """Key poses of the moving grasp point that end the assembly (sec. 4.2 on the eyelets'
+    chord, ``task.ending = "eyelets"``) with the least loop: its eyelet (``at`` of the way
+    along its cross-bar, ``g_w`` [m] along x centred on the grasp point) where the chord
+    to the other eyelet ``e_other`` (3,) clears the cylinder's disk (radius ``R``, by 0.5
+    mm) and its bar stays ``R + bar_clear`` off the axis, at most ``adv_max`` [m] ahead
+    of ``p_move``, the ``n`` of the least taut loop round the ring's circle ``r_loop``
+    (:func:`loop_through`) on a ``grid`` x ``grid`` search, at height ``z`` [m]. Returns
+    ((n, 3) points [m], (n,) bool: found; the rest repeat the first). Not in the paper:
+    Algorithm 1's least advance dX carries the last gripper past the front (bench_scenarios
+    draw 27, Baxter, R 53 mm, dX 30 mm: its eyelet 21 mm off the front wall, the loop
+    through it 13.8 % against the ring's 6.5 % on the cylinder alone)."""
+    from chompjax.catch import chord_axis_distance
+
+    sgn = np.sign(p_move[1]) or 1.0
+    off = (at - 0.5) * g_w                     # the eyelet's x from the grasp point's
+    X, Y = np.meshgrid(np.linspace(p_move[0] + 1e-3, p_move[0] + adv_max, grid),
+                       np.linspace(y_min, R + bar_clear + 0.03, grid), indexing="ij")
+    X, Y = X.ravel(), sgn * Y.ravel()
+    near = np.clip(0.0, X - 0.5 * g_w, X + 0.5 * g_w)
+    e = np.column_stack([X + off, Y])
+    eo = np.broadcast_to(np.asarray(e_other, float)[:2], e.shape)
+    ok = (np.hypot(near, Y) >= R + bar_clear) & (X > 0.0) & (
+        chord_axis_distance(e, eo)[0] >= R + 5e-4) & (e_other[0] > -off)
+    a, b = (eo, e) if sgn < 0 else (e, eo)
+    per = np.where(ok, loop_through(a, b, r_loop), np.inf)
+    k = np.argsort(per, kind="stable")[:n]
+    found = np.isfinite(per[k])
+    k = np.where(found, k, k[0])
+    return np.column_stack([X[k], Y[k], np.full(n, z)]), found
+
+
+def wall_heights(x, z_other: float, R: float, task: TaskParams) -> np.ndarray:
+    """Heights [m] (above the top face) of wall key poses at ``x`` [m]: dz below the
+    other grasp point's ``z_other`` but not below z_min; with ``task.wall_lift`` > 0,
+    ``wall_lift`` above the top face behind x = ``task.wall_lift_x`` R and z_min ahead.
+
+    The lift (not in the paper) takes up s_in's slack with the eyelets above the top
+    face: caught, the slack ring hangs behind the cylinder (pr2-paper: 73 mm below the
+    top), and where it first meets the back wall friction keeps it, so the loop ends
+    tilted, its back 29 mm below the eyelets' 5 mm (the replay's friction 0.6 / 0.3 /
+    0.1: peak 5.0 / 4.2 / 3.4 %). Lifted 4 mm behind x = R / 2 its back meets the wall
+    19 mm down and the peak is 3.95 % (8 mm: 4.13 %; behind 0.7 R: 3.91 %; the eyelets
+    at -3 mm instead of -5 throughout: 4.94 %; at -25 mm ahead of 0.8 R: 7.5 %;
+    docs/validation.md, "Taking up the slack above the top face")."""
+    x = np.asarray(x, float)
+    z = np.full_like(x, max(z_other - task.dz, task.z_min))
+    if task.wall_lift > 0.0:
+        z = np.where(x < task.wall_lift_x * R, task.wall_lift, task.z_min)
+    return z
 
 
 def _bucket(k: int, least: int = 8) -> int:
@@ -220,9 +295,9 @@ class KeyPoseSearch:
         fall-back's ok, its IK solution)."""
         task = self.sc.task
         if caught and task.key_pose == "wall":
-            pts, Ds, als = self.wall_grid(p_move, p_other)
-            ok, qs = self._filter(arm, q, np.vstack([pts, fb]), np.ones(len(pts), bool),
-                                  p_move, caught)
+            pts, Ds, als, valid, adv_min = self.wall_grid(arm, q, p_move, p_other)
+            ok, qs = self._filter(arm, q, np.vstack([pts, fb]), valid, p_move, caught,
+                                  adv_min)
             return [(pts, Ds, als, ok[:-1], qs[:-1])], bool(ok[-1]), qs[-1]
         grids, found = _search_grids(self.d_ring, task, caught), []
         for k, (Dg, back) in enumerate(grids):
@@ -237,13 +312,33 @@ class KeyPoseSearch:
                 break
         return found, bool(ok[-1]), qs[-1]
 
-    def wall_grid(self, p_move, p_other):
-        """:func:`wall_candidates` for this scenario: each cross-bar the holder's radius
-        + ``task.clearance`` off the wall, the two bars that far apart."""
+    def wall_grid(self, arm: str, q: dict, p_move, p_other):
+        """:func:`wall_candidates` for this scenario (each cross-bar the holder's radius +
+        ``task.clearance`` off the wall, the two bars that far apart), and with
+        ``task.ending = "eyelets"`` the :data:`N_ENDING` key poses that end the assembly
+        (:func:`ending_candidates`, any advance up to dX_max). Returns points (K, 3), D
+        (K,), alpha (K,), valid (K,) and each one's least advance (K,) [m]."""
         task, h = self.sc.task, self.sc.holder
         r, w = (float(h.radius), float(h.width)) if h is not None else (0.0, float(self.ring.g_w))
-        return wall_candidates(p_move, p_other, float(self.cyl.radius), r + task.clearance,
-                               w, r + 0.5 * task.clearance, task)
+        R, bar = float(self.cyl.radius), r + task.clearance
+        pts, Ds, als = wall_candidates(p_move, p_other, R, bar, w, r + 0.5 * task.clearance,
+                                       task)
+        valid, adv_min = np.ones(len(pts), bool), np.full(len(pts), task.dX)
+        if task.ending == "eyelets":
+            other = "right" if arm == "left" else "left"
+            at = float(self.ring.eyelet_at)
+            e_o = re.eyelet_point(*self.grasp_points_cyl(other, q[other]), at)
+            hi = task.dX_max if np.isfinite(task.dX_max) else 3.0 * task.dX
+            end, found = ending_candidates(
+                p_move, e_o, R, R + 0.5 * float(self.ring.thickness), bar, w, at,
+                r + 0.5 * task.clearance, float(wall_heights(R, p_other[2], R, task)), hi)
+            d = end - np.asarray(p_other, float)
+            pts = np.vstack([pts, end])
+            Ds = np.concatenate([Ds, np.linalg.norm(d, axis=1)])
+            als = np.concatenate([als, np.arctan2(d[:, 0], np.abs(d[:, 1]))])
+            valid = np.concatenate([valid, found])
+            adv_min = np.concatenate([adv_min, np.zeros(len(end))])
+        return pts, Ds, als, valid, adv_min
 
     def strain_limit(self) -> float:
         """The most x_d may be [m]: ``task.max_strain`` x L0 (eq. 1; inf: no limit)."""
@@ -260,11 +355,12 @@ class KeyPoseSearch:
                                 "of L0", keep)
         return within
 
-    def _filter(self, arm: str, q: dict, pts, D_ok, p_move, caught: bool):
+    def _filter(self, arm: str, q: dict, pts, D_ok, p_move, caught: bool, adv_min=None):
         """The feasible candidates of a key-pose search (``pts`` (K, 3) with the fall-back
         last; ``D_ok`` (K - 1,): D at least the step's initial D; ``p_move`` the moving
-        grasp point; ``caught``: the advance rule instead of the catch rules): (ok (K,)
-        bool, IK solutions (K, 7)); the counts per filter in ``self.search_counts``."""
+        grasp point; ``caught``: the advance rule instead of the catch rules, each
+        candidate at least ``adv_min`` (K - 1,) [m] ahead, default dX): (ok (K,) bool,
+        IK solutions (K, 7)); the counts per filter in ``self.search_counts``."""
         other = "right" if arm == "left" else "left"
         task = self.sc.task
         qs, ik = self.solve_ik(arm, pts, q[arm], local=True)
@@ -282,7 +378,9 @@ class KeyPoseSearch:
         ok = count.keep("on its own side", ok & (side * pts[:, 1] > 0.0))
         if caught:
             adv = pts[:, 0] - p_move[0]
-            ahead = (adv >= task.dX) & (adv <= task.dX_max)
+            lo = np.append(np.full(len(pts) - 1, task.dX) if adv_min is None else adv_min,
+                           0.0)
+            ahead = (adv >= lo - 1e-12) & (adv > 0.0) & (adv <= task.dX_max)
             ahead[-1] = True                # the fall-back has no dX condition
             ok = count.keep("advancing dX to dX_max", ok & ahead)
         else:

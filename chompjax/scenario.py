@@ -113,6 +113,10 @@ class TaskParams:
         instead of its grid, each cross-bar the holder's radius + ``clearance`` off it,
         least stretched first: :func:`chompjax.key_poses.wall_candidates`; not in the
         paper).
+      wall_lift, wall_lift_x: with ``key_pose = "wall"``, the wall key poses behind x =
+        ``wall_lift_x`` R [-] are ``wall_lift`` [m] above the top face, those ahead at
+        z_min: the ring's slack is taken up with the eyelets above the top face, so its
+        back meets the wall higher (:func:`chompjax.key_poses.wall_heights`; 0: off).
       ending: ``"paper"`` (sec. 4.2 from the grippers' positions, with the catch),
         ``"eyelets"`` (the same on the chord through a sliding grasp's eyelets, not the
         outside grasp points) or ``"replay"`` (after each step that leaves the ring
@@ -145,6 +149,8 @@ class TaskParams:
     catch_mu: float = 0.0
     catch_back: bool = True
     key_pose: str = "least_stretch"
+    wall_lift: float = 0.0
+    wall_lift_x: float = 0.5
     ending: str = "paper"
 
 
@@ -369,7 +375,13 @@ def _task_value(tbl: dict, name: str):
             raise ValueError(f"scenario field task.retries must be a whole number >= 1 (key "
                              f"poses tried per step), got {v!r}")
         return int(v)
-    zero_ok = name in ("guard_height", "catch_depth", "catch_mu")
+    if name == "wall_lift_x":
+        v = _num(tbl, name, "task")
+        if not -1.0 <= v <= 1.0:
+            raise ValueError(f"scenario field task.wall_lift_x must lie in [-1, 1] (a "
+                             f"fraction of the cylinder radius along x), got {v!r}")
+        return float(v)
+    zero_ok = name in ("guard_height", "catch_depth", "catch_mu", "wall_lift")
     return _num(tbl, name, "task", positive=not zero_ok and name != "z_min",
                 minimum=0.0 if zero_ok else None)
 

@@ -588,6 +588,95 @@ def test_wall_key_poses_keep_the_bar_off_the_wall_and_advance_dX_to_dX_max():
     assert np.all(right[:, 1] < 0)
 
 
+def test_wall_lift_puts_the_key_poses_behind_it_above_the_top_face():
+    """task.wall_lift: the wall key poses behind x = wall_lift_x R are wall_lift above
+    the top face, those ahead at z_min; off (0), dz below the other but not below z_min."""
+    from chompjax.key_poses import wall_candidates, wall_heights
+
+    R = 0.05
+    x = np.array([-0.03, 0.0, 0.0249, 0.0251, 0.06])
+    off = TaskParams(z_min=-0.005, dz=0.007)
+    np.testing.assert_allclose(wall_heights(x, 0.004, R, off), -0.003)
+    np.testing.assert_allclose(wall_heights(x, -0.004, R, off), -0.005)
+    lift = dataclasses.replace(off, wall_lift=0.004, wall_lift_x=0.5)
+    np.testing.assert_allclose(wall_heights(x, 0.004, R, lift),
+                               [0.004, 0.004, 0.004, -0.005, -0.005])
+    task = dataclasses.replace(lift, dX=0.02, dX_max=0.06)
+    pm, po = np.array([0.0, 0.06, -0.005]), np.array([0.01, -0.06, -0.005])
+    pts = wall_candidates(pm, po, R, 0.007, 0.02, 0.0055, task)[0]
+    behind = pts[:, 0] < 0.025
+    assert behind.any() and (~behind).any()
+    assert np.all(pts[behind, 2] == 0.004) and np.all(pts[~behind, 2] == -0.005)
+
+
+def test_loop_through_two_eyelets_is_the_convex_hull():
+    """key_poses.loop_through against the convex hull of a 2000-gon and the two points
+    (scipy), and against ending_floor.hull_perimeter_pair for mirror-image points."""
+    from scipy.spatial import ConvexHull
+
+    from chompjax.ending_floor import hull_perimeter_pair
+    from chompjax.key_poses import loop_through
+
+    r = 0.0515
+    th = np.linspace(0.0, 2 * np.pi, 2000, endpoint=False)
+    circle = r / np.cos(np.pi / 2000) * np.column_stack([np.cos(th), np.sin(th)])
+    for a, b in (([0.043, 0.043], [0.074, -0.006]), ([0.035, 0.06], [0.066, -0.02]),
+                 ([0.06, 0.006], [0.06, -0.006])):
+        pts = np.vstack([circle, a, b])
+        v = pts[ConvexHull(pts).vertices]
+        hull = np.linalg.norm(np.roll(v, -1, 0) - v, axis=1).sum()
+        assert loop_through(np.array(a), np.array(b), r) == pytest.approx(hull, abs=2e-5)
+    assert loop_through(np.array([0.06, 0.01]), np.array([0.06, -0.01]), r) == \
+        pytest.approx(float(hull_perimeter_pair(0.06, 0.01, r)), abs=1e-12)
+
+
+def test_ending_candidates_end_the_assembly_with_the_least_loop():
+    """Each found candidate's eyelet chord clears the disk, its bar clears the wall, it
+    advances at most adv_max; the first is within 1 mm of loop of a 10x finer search;
+    with the other grasp point behind the axis none is found."""
+    from chompjax.catch import chord_axis_distance
+    from chompjax.key_poses import ending_candidates, loop_through
+
+    R, r_loop, bc, g, at, y0 = 0.053, 0.0545, 0.007, 0.02, 0.0, 0.0055
+    off = (at - 0.5) * g
+    pm, e_o = np.array([0.054, -0.042, -0.005]), np.array([0.043, 0.043, -0.005])
+    pts, found = ending_candidates(pm, e_o, R, r_loop, bc, g, at, y0, -0.005, 0.03)
+    assert found.all() and np.all(pts[:, 2] == -0.005)
+    e = pts[:, :2] + [off, 0.0]
+    assert np.all(chord_axis_distance(e, np.broadcast_to(e_o[:2], e.shape))[0] >= R)
+    near = np.clip(0.0, pts[:, 0] - g / 2, pts[:, 0] + g / 2)
+    assert np.all(np.hypot(near, pts[:, 1]) >= R + bc - 1e-12)
+    assert np.all((pts[:, 0] > pm[0]) & (pts[:, 0] <= pm[0] + 0.03 + 1e-12))
+    assert np.all(pts[:, 1] < 0)
+    loops = loop_through(np.broadcast_to(e_o[:2], e.shape), e, r_loop)
+    assert np.all(np.diff(loops) >= -1e-12)
+    fine, _ = ending_candidates(pm, e_o, R, r_loop, bc, g, at, y0, -0.005, 0.03, n=1,
+                                grid=401)
+    best = loop_through(e_o[:2], fine[0, :2] + [off, 0.0], r_loop)
+    assert best <= loops[0] <= best + 1e-3
+    # the dX of this step would have put the eyelet 21 mm off the front wall
+    far = loop_through(e_o[:2], np.array([0.074, -0.006]), r_loop)
+    assert loops[0] < far - 0.005
+    _, none = ending_candidates(pm, np.array([-0.02, 0.06, -0.005]), R, r_loop, bc, g, at,
+                                y0, -0.005, 0.03)
+    assert not none.any()
+
+
+def test_wall_lift_fields_are_checked(tmp_path):
+    """A negative lift or a lift_x outside [-1, 1] R is refused, naming the value."""
+    from chompjax.scenario import builtin_scenarios
+
+    src = open(builtin_scenarios()["pr2-paper"], encoding="utf-8").read()
+    f = tmp_path / "s.toml"
+    f.write_text(src.replace("wall_lift = 0.004", "wall_lift = -0.002"))
+    with pytest.raises(ValueError, match="task.wall_lift must be >= 0.0, got -0.002"):
+        load_scenario(str(f))
+    f.write_text(src.replace("wall_lift_x = 0.5", "wall_lift_x = 1.5"))
+    with pytest.raises(ValueError, match="wall_lift_x must lie in \\[-1, 1\\].*got 1.5"):
+        load_scenario(str(f))
+    assert load_scenario("pr2-paper").task.wall_lift == pytest.approx(0.004)
+
+
 def _eyelet_rules(grasp: str):
     """CatchRules on pr2-paper's ring and cylinder with a holder of ``grasp``."""
     import types

@@ -155,9 +155,12 @@ def scenario_text(d: dict, ending: str = "replay") -> str:
 #: at the cross-bar's inside end, sec. 4.2 on the eyelets' chord, key poses along the
 #: wall once caught, z_min, the catch depth and the wall key poses' lift in proportion to
 #: R as pr2-paper's -5, 4 and 4 mm at R = 50 mm (each overridden by its command-line
-#: option)
+#: option), the lift behind x = R / 4 (task.wall_lift_x; pr2-paper's R / 2 on these draws,
+#: their walks finer than pr2-paper's (chompjax.key_poses.wall_least_advance): 26 of 30
+#: inserted in physics against 29, the ring's back pulled over the rim; RESULTS.md
+#: 2026-12-25 03:10 and 03:22)
 SLIDING = {"eyelet_at": 0.0, "sliding_ending": "eyelets", "key_pose": "wall",
-           "z_min_R": 0.1, "catch_depth_R": 0.08, "wall_lift_R": 0.08}
+           "z_min_R": 0.1, "catch_depth_R": 0.08, "wall_lift_R": 0.08, "wall_lift_x": 0.25}
 
 
 def sliding_text(text: str, d: dict) -> str:
@@ -178,6 +181,7 @@ def sliding_text(text: str, d: dict) -> str:
     catch = max(o["catch_depth_R"] * d["R"], t + 0.0015)
     text = _set(text, "task", "catch_depth", f"{catch:.4f}")
     text = _set(text, "task", "wall_lift", f"{o['wall_lift_R'] * d['R']:.4f}")
+    text = _set(text, "task", "wall_lift_x", f"{o['wall_lift_x']:g}")
     return _set(text, "task", "z_min", f"{-max(o['z_min_R'] * d['R'], catch + 0.001):.4f}")
 
 

@@ -92,6 +92,23 @@ WALL_ADVANCES = np.linspace(0.0, 1.0, 5)
 WALL_GAPS = np.array([0.001, 0.003, 0.006, 0.010, 0.015])
 
 
+#: ``task.key_pose = "wall"``: the least advance of a wall key pose is dX, or this
+#: fraction of the cylinder radius where that is less (:func:`wall_least_advance`)
+WALL_LEAST_ADVANCE_R = 0.4
+
+
+def wall_least_advance(R: float, task: TaskParams) -> float:
+    """The least advance [m] of a wall key pose: dX, at most :data:`WALL_LEAST_ADVANCE_R`
+    R (not in the paper). Baxter's dX of 30 mm is a third of the way round a 29 mm
+    cylinder's side a step, and the eyelets then stand apart on the wall once s_out is
+    off the top face. Measured (bench_scenarios --grasp sliding, 30 draws, with
+    ``task.wall_lift_x`` 0.25): median peak 2.2x the taut-loop minimum either way, 29
+    of 30 inserted in physics against 28 (draw 23, Baxter, R 29 mm: 11.7 % against 14.7
+    %; with wall_lift_x 0.5, 26 of 30: the lifted walk, finer, pulled the back of the
+    ring over the rim; docs/validation.md)."""
+    return min(task.dX, WALL_LEAST_ADVANCE_R * R)
+
+
 def wall_y(x, R: float, bar_clear: float, g_w: float, y_min: float):
     """The least |y| [m] of a grasp point at ``x`` [m] whose cross-bar (``g_w`` [m] along
     x, centred on it) stays ``R + bar_clear`` [m] from the cylinder axis, and at least
@@ -106,13 +123,13 @@ def wall_y(x, R: float, bar_clear: float, g_w: float, y_min: float):
 def wall_candidates(p_move, p_other, R: float, bar_clear: float, g_w: float,
                     y_min: float, task: TaskParams):
     """Key poses along the cylinder wall once the ring is caught (``task.key_pose =
-    "wall"``, not in the paper): the moving grasp point advanced by dX to dX_max
-    (:data:`WALL_ADVANCES`) and put :data:`WALL_GAPS` beyond :func:`wall_y` on its own
-    side (dX to 3 dX where dX_max is unlimited), dz below the other grasp point but not
-    below z_min (Algorithm 1 steps past
-    z_min by up to dz; the eyelets' depth adds to s_out's drape over the top face before
-    it slips off the front). (K, 3) points [m] and their D [m] (the distance to the other
-    grasp point) and alpha [rad] (its direction off the y axis), as
+    "wall"``, not in the paper): the moving grasp point advanced by
+    :func:`wall_least_advance` to dX_max (:data:`WALL_ADVANCES`; to 3 dX where dX_max is
+    unlimited) and put :data:`WALL_GAPS` beyond :func:`wall_y` on its own side, at
+    :func:`wall_heights` (dz below the other grasp point but not below z_min: Algorithm 1
+    steps past z_min by up to dz, and the eyelets' depth adds to s_out's drape over the
+    top face before it slips off the front). (K, 3) points [m] and their D [m] (the
+    distance to the other grasp point) and alpha [rad] (its direction off the y axis), as
     :func:`key_pose_candidates`.
 
     Algorithm 1 keeps the grippers D >= d_ring apart beside the cylinder, so a sliding
@@ -123,7 +140,8 @@ def wall_candidates(p_move, p_other, R: float, bar_clear: float, g_w: float,
     far above the top face and those ahead of it at z_min (:func:`wall_heights`)."""
     sgn = np.sign(p_move[1]) or 1.0
     hi = task.dX_max if np.isfinite(task.dX_max) else 3.0 * task.dX
-    x = p_move[0] + task.dX + WALL_ADVANCES * (hi - task.dX)
+    lo = wall_least_advance(R, task)
+    x = p_move[0] + lo + WALL_ADVANCES * (hi - lo)
     X, G = np.meshgrid(x, WALL_GAPS, indexing="ij")
     X, G = X.ravel(), G.ravel()
     y = sgn * (wall_y(X, R, bar_clear, g_w, y_min) + G)
@@ -203,6 +221,25 @@ def wall_heights(x, z_other: float, R: float, task: TaskParams) -> np.ndarray:
     if task.wall_lift > 0.0:
         z = np.where(x < task.wall_lift_x * R, task.wall_lift, task.z_min)
     return z
+
+
+def _grid_size(d_ring: float, task: TaskParams) -> int:
+    """How many candidates one of Algorithm 1's grids has (:func:`key_pose_candidates`
+    with :func:`_D_grids`' D values)."""
+    n_alpha = len(np.arange(0.0, np.pi / 2 + 1e-9, task.d_alpha))
+    return len(_D_grids(d_ring, task)[0]) * n_alpha
+
+
+def _padded(grid: tuple, k: int) -> tuple:
+    """A wall grid (points, D, alpha, valid, least advance) padded to ``k`` candidates
+    with invalid copies of its first: the IK and clearance programs compiled for
+    Algorithm 1's grids serve it (pr2-paper from an empty cache: 22 exported programs
+    against 26; the first plan's planning 110.2 s against 137.1 s, bench_plan.py)."""
+    pts, Ds, als, valid, adv = grid
+    extra = max(k - len(pts), 0)
+    rep = lambda a: np.concatenate([a, np.repeat(a[:1], extra, 0)])
+    return (rep(pts), rep(Ds), rep(als), np.concatenate([valid, np.zeros(extra, bool)]),
+            rep(adv))
 
 
 def _bucket(k: int, least: int = 8) -> int:
@@ -295,7 +332,8 @@ class KeyPoseSearch:
         fall-back's ok, its IK solution)."""
         task = self.sc.task
         if caught and task.key_pose == "wall":
-            pts, Ds, als, valid, adv_min = self.wall_grid(arm, q, p_move, p_other)
+            pts, Ds, als, valid, adv_min = _padded(self.wall_grid(arm, q, p_move, p_other),
+                                                   _grid_size(self.d_ring, task))
             ok, qs = self._filter(arm, q, np.vstack([pts, fb]), valid, p_move, caught,
                                   adv_min)
             return [(pts, Ds, als, ok[:-1], qs[:-1])], bool(ok[-1]), qs[-1]
@@ -323,7 +361,8 @@ class KeyPoseSearch:
         R, bar = float(self.cyl.radius), r + task.clearance
         pts, Ds, als = wall_candidates(p_move, p_other, R, bar, w, r + 0.5 * task.clearance,
                                        task)
-        valid, adv_min = np.ones(len(pts), bool), np.full(len(pts), task.dX)
+        valid = np.ones(len(pts), bool)
+        adv_min = np.full(len(pts), wall_least_advance(R, task))
         if task.ending == "eyelets":
             other = "right" if arm == "left" else "left"
             at = float(self.ring.eyelet_at)
@@ -400,8 +439,11 @@ class KeyPoseSearch:
         g = (m_in, m_out, o_in, o_out) if arm == "left" else (o_in, o_out, m_in, m_out)
         st = re.RingState.initial() if state is None else state
         k = len(pts)
-        # padded to a power of two: a few compiled shapes however many candidates remain
-        g = [np.concatenate([a, np.repeat(a[-1:], _bucket(k) - k, 0)]) for a in g]
+        # padded to one of Algorithm 1's grids (or a power of two beyond it): one compiled
+        # shape however many candidates remain (pr2-paper: one program, not 32's and 64's)
+        n = _grid_size(self.d_ring, self.sc.task)
+        g = [np.concatenate([a, np.repeat(a[-1:], (n if k <= n else _bucket(k)) - k, 0)])
+             for a in g]
         return np.asarray(re.ring_deformation(*(jnp.asarray(a) for a in g), self.ring,
                                               self.cyl.radius, self.cyl.height, state=st,
                                               model=self.sc.task.ring_model))[:k]

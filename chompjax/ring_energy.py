@@ -154,10 +154,10 @@ EYELET_HALF = 1e-4
 #: (:func:`chompjax.ending_floor.eyelet_ending_floor` over the 30 bench_scenarios draws:
 #: median 1.4x the taut-loop minimum against 3.4x at 0.75: the bar behind a 0.75 eyelet
 #: keeps it 22 mm off the front wall), and with key poses along the wall and the ending
-#: on the eyelets' chord pr2-paper is inserted at 5.0 % against 13.3 % (its scenario
-#: file). Measure a change of it by the scenario's ``eyelet_at``, not by patching this
-#: constant at runtime: the exported step programs are keyed on the source files
-#: (:mod:`chompjax.exported`)
+#: on the eyelets' chord pr2-paper is inserted at 5.0 % against 13.3 % (3.7 % with the
+#: wall lift and the ending key poses; its scenario file). Measure a change of it by the
+#: scenario's ``eyelet_at``, not by patching this constant at runtime: the exported step
+#: programs are keyed on the source files (:mod:`chompjax.exported`)
 EYELET_AT = 0.75
 
 #: Coulomb friction coefficient of the sliding model's rim rule (:func:`drape_held`): a

@@ -150,7 +150,7 @@ class TaskParams:
     catch_back: bool = True
     key_pose: str = "least_stretch"
     wall_lift: float = 0.0
-    wall_lift_x: float = 0.5
+    wall_lift_x: float = 0.25
     ending: str = "paper"
 
 

@@ -599,7 +599,9 @@ class Planner(sp.StartPoses, KeyPoseSearch, CatchRules):
         q[arm] = traj[-1].copy()
         rec = StepRecord(i, arm, P, D, al, fb, res, traj, time_s, attempt, ok_sdf, ok_mj)
         rec.check = detail
-        rec.caught_after = self.caught(q)
+        # once caught the ring stays caught (the ring state), also where the wall key
+        # poses lift the grippers above the catch depth (task.wall_lift)
+        rec.caught_after = self.caught(q) or bool(ring_state.in_caught)
         if driven is not None:
             probe[:] = driven
         rec.inserted_after = self._ending(probe, plan, rec, q, driven=driven is not None)

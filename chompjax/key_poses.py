@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from chompjax import ring_energy as re
-from chompjax.catch import Z_TOL, ring_caught
+from chompjax.catch import Z_TOL, chord_axis_distance, ring_caught
 from chompjax.scenario import TaskParams
 
 
@@ -183,8 +183,6 @@ def ending_candidates(p_move, e_other, R: float, r_loop: float, bar_clear: float
     Algorithm 1's least advance dX carries the last gripper past the front (bench_scenarios
     draw 27, Baxter, R 53 mm, dX 30 mm: its eyelet 21 mm off the front wall, the loop
     through it 13.8 % against the ring's 6.5 % on the cylinder alone)."""
-    from chompjax.catch import chord_axis_distance
-
     sgn = np.sign(p_move[1]) or 1.0
     off = (at - 0.5) * g_w                     # the eyelet's x from the grasp point's
     X, Y = np.meshgrid(np.linspace(p_move[0] + 1e-3, p_move[0] + adv_max, grid),

@@ -34,9 +34,10 @@ minimum.
 ``--grasp sliding`` gives every draw the shipped pr2-paper's sliding grasp (the ring
 through an eyelet at the inside end of each holder's cross-bar, :func:`sliding_text`:
 sec. 4.2's test on the eyelets' chord, key poses along the wall once caught, z_min -0.1 R,
-caught 0.08 R below the top, the derived start with the eyelets 0.2 R inside the back
-edge); ``--eyelet-at``, ``--ending paper``, ``--key-pose``, ``--z-min-R`` and
-``--catch-depth-R`` change one of these (the ablations in docs/validation.md; the
+caught 0.08 R below the top, the slack taken up 0.04 R above it, swivel eyelets, the
+derived start with the eyelets 0.2 R inside the back edge); ``--eyelet-at``,
+``--ending paper``, ``--key-pose``, ``--z-min-R``, ``--catch-depth-R``, ``--wall-lift-R``
+and ``--eyelet`` change one of these (the ablations in docs/validation.md; the
 earlier holder: ``--eyelet-at 0.75 --ending paper --key-pose paper --z-min-R 0.24
 --catch-depth-R 0.2``). Its floor column is the least loop through the holders' eyelets
 at that ending (:func:`eyelet_floor`; the sliding ring's s_out takes the material it
@@ -158,9 +159,13 @@ def scenario_text(d: dict, ending: str = "replay") -> str:
 #: option), the lift behind x = R / 4 (task.wall_lift_x; pr2-paper's R / 2 on these draws,
 #: their walks finer than pr2-paper's (chompjax.key_poses.wall_least_advance): 26 of 30
 #: inserted in physics against 29, the ring's back pulled over the rim; RESULTS.md
-#: 2026-12-25 03:10 and 03:22)
+#: 2026-12-25 03:10 and 03:22); the eyelets swivel as pr2-paper's ([holder] eyelet), and
+#: then the lift is 0.04 R: with 0.08 R the rubber band's back was pulled over the rim
+#: (draw 20, PR2, R 45 mm: the ring on the top face after the lifted step 6, ended round
+#: no cylinder); docs/validation.md, "A swivel eyelet"
 SLIDING = {"eyelet_at": 0.0, "sliding_ending": "eyelets", "key_pose": "wall",
-           "z_min_R": 0.1, "catch_depth_R": 0.08, "wall_lift_R": 0.08, "wall_lift_x": 0.25}
+           "z_min_R": 0.1, "catch_depth_R": 0.08, "wall_lift_R": 0.04, "wall_lift_x": 0.25,
+           "eyelet": "swivel"}
 
 
 def sliding_text(text: str, d: dict) -> str:
@@ -172,6 +177,7 @@ def sliding_text(text: str, d: dict) -> str:
     o = {**SLIDING, **{k: v for k, v in d.items() if k in SLIDING and v is not None}}
     text = _set(text, "holder", "grasp", '"sliding"')
     text = _set(text, "holder", "eyelet_at", f"{o['eyelet_at']:g}")
+    text = _set(text, "holder", "eyelet", f'"{o["eyelet"]}"')
     text = _set(text, "task", "ending", f'"{o["sliding_ending"]}"')
     text = _set(text, "task", "key_pose", f'"{o["key_pose"]}"')
     # the catch at least the ring's thickness + 1.5 mm deep (at 0.08 R alone, 2.0-2.3 mm
@@ -302,7 +308,7 @@ def sliding_options(a) -> dict:
     return {"grasp": "sliding", "eyelet_at": a.eyelet_at, "key_pose": a.key_pose,
             "sliding_ending": a.ending if a.ending in ("paper", "eyelets") else None,
             "z_min_R": a.z_min_R, "catch_depth_R": a.catch_depth_R,
-            "wall_lift_R": a.wall_lift_R}
+            "wall_lift_R": a.wall_lift_R, "eyelet": a.eyelet}
 
 
 def floors(a) -> int:
@@ -474,7 +480,10 @@ def main(argv=None) -> int:
     ap.add_argument("--catch-depth-R", type=float, default=None, help="with --grasp "
                     "sliding: task.catch_depth = this x R (default 0.08)")
     ap.add_argument("--wall-lift-R", type=float, default=None, help="with --grasp sliding: "
-                    "task.wall_lift = this x R (default 0.08; 0: off)")
+                    "task.wall_lift = this x R (default 0.04; 0: off)")
+    ap.add_argument("--eyelet", choices=("fixed", "swivel"), default=None,
+                    help="with --grasp sliding: [holder] eyelet of every draw (default "
+                         "swivel)")
     ap.add_argument("--key-pose", choices=("paper", "least_stretch", "wall"), default=None,
                     help="with --grasp sliding: task.key_pose of every draw (default "
                          "wall)")

@@ -147,7 +147,7 @@ def _cmd_sweep(args) -> int:
 def _cmd_validate(args) -> int:
     from chompjax import physics
 
-    return physics.main_validate(args.folder, args.ring, args.grasp)
+    return physics.main_validate(args.folder, args.ring, args.grasp, args.eyelet)
 
 
 def _cmd_view(args) -> int:
@@ -368,6 +368,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--grasp", choices=("firm", "sliding"),
                    help="replay with this grasp: the ring held firmly, or running through "
                    "an eyelet on each gripper (default: the plan's [holder] grasp)")
+    s.add_argument("--eyelet", choices=("fixed", "swivel"),
+                   help="a sliding grasp's eyelets: the hoop fixed across the cross-bar, or "
+                   "turning to the ring (default: the plan's [holder] eyelet)")
     s.set_defaults(func=_cmd_validate)
     s = sub.add_parser("view", help="play a plan back in meshcat (live, or --html FILE)")
     s.add_argument("folder", help="a plan folder written by chompjax plan")

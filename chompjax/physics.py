@@ -85,6 +85,7 @@ EYELET_CAPSULE = 5e-4
 EYELET_GAP = 1.5e-3
 EYELET_FRICTION = 0.0
 GRASPS = ("firm", "sliding")
+EYELETS = ("fixed", "swivel")
 
 
 # --------------------------------------------------------------------------------------------
@@ -166,6 +167,7 @@ class RingModel:
     eyelet_geoms: tuple = ()  # the eyelets' capsule geoms (sliding grasp)
     eyelet_radius: float = 0.0  # an eyelet's centre-line radius [m] (sliding grasp)
     eyelet_at: float = re.EYELET_AT  # where on each grasp segment (sliding grasp) [-]
+    swivel: bool = False  # the eyelets turn to the ring (``build_model(eyelet="swivel")``)
 
 
 def _f(x) -> str:
@@ -328,7 +330,7 @@ def _add_bending(spec, ring: re.Ring, pos0, s_e: float, dt: float) -> float:
 
 def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int | None = None,
                 dt: float | None = None, bending: bool = True, friction: float = FRICTION,
-                grasp: str = "firm"):
+                grasp: str = "firm", eyelet: str = "fixed"):
     """The MuJoCo model of the cylinder, the ring and the gripper mocap bodies.
 
     Args:
@@ -340,6 +342,9 @@ def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int |
         friction: Coulomb friction of the ring on the cylinder and the base.
         grasp: ``"firm"`` (each gripper holds n_hold vertices) or ``"sliding"`` (each
             gripper is an eyelet the ring runs through, :func:`_eyelet_xml`).
+        eyelet: a sliding grasp's eyelets ``"fixed"`` (the hoop across the grasp
+            segment) or ``"swivel"`` (turned about the cylinder axis to the ring at each
+            plan sample, :func:`swivel_eyelets`).
 
     Returns a :class:`RingModel` (mocap bodies at the vertices' model positions; move the
     vertices with :func:`set_ring_shape`)."""
@@ -348,6 +353,8 @@ def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int |
     ring = _check_ring(ring)
     if grasp not in GRASPS:
         raise ValueError(f"grasp must be one of {GRASPS}, got {grasp!r}")
+    if eyelet not in EYELETS:
+        raise ValueError(f"eyelet must be one of {EYELETS}, got {eyelet!r}")
     d_ring, t, g_w = float(ring.d_ring), float(ring.thickness), float(ring.g_w)
     L0c = math.pi * (d_ring + t)
     N, r_c = element_count(ring, n_elements)
@@ -393,7 +400,7 @@ def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int |
                      mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cylinder"), qadr, dadr,
                      pos0, r_c, friction, grasp, eyes,
                      eyelet_radius(t) if grasp == "sliding" else 0.0,
-                     float(ring.eyelet_at))
+                     float(ring.eyelet_at), grasp == "sliding" and eyelet == "swivel")
 
 
 def _vertex_addresses(m, N: int, name: str = "ring"):
@@ -442,13 +449,51 @@ def _grip_poses_at(rm: RingModel, gl_in, gl_out, gr_in, gr_out) -> np.ndarray:
     return np.concatenate([pos, quat], -1)
 
 
-def _set_grip(rm: RingModel, pose: np.ndarray) -> None:
+def _set_grip(rm: RingModel, pose: np.ndarray, hoops: bool | None = None) -> None:
     """Put the grippers' mocap bodies at ``pose`` (:func:`_grip_poses_at`, one sample):
-    (M, 3) positions, or (M, 7) with the quaternions (renormalised after interpolation)."""
+    (M, 3) positions, or (M, 7) with the quaternions (renormalised after interpolation);
+    ``hoops``: set the quaternions too (default: unless the eyelets swivel, which
+    :func:`swivel_eyelets` turns)."""
     rm.data.mocap_pos[:] = pose[:, :3]
-    if pose.shape[1] == 7:
+    if pose.shape[1] == 7 and (not rm.swivel if hoops is None else hoops):
         q = pose[:, 3:]
         rm.data.mocap_quat[:] = q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _x_axis(q: np.ndarray) -> np.ndarray:
+    """The x axes (..., 3) of unit quaternions (w, x, y, z) (..., 4)."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], -1)
+
+
+#: a swivel eyelet turns at most this far [rad] each time :func:`swivel_eyelets` turns it
+#: (each plan sample: 10-30 ms). Turned all the way at once, the slack rubber band of
+#: bench_scenarios draw 10 (seed 0, PR2, R 26 mm, t 1 mm, wall_lift 0.04 R) left its
+#: eyelet in the catch phase (frame 225, the ring 76 mm off it)
+SWIVEL_STEP = np.radians(5.0)
+
+
+def swivel_eyelets(rm: RingModel, step: float = SWIVEL_STEP) -> None:
+    """Turn each eyelet's hoop about the cylinder axis (z of the replay's frame) towards
+    the ring where it passes, by at most ``step`` [rad]: its axis towards the horizontal
+    part of the chord between the vertices either side of the one nearest the eyelet's
+    centre (kept where that part is under 0.1 mm), the sign the nearer to its axis now
+    (a hoop is the same turned half a turn). A hoop on a pin along the cylinder's axis
+    at the cross-bar's end (a swivel) does this under the ring's pull; the fixed hoop
+    holds the ring along the grasp segment, and where the loop leaves the eyelet at an
+    angle to it (beside the cylinder's front) the ring bends round the hoop."""
+    p = rm.data.flexvert_xpos
+    now = _x_axis(rm.data.mocap_quat)
+    for k, c in enumerate(rm.data.mocap_pos):
+        i = int(np.argmin(np.sum((p - c) ** 2, axis=1)))
+        v = p[(i + 1) % len(p)] - p[i - 1]
+        a = now[k]
+        if np.hypot(v[0], v[1]) < 1e-4 or np.hypot(a[0], a[1]) < 1e-9:
+            continue
+        turn = np.arctan2(a[0] * v[1] - a[1] * v[0], a[0] * v[0] + a[1] * v[1])
+        turn = (turn + 0.5 * np.pi) % np.pi - 0.5 * np.pi     # the nearer way: |turn| <= pi/2
+        ang = np.arctan2(a[1], a[0]) + np.clip(turn, -step, step)
+        rm.data.mocap_quat[k] = _quat_x_to(np.array([np.cos(ang), np.sin(ang), 0.0]))
 
 
 def _grip_error(rm: RingModel, pose: np.ndarray) -> float:
@@ -614,8 +659,10 @@ def _start(rm: RingModel, pts, gravity, cylinder) -> None:
 
     first = [p[0] for p in pts]
     set_ring_shape(rm, initial_shape(rm, *first, gravity, cylinder))
-    _set_grip(rm, _grip_poses_at(rm, *first))
+    _set_grip(rm, _grip_poses_at(rm, *first), hoops=True)   # across the segments at first
     mujoco.mj_forward(rm.model, rm.data)
+    if rm.swivel:
+        swivel_eyelets(rm)
 
 
 def _drive(rm: RingModel, t, pts, speed: float, record: _Recorder) -> bool:
@@ -644,6 +691,8 @@ def _drive(rm: RingModel, t, pts, speed: float, record: _Recorder) -> bool:
             mujoco.mj_step(m, d)
         targ = at(max(d.time * speed, t[0]))
         _set_grip(rm, targ)
+        if rm.swivel:
+            swivel_eyelets(rm)
         if record("hold", _grip_error(rm, targ)):
             return True
     return False
@@ -911,7 +960,8 @@ def insertion_criteria(sim: dict, h: float, rest_perimeter: float) -> dict:
 def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, write=True,
              settle_s: float = 1.0, n_elements: int | None = None, timestep: float | None = None,
              friction: float = FRICTION, release_s: float = RELEASE_S, plot: bool = True,
-             grasp: str | None = None, _debug: dict | None = None) -> dict:
+             grasp: str | None = None, eyelet: str | None = None,
+             _debug: dict | None = None) -> dict:
     """Replay the plan in ``folder`` with an elastic ring in MuJoCo and measure it.
 
     Args:
@@ -931,6 +981,8 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
         friction: ring-cylinder Coulomb friction; release_s: how long the grip fades [s].
         grasp: ``"firm"`` or ``"sliding"`` (:func:`build_model`); default: the plan's
             scenario's (``[holder] grasp``, firm without a holder).
+        eyelet: a sliding grasp's eyelets, ``"fixed"`` or ``"swivel"``
+            (:func:`build_model`); default: the plan's scenario's (``[holder] eyelet``).
 
     Returns:
         the ``validation.json`` dictionary.
@@ -943,7 +995,8 @@ def validate(folder, ring=None, *, realtime_factor=None, max_sim_seconds=None, w
     if not (np.isfinite(release_s) and release_s >= 0):
         raise ValueError(f"release_s must be >= 0, got {release_s!r}")
     rm = build_model(inp.ring, inp.R, inp.h, inp.gravity, n_elements=n_elements, dt=timestep,
-                     friction=friction, grasp=inp.sc.grasp if grasp is None else grasp)
+                     friction=friction, grasp=inp.sc.grasp if grasp is None else grasp,
+                     eyelet=inp.sc.eyelet if eyelet is None else eyelet)
     sim = simulate(rm, inp.arr, speed=inp.speed, settle_s=inp.settle_s, gravity=inp.gravity,
                    cylinder=(inp.R, inp.h, 0.5 * float(inp.ring.thickness)),
                    release_s=release_s)
@@ -993,6 +1046,7 @@ def _report(inp: ReplayInputs, rm: RingModel, sim: dict, m: dict, release_s: flo
         },
         "grip": {
             "grasp": rm.grasp,
+            "eyelet": ("swivel" if rm.swivel else "fixed") if rm.grasp == "sliding" else None,
             "held_vertices_per_gripper": sim["n_hold"] if rm.grasp == "firm" else 0,
             "max_slip_m": float(slip.max()) if len(slip) else None,
             "slip_limit_m": grip_limit(rm, g_w),
@@ -1072,6 +1126,7 @@ def _numerics(inp: ReplayInputs, rm: RingModel, sim: dict, release_s: float) -> 
         "contact_solimp": [0.95, 0.99, 0.001],
         "grip_solimp": [0.99, 0.9999, 0.001], "margin_m": MARGIN, "release_s": release_s,
         "grasp": rm.grasp, "eyelet_radius_m": rm.eyelet_radius or None,
+        "eyelet": ("swivel" if rm.swivel else "fixed") if rm.grasp == "sliding" else None,
         "base_plane_at_z_m": -inp.h,
         "realtime_factor": inp.speed, "plan_duration_s": float(t[-1] - t[0]),
         "drive_sim_s": sim["t_release"], "settle_sim_s": sim["sim_s"] - sim["t_release"],
@@ -1193,13 +1248,14 @@ def summary(v: dict) -> str:
     return "\n".join(lines)
 
 
-def main_validate(folder, ring=None, grasp: str | None = None) -> int:
+def main_validate(folder, ring=None, grasp: str | None = None,
+                  eyelet: str | None = None) -> int:
     """CLI entry: validate and print a summary; 0 if inserted in physics, 1 if not, 2 on bad
     input."""
     import sys
 
     try:
-        v = validate(folder, ring, grasp=grasp)
+        v = validate(folder, ring, grasp=grasp, eyelet=eyelet)
     except (FileNotFoundError, ValueError) as err:
         print(f"chompjax validate: error: {err}", file=sys.stderr)
         return 2

@@ -63,10 +63,14 @@ def convex_hull_perimeter(points: np.ndarray, R: float, n_circle: int = 4096) ->
 
 
 def _run(rm: physics.RingModel, seconds: float) -> float:
-    """Step ``seconds``; returns the largest vertex speed at the end [m/s]."""
+    """Step ``seconds`` (swivel eyelets turned to the ring every 10 ms, as the replay
+    turns them at each plan sample); returns the largest vertex speed at the end [m/s]."""
     import mujoco
 
-    for _ in range(int(round(seconds / rm.dt))):
+    every = max(1, int(round(0.01 / rm.dt)))
+    for i in range(int(round(seconds / rm.dt))):
+        if rm.swivel and i % every == 0:
+            physics.swivel_eyelets(rm)
         mujoco.mj_step(rm.model, rm.data)
     v = rm.data.qvel[rm.vert_dadr].reshape(-1, 3)
     return float(np.linalg.norm(v, axis=1).max())
@@ -96,7 +100,7 @@ def _hold_and_settle(rm: physics.RingModel, g: tuple, rw: float, z: float,
     s_out = _arc(s[1], s[3], rw, k, z, 0.0)             # gl_out -> front -> gr_out
     s_in = _arc(s[2], s[0], rw, k, z, np.pi)            # gr_in -> back -> gl_in
     physics.set_ring_shape(rm, np.concatenate([held[:n], s_out, held[n:], s_in]))
-    physics._set_grip(rm, physics._grip_poses_at(rm, *g))
+    physics._set_grip(rm, physics._grip_poses_at(rm, *g), hoops=True)
     speed = _run(rm, settle_s)
     return rm.data.flexvert_xpos.copy(), speed
 
@@ -148,11 +152,26 @@ def sliding_loop_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: fl
     sim = physics._perimeter(p)
     ref = convex_hull_perimeter(np.array([[x, y, z], [x, -y, z]]), R + t / 2)
     return {"perimeter_m": sim, "taut_loop_m": ref, "error_m": sim - ref,
+            "hoop_alignment": hoop_alignment(rm),
             "strain": sim / rm.rest_perimeter - 1, "final_speed_m_s": speed,
             "off_eyelet_m": physics._grip_error(rm, physics._grip_poses_at(rm, *g)),
             "eyelet_radius_m": rm.eyelet_radius,
             "winding_number": physics.winding_number(p), "dt_s": rm.dt,
             "n_elements": rm.n_vert}
+
+
+def hoop_alignment(rm: physics.RingModel) -> np.ndarray:
+    """|cos| of the angle between each eyelet's hoop axis and the ring's direction where it
+    passes (the chord of the vertices either side of the one nearest the eyelet), (2,):
+    1 when the ring runs straight through the hoop."""
+    p = rm.data.flexvert_xpos
+    axes = physics._x_axis(rm.data.mocap_quat)
+    out = []
+    for c, a in zip(rm.data.mocap_pos, axes):
+        i = int(np.argmin(np.sum((p - c) ** 2, axis=1)))
+        v = p[(i + 1) % len(p)] - p[i - 1]
+        out.append(abs(float(v @ a)) / max(float(np.linalg.norm(v)), 1e-12))
+    return np.asarray(out)
 
 
 def _strand_xml(N: int, s_e: float, r_c: float, mass: float, k_e: float, dt: float,

@@ -68,6 +68,8 @@ BUILTIN_ROBOTS = {
 
 #: how a holder carries the ring (:class:`Holder`)
 GRASPS = ("firm", "sliding")
+#: how a sliding grasp's eyelet sits on the cross-bar (:class:`Holder`)
+EYELETS = ("fixed", "swivel")
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,12 @@ class Holder:
     the cylinder's front wall at the end, where a bar behind them would keep them off it
     (:func:`chompjax.ending_floor.eyelet_ending_floor`).
 
+    ``eyelet`` is how a sliding grasp's eyelet sits: ``"fixed"`` (its hoop across the
+    bar, the ring passing along the bar) or ``"swivel"`` (the hoop turns about the
+    cylinder axis to the ring's direction where it passes, as a swivel eye does under
+    load; :func:`chompjax.physics.build_model`). The planner's ring model takes the
+    eyelets as points either way; only the replay tells them apart.
+
     The holder is added to the URDF as a link (collision and visual cylinders) on a
     fixed joint, so the collision spheres, MuJoCo's checks and the viewer all see it.
     """
@@ -98,10 +106,13 @@ class Holder:
     width: float = 0.02
     grasp: str = "firm"
     eyelet_at: float = 0.75          # ring_energy.EYELET_AT (tests/test_task.py checks it)
+    eyelet: str = "fixed"
 
     def __post_init__(self):
         if self.grasp not in GRASPS:
             raise ValueError(f"holder grasp must be one of {GRASPS}, got {self.grasp!r}")
+        if self.eyelet not in EYELETS:
+            raise ValueError(f"holder eyelet must be one of {EYELETS}, got {self.eyelet!r}")
         e = self.eyelet_at
         if not isinstance(e, (int, float)) or isinstance(e, bool) or not 0.0 <= e <= 1.0:
             raise ValueError(f"holder eyelet_at must be a number in [0, 1] (of the way along "

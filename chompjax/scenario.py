@@ -218,6 +218,12 @@ class Scenario:
         ``[holder] grasp``), firm without a holder (the paper's assumption 1)."""
         return "firm" if self.holder is None else self.holder.grasp
 
+    @property
+    def eyelet(self) -> str:
+        """How a sliding grasp's eyelets sit on the cross-bars (``[holder] eyelet``:
+        "fixed" or "swivel"), "fixed" without a holder."""
+        return "fixed" if self.holder is None else self.holder.eyelet
+
 
 def _vec3(tbl: dict, key: str, where: str) -> tuple:
     if key not in tbl:
@@ -445,17 +451,19 @@ def _start(s) -> tuple:
 
 def _holder(tbl, ring: re.Ring):
     """[holder]: length, radius [m], width [m] (default: the ring's grasp width g_w),
-    grasp (``"firm"``, the default, or ``"sliding"``) and eyelet_at [-] (where a sliding
-    grasp's eyelet is on the cross-bar: :class:`chompjax.robots.Holder`)."""
+    grasp (``"firm"``, the default, or ``"sliding"``), eyelet_at [-] (where a sliding
+    grasp's eyelet is on the cross-bar) and eyelet (``"fixed"``, the default, or
+    ``"swivel"``): :class:`chompjax.robots.Holder`."""
     from chompjax.robots import Holder
 
     if not isinstance(tbl, dict):
         raise ValueError("scenario section [holder] must be a table (length, radius, width)")
-    _check_keys(tbl, ("length", "radius", "width", "grasp", "eyelet_at"), "holder")
+    _check_keys(tbl, ("length", "radius", "width", "grasp", "eyelet_at", "eyelet"), "holder")
     kw = {"length": _num(tbl, "length", "holder", positive=True)}
     kw["radius"] = _num(tbl, "radius", "holder", default=0.004, positive=True)
     kw["width"] = _num(tbl, "width", "holder", default=float(ring.g_w), positive=True)
     kw["grasp"] = tbl.get("grasp", "firm")
+    kw["eyelet"] = tbl.get("eyelet", "fixed")
     if "eyelet_at" in tbl:
         kw["eyelet_at"] = _num(tbl, "eyelet_at", "holder", minimum=0.0)
     try:

@@ -115,13 +115,22 @@ def test_strand_strains_split_the_loop():
     assert abs(s_out) < 1e-6 and s_in > 0.05
 
 
-@pytest.mark.parametrize("n_elements,dt", [(None, None), (96, 5e-5)])
-def test_sliding_loop_is_the_taut_loop_through_the_eyelets(n_elements, dt):
-    """The sliding grasp: the ring runs through two fixed eyelets ahead of the cylinder and
+@pytest.mark.parametrize("n_elements,dt,eyelet", [(None, None, "fixed"), (96, 5e-5, "fixed"),
+                                                  (None, None, "swivel"),
+                                                  (96, 5e-5, "swivel")])
+def test_sliding_loop_is_the_taut_loop_through_the_eyelets(n_elements, dt, eyelet):
+    """The sliding grasp: the ring runs through two eyelets ahead of the cylinder and
     settles to the taut loop through their centres (the hull of the two points and the
     disk of radius R + t/2, computed without MuJoCo), at the replay's numerics and at
-    twice the vertices and half the step; it stays threaded (within an eyelet's radius)."""
-    r = rc.sliding_loop_check(n_elements=n_elements, dt=dt)
+    twice the vertices and half the step; it stays threaded (within an eyelet's radius).
+    At the replay's 48 vertices a swivel hoop is in line with the ring where it passes
+    (the chord of the vertices either side), a fixed one, across the grasp segment, at
+    an angle to it (0.47-0.51 of the way in line; at 96 vertices the ring runs through
+    a fixed hoop and bends beside it: 0.92)."""
+    r = rc.sliding_loop_check(n_elements=n_elements, dt=dt, eyelet=eyelet)
     assert r["strain"] > 0.10                       # taut: 14.8 % in the taut loop
     assert abs(r["error_m"]) < 3e-3, r
     assert r["off_eyelet_m"] < r["eyelet_radius_m"] and abs(r["winding_number"]) == 1
+    if n_elements is None:
+        line = r["hoop_alignment"]
+        assert np.all(line > 0.95) if eyelet == "swivel" else np.all(line < 0.7), r

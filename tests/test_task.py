@@ -560,6 +560,36 @@ def test_the_holders_eyelet_reaches_the_ring_model_and_the_eyelets_ending(tmp_pa
         dataclasses.replace(sc.ring, eyelet_at=-0.5)
 
 
+def test_the_holders_eyelet_kind_reaches_the_replay(tmp_path):
+    """[holder] eyelet ("fixed", the default, or "swivel") is the scenario's eyelet and
+    the replay's (the validate default); another value is refused by name, in the
+    scenario, the Holder and the replay's model."""
+    from chompjax import physics
+    from chompjax.robots import Holder
+
+    firm = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        "examples", "pr2-paper-firm.toml")
+    src = open(firm).read()
+    f = tmp_path / "s.toml"
+    assert load_scenario(firm).eyelet == "fixed" and Holder(0.05).eyelet == "fixed"
+    slide = src.replace("radius = 0.004\n", "radius = 0.004\ngrasp = \"sliding\"\n", 1)
+    f.write_text(slide.replace("grasp = \"sliding\"\n", "grasp = \"sliding\"\n"
+                               "eyelet = \"swivel\"\n", 1))
+    assert load_scenario(str(f)).eyelet == "swivel"
+    f.write_text(slide.replace("grasp = \"sliding\"\n", "grasp = \"sliding\"\n"
+                               "eyelet = \"hook\"\n", 1))
+    with pytest.raises(ValueError, match="holder eyelet must be one of .*got 'hook'"):
+        load_scenario(str(f))
+    with pytest.raises(ValueError, match="eyelet must be one of .*got 'hook'"):
+        physics.build_model(re.RINGS["pr2-paper"], 0.05, 0.2, (0.0, 0.0, -9.81),
+                            grasp="sliding", eyelet="hook")
+    rm = physics.build_model(re.RINGS["pr2-paper"], 0.05, 0.2, (0.0, 0.0, -9.81),
+                             grasp="sliding", eyelet="swivel")
+    assert rm.swivel
+    assert not physics.build_model(re.RINGS["pr2-paper"], 0.05, 0.2, (0.0, 0.0, -9.81),
+                                   eyelet="swivel").swivel          # a firm grasp has none
+
+
 def test_wall_key_poses_keep_the_bar_off_the_wall_and_advance_dX_to_dX_max():
     """task.key_pose = "wall": each candidate's cross-bar is at least R + bar_clear from
     the axis (the least |y| on it: tangent beside the cylinder, its end on the circle

@@ -34,7 +34,7 @@ minimum.
 ``--grasp sliding`` gives every draw the shipped pr2-paper's sliding grasp (the ring
 through an eyelet at the inside end of each holder's cross-bar, :func:`sliding_text`:
 sec. 4.2's test on the eyelets' chord, key poses along the wall once caught, z_min -0.1 R,
-caught 0.08 R below the top, the slack taken up 0.04 R above it, swivel eyelets, the
+caught 0.08 R below the top, the slack taken up 0.08 R above it, fixed eyelets, the
 derived start with the eyelets 0.2 R inside the back edge); ``--eyelet-at``,
 ``--ending paper``, ``--key-pose``, ``--z-min-R``, ``--catch-depth-R``, ``--wall-lift-R``
 and ``--eyelet`` change one of these (the ablations in docs/validation.md; the
@@ -159,13 +159,12 @@ def scenario_text(d: dict, ending: str = "replay") -> str:
 #: option), the lift behind x = R / 4 (task.wall_lift_x; pr2-paper's R / 2 on these draws,
 #: their walks finer than pr2-paper's (chompjax.key_poses.wall_least_advance): 26 of 30
 #: inserted in physics against 29, the ring's back pulled over the rim; RESULTS.md
-#: 2026-12-25 03:10 and 03:22); the eyelets swivel as pr2-paper's ([holder] eyelet), and
-#: then the lift is 0.04 R: with 0.08 R the rubber band's back was pulled over the rim
-#: (draw 20, PR2, R 45 mm: the ring on the top face after the lifted step 6, ended round
-#: no cylinder); docs/validation.md, "A swivel eyelet"
+#: 2026-12-25 03:10 and 03:22); the eyelets fixed as pr2-paper's ([holder] eyelet; with
+#: ``--eyelet swivel`` lift 0.04 R: with 0.08 R the rubber band's back was pulled over the
+#: rim, draw 20, PR2, R 45 mm; docs/validation.md, "A swivel eyelet")
 SLIDING = {"eyelet_at": 0.0, "sliding_ending": "eyelets", "key_pose": "wall",
-           "z_min_R": 0.1, "catch_depth_R": 0.08, "wall_lift_R": 0.04, "wall_lift_x": 0.25,
-           "eyelet": "swivel"}
+           "z_min_R": 0.1, "catch_depth_R": 0.08, "wall_lift_R": 0.08, "wall_lift_x": 0.25,
+           "eyelet": "fixed"}
 
 
 def sliding_text(text: str, d: dict) -> str:
@@ -480,10 +479,10 @@ def main(argv=None) -> int:
     ap.add_argument("--catch-depth-R", type=float, default=None, help="with --grasp "
                     "sliding: task.catch_depth = this x R (default 0.08)")
     ap.add_argument("--wall-lift-R", type=float, default=None, help="with --grasp sliding: "
-                    "task.wall_lift = this x R (default 0.04; 0: off)")
+                    "task.wall_lift = this x R (default 0.08; 0: off)")
     ap.add_argument("--eyelet", choices=("fixed", "swivel"), default=None,
                     help="with --grasp sliding: [holder] eyelet of every draw (default "
-                         "swivel)")
+                         "fixed)")
     ap.add_argument("--key-pose", choices=("paper", "least_stretch", "wall"), default=None,
                     help="with --grasp sliding: task.key_pose of every draw (default "
                          "wall)")

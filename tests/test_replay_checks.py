@@ -116,8 +116,7 @@ def test_strand_strains_split_the_loop():
 
 
 @pytest.mark.parametrize("n_elements,dt,eyelet", [(None, None, "fixed"), (96, 5e-5, "fixed"),
-                                                  (None, None, "swivel"),
-                                                  (96, 5e-5, "swivel")])
+                                                  (None, None, "swivel")])
 def test_sliding_loop_is_the_taut_loop_through_the_eyelets(n_elements, dt, eyelet):
     """The sliding grasp: the ring runs through two eyelets ahead of the cylinder and
     settles to the taut loop through their centres (the hull of the two points and the

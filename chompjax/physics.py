@@ -50,6 +50,7 @@ import tomllib
 import numpy as np
 
 from chompjax import ring_energy as re
+from chompjax.robots import EYELETS
 
 MASS_SCALE = 10.0
 MAX_ELEMENTS = 48
@@ -85,7 +86,6 @@ EYELET_CAPSULE = 5e-4
 EYELET_GAP = 1.5e-3
 EYELET_FRICTION = 0.0
 GRASPS = ("firm", "sliding")
-EYELETS = ("fixed", "swivel")
 
 
 # --------------------------------------------------------------------------------------------
@@ -473,11 +473,24 @@ def _x_axis(q: np.ndarray) -> np.ndarray:
 SWIVEL_STEP = np.radians(5.0)
 
 
+def ring_direction_at(p: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The ring's direction (3,) where it passes the point ``c`` (3,) [m]: the chord
+    between the vertices either side of the one of the closed polyline ``p`` (N, 3) [m]
+    nearest ``c``."""
+    i = int(np.argmin(np.sum((p - c) ** 2, axis=1)))
+    return p[(i + 1) % len(p)] - p[i - 1]
+
+
+def eyelet_kind(rm: RingModel) -> str | None:
+    """``"fixed"`` or ``"swivel"`` for a sliding grasp's eyelets, None for a firm grasp."""
+    return ("swivel" if rm.swivel else "fixed") if rm.grasp == "sliding" else None
+
+
 def swivel_eyelets(rm: RingModel, step: float = SWIVEL_STEP) -> None:
     """Turn each eyelet's hoop about the cylinder axis (z of the replay's frame) towards
     the ring where it passes, by at most ``step`` [rad]: its axis towards the horizontal
-    part of the chord between the vertices either side of the one nearest the eyelet's
-    centre (kept where that part is under 0.1 mm), the sign the nearer to its axis now
+    part of :func:`ring_direction_at` the eyelet's centre (kept where that part is under
+    0.1 mm), the sign the nearer to its axis now
     (a hoop is the same turned half a turn). A hoop on a pin along the cylinder's axis
     at the cross-bar's end (a swivel) does this under the ring's pull; the fixed hoop
     holds the ring along the grasp segment, and where the loop leaves the eyelet at an
@@ -485,9 +498,7 @@ def swivel_eyelets(rm: RingModel, step: float = SWIVEL_STEP) -> None:
     p = rm.data.flexvert_xpos
     now = _x_axis(rm.data.mocap_quat)
     for k, c in enumerate(rm.data.mocap_pos):
-        i = int(np.argmin(np.sum((p - c) ** 2, axis=1)))
-        v = p[(i + 1) % len(p)] - p[i - 1]
-        a = now[k]
+        v, a = ring_direction_at(p, c), now[k]
         if np.hypot(v[0], v[1]) < 1e-4 or np.hypot(a[0], a[1]) < 1e-9:
             continue
         turn = np.arctan2(a[0] * v[1] - a[1] * v[0], a[0] * v[0] + a[1] * v[1])
@@ -1046,7 +1057,7 @@ def _report(inp: ReplayInputs, rm: RingModel, sim: dict, m: dict, release_s: flo
         },
         "grip": {
             "grasp": rm.grasp,
-            "eyelet": ("swivel" if rm.swivel else "fixed") if rm.grasp == "sliding" else None,
+            "eyelet": eyelet_kind(rm),
             "held_vertices_per_gripper": sim["n_hold"] if rm.grasp == "firm" else 0,
             "max_slip_m": float(slip.max()) if len(slip) else None,
             "slip_limit_m": grip_limit(rm, g_w),
@@ -1126,7 +1137,7 @@ def _numerics(inp: ReplayInputs, rm: RingModel, sim: dict, release_s: float) -> 
         "contact_solimp": [0.95, 0.99, 0.001],
         "grip_solimp": [0.99, 0.9999, 0.001], "margin_m": MARGIN, "release_s": release_s,
         "grasp": rm.grasp, "eyelet_radius_m": rm.eyelet_radius or None,
-        "eyelet": ("swivel" if rm.swivel else "fixed") if rm.grasp == "sliding" else None,
+        "eyelet": eyelet_kind(rm),
         "base_plane_at_z_m": -inp.h,
         "realtime_factor": inp.speed, "plan_duration_s": float(t[-1] - t[0]),
         "drive_sim_s": sim["t_release"], "settle_sim_s": sim["sim_s"] - sim["t_release"],

@@ -122,14 +122,12 @@ def test_sliding_loop_is_the_taut_loop_through_the_eyelets(n_elements, dt, eyele
     settles to the taut loop through their centres (the hull of the two points and the
     disk of radius R + t/2, computed without MuJoCo), at the replay's numerics and at
     twice the vertices and half the step; it stays threaded (within an eyelet's radius).
-    At the replay's 48 vertices a swivel hoop is in line with the ring where it passes
-    (the chord of the vertices either side), a fixed one, across the grasp segment, at
-    an angle to it (0.47-0.51 of the way in line; at 96 vertices the ring runs through
-    a fixed hoop and bends beside it: 0.92)."""
+    A swivel hoop turns to the loop's straight way through the eyelet (the bisector of the
+    chord and the tangent to the cylinder, computed without MuJoCo); a fixed one, across
+    the grasp segment, stays at an angle to it (0.58 of the way in line)."""
     r = rc.sliding_loop_check(n_elements=n_elements, dt=dt, eyelet=eyelet)
     assert r["strain"] > 0.10                       # taut: 14.8 % in the taut loop
     assert abs(r["error_m"]) < 3e-3, r
     assert r["off_eyelet_m"] < r["eyelet_radius_m"] and abs(r["winding_number"]) == 1
-    if n_elements is None:
-        line = r["hoop_alignment"]
-        assert np.all(line > 0.95) if eyelet == "swivel" else np.all(line < 0.7), r
+    line = r["hoop_alignment"]
+    assert np.all(line > 0.95) if eyelet == "swivel" else np.all(line < 0.7), r

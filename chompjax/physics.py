@@ -467,18 +467,42 @@ def _x_axis(q: np.ndarray) -> np.ndarray:
 
 
 #: a swivel eyelet turns at most this far [rad] each time :func:`swivel_eyelets` turns it
-#: (each plan sample: 10-30 ms). Turned all the way at once, the slack rubber band of
-#: bench_scenarios draw 10 (seed 0, PR2, R 26 mm, t 1 mm, wall_lift 0.04 R) left its
-#: eyelet in the catch phase (frame 225, the ring 76 mm off it)
+#: (each plan sample: 10-30 ms): a real swivel turns with the ring's pull, not at once
 SWIVEL_STEP = np.radians(5.0)
 
 
-def ring_direction_at(p: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """The ring's direction (3,) where it passes the point ``c`` (3,) [m]: the chord
-    between the vertices either side of the one of the closed polyline ``p`` (N, 3) [m]
-    nearest ``c``."""
-    i = int(np.argmin(np.sum((p - c) ** 2, axis=1)))
-    return p[(i + 1) % len(p)] - p[i - 1]
+def _unit2(v: np.ndarray) -> np.ndarray:
+    return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def taut_loop_direction(e, o, r: float) -> np.ndarray | None:
+    """The unit direction (3,), horizontal, in which the taut loop through the eyelets
+    ``e`` and ``e_other`` ``o`` (3,) [m] round the circle of radius ``r`` [m] about the z
+    axis passes ``e`` (plan view, the loop being the convex hull of the circle and the two
+    points, as eq. 9's taut loop): the bisector of the hull's edges into and out of ``e``
+    (each a tangent to the circle, or the chord to ``o``). A frictionless swivel settles
+    there, where the ring's pull on either side has no moment about its pin. None where
+    ``e`` is no corner of the hull (over the circle, or inside the hull of the circle and
+    ``o``): no taut loop bends there."""
+    e2, o2 = np.asarray(e, float)[:2], np.asarray(o, float)[:2]
+    d = float(np.linalg.norm(e2))
+    if d <= r:
+        return None
+    a, b = math.atan2(e2[1], e2[0]), math.acos(r / d)
+    nxt = r * np.array([math.cos(a + b), math.sin(a + b)])    # counter-clockwise round the
+    prv = r * np.array([math.cos(a - b), math.sin(a - b)])    # hull: e -> nxt ... prv -> e
+    if np.linalg.norm(o2) > r:
+        o_next = _cross2(nxt - e2, o2 - e2) < 0         # o right of e -> nxt: the chord is
+        o_prev = _cross2(e2 - prv, o2 - prv) < 0        # the hull's edge out of e (into e)
+        if o_next and o_prev:
+            return None
+        nxt, prv = (o2 if o_next else nxt), (o2 if o_prev else prv)
+    v = _unit2(e2 - prv) + _unit2(nxt - e2)
+    return np.append(_unit2(v), 0.0)
+
+
+def _cross2(u, v) -> float:
+    return float(u[0] * v[1] - u[1] * v[0])
 
 
 def eyelet_kind(rm: RingModel) -> str | None:
@@ -488,18 +512,21 @@ def eyelet_kind(rm: RingModel) -> str | None:
 
 def swivel_eyelets(rm: RingModel, step: float = SWIVEL_STEP) -> None:
     """Turn each eyelet's hoop about the cylinder axis (z of the replay's frame) towards
-    the ring where it passes, by at most ``step`` [rad]: its axis towards the horizontal
-    part of :func:`ring_direction_at` the eyelet's centre (kept where that part is under
-    0.1 mm), the sign the nearer to its axis now
-    (a hoop is the same turned half a turn). A hoop on a pin along the cylinder's axis
-    at the cross-bar's end (a swivel) does this under the ring's pull; the fixed hoop
-    holds the ring along the grasp segment, and where the loop leaves the eyelet at an
-    angle to it (beside the cylinder's front) the ring bends round the hoop."""
-    p = rm.data.flexvert_xpos
-    now = _x_axis(rm.data.mocap_quat)
-    for k, c in enumerate(rm.data.mocap_pos):
-        v, a = ring_direction_at(p, c), now[k]
-        if np.hypot(v[0], v[1]) < 1e-4 or np.hypot(a[0], a[1]) < 1e-9:
+    :func:`taut_loop_direction` there (round the circle of radius R plus the ring's
+    collision radius), by at most ``step`` [rad], the nearer way (a hoop is the same turned
+    half a turn); kept where no taut loop bends at the eyelet. A hoop on a pin along the
+    cylinder's axis at the cross-bar's end (a swivel) settles there under a taut ring's
+    pull; the fixed hoop holds the ring along the grasp segment, and where the loop leaves
+    the eyelet at an angle to it (beside the cylinder's front) the ring bends round the
+    hoop. The direction is the taut loop's, not the simulated ring's: turned to the ring's
+    own direction (its vertices next to the eyelet, or three eyelet radii out), the ring
+    of twice the vertices jammed in the turning hoop (docs/validation.md, "A swivel
+    eyelet")."""
+    r = float(rm.model.geom_size[rm.cyl_geom, 0]) + rm.contact_radius
+    pos, now = rm.data.mocap_pos, _x_axis(rm.data.mocap_quat)
+    for k in range(len(pos)):
+        v, a = taut_loop_direction(pos[k], pos[1 - k], r), now[k]
+        if v is None or np.hypot(a[0], a[1]) < 1e-9:
             continue
         turn = np.arctan2(a[0] * v[1] - a[1] * v[0], a[0] * v[0] + a[1] * v[1])
         turn = (turn + 0.5 * np.pi) % np.pi - 0.5 * np.pi     # the nearer way: |turn| <= pi/2

@@ -152,7 +152,7 @@ def sliding_loop_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: fl
     sim = physics._perimeter(p)
     ref = convex_hull_perimeter(np.array([[x, y, z], [x, -y, z]]), R + t / 2)
     return {"perimeter_m": sim, "taut_loop_m": ref, "error_m": sim - ref,
-            "hoop_alignment": hoop_alignment(rm, R + t / 2),
+            "hoop_alignment": hoop_alignment(rm),
             "strain": sim / rm.rest_perimeter - 1, "final_speed_m_s": speed,
             "off_eyelet_m": physics._grip_error(rm, physics._grip_poses_at(rm, *g)),
             "eyelet_radius_m": rm.eyelet_radius,
@@ -160,26 +160,33 @@ def sliding_loop_check(ring: re.Ring | str = "pr2-paper", R: float = 0.05, h: fl
             "n_elements": rm.n_vert}
 
 
-def taut_loop_axis(e: np.ndarray, e_other: np.ndarray, r: float) -> np.ndarray:
-    """The unit direction (3,), horizontal, in which the taut loop through the eyelets
-    ``e`` and ``e_other`` (3,) [m] round the circle of radius ``r`` [m] about the axis
-    passes ``e``: the bisector of the chord from ``e_other`` and the tangent from ``e`` to
-    the circle on its own side (the straight way through an eyelet at ``e``)."""
-    e2, o2 = np.asarray(e, float)[:2], np.asarray(e_other, float)[:2]
-    d = np.linalg.norm(e2)
-    side = np.sign(e2[1]) or 1.0
-    ang = math.atan2(e2[1], e2[0]) + side * math.acos(min(r / d, 1.0))
-    tangent = r * np.array([math.cos(ang), math.sin(ang)]) - e2
-    v = (e2 - o2) / np.linalg.norm(e2 - o2) + tangent / np.linalg.norm(tangent)
+def ring_axis_through(p: np.ndarray, c: np.ndarray, reach: float) -> np.ndarray:
+    """The simulated ring's straight way through the eyelet at ``c`` (3,) [m], horizontal,
+    unit (3,): the bisector of the directions from ``c`` to the first vertices of the
+    closed polyline ``p`` (N, 3) [m] farther than ``reach`` [m] from it on either side of
+    the vertex nearest ``c`` (where a frictionless swivel settles: no moment about its
+    pin)."""
+    n = len(p)
+    i = int(np.argmin(np.sum((p - c) ** 2, axis=1)))
+
+    def out(sign):
+        j = i
+        while np.linalg.norm(p[j % n] - c) <= reach and abs(j - i) < n // 2:
+            j += sign
+        v = (p[j % n] - c)[:2]
+        return v / np.linalg.norm(v)
+
+    v = out(1) - out(-1)
     return np.append(v / np.linalg.norm(v), 0.0)
 
 
-def hoop_alignment(rm: physics.RingModel, r: float) -> np.ndarray:
-    """|cos| of the angle between each eyelet's hoop axis and :func:`taut_loop_axis` there
-    (the taut loop round the circle of radius ``r`` [m], computed without MuJoCo), (2,):
-    1 when the hoop lies along the loop's straight way through it."""
+def hoop_alignment(rm: physics.RingModel, reach: float = 0.012) -> np.ndarray:
+    """|cos| of the angle between each eyelet's hoop axis and the simulated ring's straight
+    way through it (:func:`ring_axis_through`, ``reach`` [m] out), (2,): 1 when the hoop
+    lies along the ring."""
+    p = rm.data.flexvert_xpos
     pos, axes = rm.data.mocap_pos, physics._x_axis(rm.data.mocap_quat)
-    return np.array([abs(float(axes[k] @ taut_loop_axis(pos[k], pos[1 - k], r)))
+    return np.array([abs(float(axes[k] @ ring_axis_through(p, pos[k], reach)))
                      for k in range(2)])
 
 

@@ -370,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "an eyelet on each gripper (default: the plan's [holder] grasp)")
     s.add_argument("--eyelet", choices=("fixed", "swivel"),
                    help="a sliding grasp's eyelets: the hoop fixed across the cross-bar, or "
-                   "turning to the ring (default: the plan's [holder] eyelet)")
+                   "turning to the taut loop's direction (default: the plan's [holder] eyelet)")
     s.set_defaults(func=_cmd_validate)
     s = sub.add_parser("view", help="play a plan back in meshcat (live, or --html FILE)")
     s.add_argument("folder", help="a plan folder written by chompjax plan")

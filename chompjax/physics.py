@@ -343,8 +343,8 @@ def build_model(ring: re.Ring, R: float, h: float, gravity, *, n_elements: int |
         grasp: ``"firm"`` (each gripper holds n_hold vertices) or ``"sliding"`` (each
             gripper is an eyelet the ring runs through, :func:`_eyelet_xml`).
         eyelet: a sliding grasp's eyelets ``"fixed"`` (the hoop across the grasp
-            segment) or ``"swivel"`` (turned about the cylinder axis to the ring at each
-            plan sample, :func:`swivel_eyelets`).
+            segment) or ``"swivel"`` (turned about the cylinder axis to the taut loop's
+            direction at each plan sample, :func:`swivel_eyelets`).
 
     Returns a :class:`RingModel` (mocap bodies at the vertices' model positions; move the
     vertices with :func:`set_ring_shape`)."""

@@ -93,8 +93,8 @@ class Holder:
 
     ``eyelet`` is how a sliding grasp's eyelet sits: ``"fixed"`` (its hoop across the
     bar, the ring passing along the bar) or ``"swivel"`` (the hoop turns about the
-    cylinder axis to the ring's direction where it passes, as a swivel eye does under
-    load; :func:`chompjax.physics.build_model`). The planner's ring model takes the
+    cylinder axis to the taut loop's direction through it, where a swivel eye settles
+    under a taut ring's pull; :func:`chompjax.physics.swivel_eyelets`). The planner's ring model takes the
     eyelets as points either way; only the replay tells them apart.
 
     The holder is added to the URDF as a link (collision and visual cylinders) on a

@@ -10,10 +10,14 @@ numerics, and every plan's verdict at half the time step and twice the ring's ve
    target: s_in within 1.5 points of the floor's strand strain, the perimeter within 1
    point of its firm-grasp perimeter), a ring through two fixed eyelets ahead of the
    cylinder (the sliding grasp: the taut loop through the eyelets' centres, target within
-   3 mm, the ring threaded).
+   3 mm, the ring threaded), with fixed hoops and with swivels (their hoops in line with
+   the simulated ring's own way through them, target |cos| > 0.95).
 2. ``chompjax.physics.refinement_check`` on each plan folder given (the example plans;
-   with each of the rings and grasps named): the verdict (inserted in physics) the same in
-   all three runs and the largest strain while held within 2 points.
+   with each of the rings, grasps and eyelets named): the verdict (inserted in physics)
+   the same in all three runs and the largest strain while held within 2 points, and the
+   default replay's wall time (the eyelets side by side: the swivel's cost).
+
+    python benchmarks/bench_replay.py --plans /tmp/ex-pr2 --eyelets fixed swivel
 
     python benchmarks/bench_replay.py --plans /tmp/ex-pr2 /tmp/ex-baxter \\
         --rings plan silicone rubber-band
@@ -66,12 +70,16 @@ def analytic_rows() -> tuple[list, list]:
                      f"{100 * f['floor_strand']:.1f} / {100 * f['floor_perimeter_held']:.1f} %",
                      f"{100 * (f['s_in_strain'] - f['floor_strand']):+.1f} / "
                      f"{100 * (f['strain'] - f['floor_perimeter_held']):+.1f} pt", ok])
-        e = rc.sliding_loop_check(ring, 0.05, **kw)
-        ok = abs(e["error_m"]) < 0.003 and e["off_eyelet_m"] < e["eyelet_radius_m"]
-        ok_all["sliding"] &= ok
-        rows.append(["through two eyelets (sliding grasp)", name,
-                     f"{e['perimeter_m'] * 1e3:.1f} mm", f"{e['taut_loop_m'] * 1e3:.1f} mm",
-                     f"{e['error_m'] * 1e3:+.2f} mm", ok])
+        for eyelet in physics.EYELETS:
+            e = rc.sliding_loop_check(ring, 0.05, eyelet=eyelet, **kw)
+            ok = abs(e["error_m"]) < 0.003 and e["off_eyelet_m"] < e["eyelet_radius_m"]
+            if eyelet == "swivel":
+                ok = ok and bool(min(e["hoop_alignment"]) > 0.95)
+            ok_all["sliding"] &= ok
+            rows.append([f"through two {eyelet} eyelets (sliding grasp; hoop in line "
+                         f"{min(e['hoop_alignment']):.2f})", name,
+                         f"{e['perimeter_m'] * 1e3:.1f} mm", f"{e['taut_loop_m'] * 1e3:.1f} mm",
+                         f"{e['error_m'] * 1e3:+.2f} mm", ok])
         for mu in (0.3, 0.6):
             ck = ({"n_vert": 80, "dt": kw["dt"]} if "n_elements" in kw else
                   {"dt": kw["dt"]} if "dt" in kw else {})
@@ -85,12 +93,13 @@ def analytic_rows() -> tuple[list, list]:
     return rows, ok_all
 
 
-def plan_rows(plans, rings, grasps=("plan",)) -> tuple[list, bool, bool]:
+def plan_rows(plans, rings, grasps=("plan",), eyelets=("plan",)) -> tuple[list, bool, bool]:
     rows, verdicts, strains = [], True, True
-    for folder, ring, grasp in itertools.product(plans, rings, grasps):
+    for folder, ring, grasp, eyelet in itertools.product(plans, rings, grasps, eyelets):
         t0 = time.perf_counter()
         r = physics.refinement_check(folder, None if ring == "plan" else ring,
-                                     grasp=None if grasp == "plan" else grasp)
+                                     grasp=None if grasp == "plan" else grasp,
+                                     eyelet=None if eyelet == "plan" else eyelet)
         verdicts &= r["verdict_holds"]
         strains &= r["strain_holds"]
         runs = r["runs"]
@@ -98,8 +107,8 @@ def plan_rows(plans, rings, grasps=("plan",)) -> tuple[list, bool, bool]:
                  f"{100 * v['max_strain_while_held']:.1f} % / "
                  f"{100 * v['max_strand_strain_while_held']:.1f} %"
                  for v in runs.values()]
-        rows.append([os.path.basename(os.path.normpath(folder)), ring, grasp, *cells,
-                     r["verdict_holds"], r["strain_holds"],
+        rows.append([os.path.basename(os.path.normpath(folder)), ring, grasp, eyelet, *cells,
+                     r["verdict_holds"], r["strain_holds"], f"{runs['default']['wall_s']:.1f}",
                      f"{time.perf_counter() - t0:.0f}"])
         print(rows[-1], flush=True)
     return rows, verdicts, strains
@@ -113,6 +122,9 @@ def main(argv=None) -> int:
                     "with: 'plan' (its own) or presets (default: plan)")
     ap.add_argument("--grasps", nargs="*", default=["plan"], help="grasps to replay each plan "
                     "with: 'plan' (its scenario's), 'firm' or 'sliding' (default: plan)")
+    ap.add_argument("--eyelets", nargs="*", default=["plan"], choices=("plan", *physics.EYELETS),
+                    help="a sliding grasp's eyelets to replay each plan with: 'plan' (its "
+                    "scenario's), 'fixed' or 'swivel' (default: plan)")
     ap.add_argument("--no-append", action="store_true", help="do not append to RESULTS.md")
     a = ap.parse_args(argv)
     load0 = "%.2f %.2f %.2f" % os.getloadavg()
@@ -128,15 +140,16 @@ def main(argv=None) -> int:
                ["ring released at 3 % strain stays on (all numerics)", "", ok["release"]],
                ["held at the ending floor: s_in within 1.5, perimeter within 1 point "
                 "(all numerics)", "", ok["floor"]],
-               ["through two eyelets: the taut loop within 3 mm, threaded (all numerics)", "",
-                ok["sliding"]]]
+               ["through two eyelets: the taut loop within 3 mm, threaded, a swivel's hoop "
+                "in line with the ring (all numerics)", "", ok["sliding"]]]
     if a.plans:
-        prow, v_ok, s_ok = plan_rows(a.plans, a.rings, a.grasps)
+        prow, v_ok, s_ok = plan_rows(a.plans, a.rings, a.grasps, a.eyelets)
         sections += ["Refinement of the plan replays (inserted?, max strain while held: "
                      "perimeter / the more stretched strand)",
-                     markdown_table(["plan", "ring", "grasp", "default", "half dt",
-                                     "twice the vertices",
-                                     "verdict holds", "strain within 2 points", "wall [s]"],
+                     markdown_table(["plan", "ring", "grasp", "eyelets", "default", "half dt",
+                                     "twice the vertices", "verdict holds",
+                                     "strain within 2 points", "default replay wall [s]",
+                                     "wall [s]"],
                                     prow)]
         targets += [["every verdict unchanged at half dt and twice the vertices", "", v_ok],
                      ["max strain while held within 2 points", "", s_ok]]

@@ -30,11 +30,13 @@ minimum.
     python benchmarks/bench_scenarios.py --draws 4 --n 100 --no-append   # a quick look
     python benchmarks/bench_scenarios.py --floors      # the same draws' bounds, no planning
     python benchmarks/bench_scenarios.py --draws 30 --seed 0 --n 100 --workers 2 --grasp sliding
+    python benchmarks/bench_scenarios.py --draws 30 --seed 0 --n 100 --workers 2 --grasp sliding \
+        --refine                # and each verdict at half dt and twice the vertices
 
 ``--grasp sliding`` gives every draw the shipped pr2-paper's sliding grasp (the ring
 through an eyelet at the inside end of each holder's cross-bar, :func:`sliding_text`:
 sec. 4.2's test on the eyelets' chord, key poses along the wall once caught, z_min -0.1 R,
-caught 0.08 R below the top, the slack taken up 0.08 R above it, fixed eyelets, the
+caught 0.08 R below the top, the slack taken up 0.04 R above it, swivel eyelets, the
 derived start with the eyelets 0.2 R inside the back edge); ``--eyelet-at``,
 ``--ending paper``, ``--key-pose``, ``--z-min-R``, ``--catch-depth-R``, ``--wall-lift-R``
 and ``--eyelet`` change one of these (the ablations in docs/validation.md; the
@@ -153,18 +155,19 @@ def scenario_text(d: dict, ending: str = "replay") -> str:
 
 
 #: the sliding grasp of :func:`sliding_text` as the shipped pr2-paper has it: the eyelet
-#: at the cross-bar's inside end, sec. 4.2 on the eyelets' chord, key poses along the
-#: wall once caught, z_min, the catch depth and the wall key poses' lift in proportion to
-#: R as pr2-paper's -5, 4 and 4 mm at R = 50 mm (each overridden by its command-line
+#: at the cross-bar's inside end on a swivel ([holder] eyelet), sec. 4.2 on the eyelets'
+#: chord, key poses along the wall once caught, z_min and the catch depth in proportion
+#: to R as pr2-paper's -5 and 4 mm at R = 50 mm (each overridden by its command-line
 #: option), the lift behind x = R / 4 (task.wall_lift_x; pr2-paper's R / 2 on these draws,
 #: their walks finer than pr2-paper's (chompjax.key_poses.wall_least_advance): 26 of 30
 #: inserted in physics against 29, the ring's back pulled over the rim; RESULTS.md
-#: 2026-12-25 03:10 and 03:22); the eyelets fixed as pr2-paper's ([holder] eyelet; with
-#: ``--eyelet swivel`` lift 0.04 R: with 0.08 R the rubber band's back was pulled over the
-#: rim, draw 20, PR2, R 45 mm; docs/validation.md, "A swivel eyelet")
+#: 2026-12-25 03:10 and 03:22). The wall key poses' lift 0.04 R, half pr2-paper's 4 mm at
+#: R = 50 mm: with swivel eyelets and 0.08 R the rubber band of draw 20 (PR2, R 45 mm)
+#: loses its ring with twice the vertices (RESULTS.md 2026-12-25 09:25; 0.04 R, 08:41:
+#: it holds; docs/validation.md, "A swivel eyelet")
 SLIDING = {"eyelet_at": 0.0, "sliding_ending": "eyelets", "key_pose": "wall",
-           "z_min_R": 0.1, "catch_depth_R": 0.08, "wall_lift_R": 0.08, "wall_lift_x": 0.25,
-           "eyelet": "fixed"}
+           "z_min_R": 0.1, "catch_depth_R": 0.08, "wall_lift_R": 0.04, "wall_lift_x": 0.25,
+           "eyelet": "swivel"}
 
 
 def sliding_text(text: str, d: dict) -> str:
@@ -479,10 +482,10 @@ def main(argv=None) -> int:
     ap.add_argument("--catch-depth-R", type=float, default=None, help="with --grasp "
                     "sliding: task.catch_depth = this x R (default 0.08)")
     ap.add_argument("--wall-lift-R", type=float, default=None, help="with --grasp sliding: "
-                    "task.wall_lift = this x R (default 0.08; 0: off)")
+                    "task.wall_lift = this x R (default 0.04; 0: off)")
     ap.add_argument("--eyelet", choices=("fixed", "swivel"), default=None,
                     help="with --grasp sliding: [holder] eyelet of every draw (default "
-                         "fixed)")
+                         "swivel)")
     ap.add_argument("--key-pose", choices=("paper", "least_stretch", "wall"), default=None,
                     help="with --grasp sliding: task.key_pose of every draw (default "
                          "wall)")

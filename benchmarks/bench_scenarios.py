@@ -163,7 +163,7 @@ def scenario_text(d: dict, ending: str = "replay") -> str:
 #: inserted in physics against 29, the ring's back pulled over the rim; RESULTS.md
 #: 2026-12-25 03:10 and 03:22). The wall key poses' lift 0.04 R, half pr2-paper's 4 mm at
 #: R = 50 mm: with swivel eyelets and 0.08 R the rubber band of draw 20 (PR2, R 45 mm)
-#: loses its ring with twice the vertices (RESULTS.md 2026-12-25 09:25; 0.04 R, 08:41:
+#: loses its ring with twice the vertices (RESULTS.md 2026-12-25 09:22; 0.04 R, 08:41:
 #: it holds; docs/validation.md, "A swivel eyelet")
 SLIDING = {"eyelet_at": 0.0, "sliding_ending": "eyelets", "key_pose": "wall",
            "z_min_R": 0.1, "catch_depth_R": 0.08, "wall_lift_R": 0.04, "wall_lift_x": 0.25,

@@ -94,8 +94,8 @@ class Holder:
     ``eyelet`` is how a sliding grasp's eyelet sits: ``"fixed"`` (its hoop across the
     bar, the ring passing along the bar) or ``"swivel"`` (the hoop turns about the
     cylinder axis to the taut loop's direction through it, where a swivel eye settles
-    under a taut ring's pull; :func:`chompjax.physics.swivel_eyelets`). The planner's ring model takes the
-    eyelets as points either way; only the replay tells them apart.
+    under a taut ring's pull; :func:`chompjax.physics.swivel_eyelets`). The planner's
+    ring model takes the eyelets as points either way; only the replay tells them apart.
 
     The holder is added to the URDF as a link (collision and visual cylinders) on a
     fixed joint, so the collision spheres, MuJoCo's checks and the viewer all see it.

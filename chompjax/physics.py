@@ -924,7 +924,12 @@ def strand_strains(rm: RingModel, pos: np.ndarray) -> np.ndarray:
 
 def stretch_measures(inp: ReplayInputs, rest_perimeter: float, sim: dict) -> dict:
     """Per held sample: simulated stretch and strain, the planner's x_d for this ring (eq. 9
-    with the plan's ring state), the error, tautness and tolerance; and per plan step."""
+    with the plan's ring state), the error, tautness and tolerance; and per plan step.
+
+    The first sample is the start shape as built (:func:`initial_shape`, before any
+    step), no simulated state: it stays in the series but is not ``measured`` (not in the
+    maxima, the tolerance test or the steps; bench_scenarios draw 4, seed 0: 6.9 % as
+    built along the grasp segments, 3.0 % 10 ms later, 4.8 % at most after that)."""
     import jax.numpy as jnp
 
     pts = [jnp.asarray(inp.arr[k]) for k in ("gl_in", "gl_out", "gr_in", "gr_out")]
@@ -937,21 +942,25 @@ def stretch_measures(inp: ReplayInputs, rest_perimeter: float, sim: dict) -> dic
     xs = x_pred[:n]
     # a slack ring (x_d < 0) is not compressed: the physical prediction is max(x_d, 0)
     err = stretch[:n] - np.maximum(xs, 0.0)
-    taut = (strain[:n] > TAUT_STRAIN) | (xs > TAUT_STRAIN * rest_perimeter)
+    measured = np.asarray(sim["t_sim"], float) > 0.0
+    if not measured[:n].any():                              # nothing else to measure
+        measured[:] = True
+    taut = ((strain[:n] > TAUT_STRAIN) | (xs > TAUT_STRAIN * rest_perimeter)) & measured[:n]
     tol = STRETCH_TOL_ABS + STRETCH_TOL_REL * np.abs(xs)
     m = dict(n=n, stretch=stretch, strain=strain, xs=xs, err=err, taut=taut, tol=tol,
+             measured=measured,
              bad=taut & (np.abs(err) > tol), steps=np.asarray(inp.arr["step"])[:n],
              t_plan=np.asarray(inp.arr["t"], float)[:n],
              strand=sim["strand_strain"][:n].max(axis=1))
     m["per_step"] = [_step_measures(m, sim, s) for s in np.unique(inp.arr["step"])
-                     if (m["steps"] == s).any()]
+                     if ((m["steps"] == s) & measured[:n]).any()]
     return m
 
 
 def _step_measures(m: dict, sim: dict, s) -> dict:
-    mk = m["steps"] == s
-    tk, err, tol = m["taut"][mk], m["err"][mk], m["tol"][mk]
     n = m["n"]
+    mk = (m["steps"] == s) & m["measured"][:n]
+    tk, err, tol = m["taut"][mk], m["err"][mk], m["tol"][mk]
     return {
         "step": int(s),
         "max_strain": float(m["strain"][:n][mk].max()),
@@ -1072,9 +1081,9 @@ def _report(inp: ReplayInputs, rm: RingModel, sim: dict, m: dict, release_s: flo
         "inserted_physics": crit.pop("inserted"),
         "criteria": crit,
         "ring": _ring_block(inp, rm),
-        "max_strain": float(m["strain"].max()),
-        "max_strain_while_held": float(m["strain"][:n].max()),
-        "max_strand_strain_while_held": float(m["strand"].max()),
+        "max_strain": float(m["strain"][m["measured"]].max()),
+        "max_strain_while_held": float(m["strain"][:n][m["measured"][:n]].max()),
+        "max_strand_strain_while_held": float(m["strand"][m["measured"][:n]].max()),
         "per_step": m["per_step"],
         "stretch_model": _stretch_block(inp, m),
         "contact": {

@@ -198,7 +198,8 @@ def test_a_derived_start_near_a_joint_limit_takes_the_solution_with_more_margin(
     tried again."""
     pl = _small_cylinder_planner()
     lo, hi = pl.robot.joint_limits("right")
-    mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    mid = np.where(finite, 0.5 * (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)), 0.0)
     j = int(np.flatnonzero(np.isfinite(lo))[0])
     at = lambda margin: np.where(np.arange(len(mid)) == j, lo[j] + margin, mid)
     # per key: the solution of each of three candidates (its margin at joint j), ok

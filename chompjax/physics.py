@@ -476,8 +476,8 @@ def _unit2(v: np.ndarray) -> np.ndarray:
 
 
 def taut_loop_direction(e, o, r: float) -> np.ndarray | None:
-    """The unit direction (3,), horizontal, in which the taut loop through the eyelets
-    ``e`` and ``e_other`` ``o`` (3,) [m] round the circle of radius ``r`` [m] about the z
+    """The unit direction (3,), horizontal, in which the taut loop through the eyelet
+    ``e`` and the other eyelet ``o`` (3,) [m] round the circle of radius ``r`` [m] about the z
     axis passes ``e`` (plan view, the loop being the convex hull of the circle and the two
     points, as eq. 9's taut loop): the bisector of the hull's edges into and out of ``e``
     (each a tangent to the circle, or the chord to ``o``). A frictionless swivel settles

@@ -37,10 +37,6 @@ __all__ = ["capstan_check", "convex_hull_perimeter", "ending_floor_check", "rele
            "sliding_loop_check", "taut_loop_check"]
 
 
-def _cross2(u, v) -> float:
-    return float(u[0] * v[1] - u[1] * v[0])
-
-
 def convex_hull_perimeter(points: np.ndarray, R: float, n_circle: int = 4096) -> float:
     """Perimeter [m] of the convex hull of the xy ``points`` (K, 2) and the disk of radius
     ``R`` about the origin (the disk sampled at ``n_circle`` angles; error < R (pi /
@@ -53,7 +49,7 @@ def convex_hull_perimeter(points: np.ndarray, R: float, n_circle: int = 4096) ->
     def half(pts):
         h = []
         for q in pts:
-            while len(h) >= 2 and _cross2(h[-1] - h[-2], q - h[-2]) <= 0:
+            while len(h) >= 2 and physics._cross2(h[-1] - h[-2], q - h[-2]) <= 0:
                 h.pop()
             h.append(q)
         return h[:-1]
